@@ -1,0 +1,110 @@
+//! Shared runtime pieces of asyncnav.
+//!
+//! Every batched kernel (pillarize over clouds, ray casting over envs, dynamics over envs) runs on
+//! one process-wide worker pool whose size the user controls with [`set_num_threads`], so that a
+//! benchmark can compare one thread with two inside one process. Rayon's global pool can be sized
+//! only once, which is why the pool lives here instead.
+
+use std::sync::{Arc, RwLock};
+
+use rayon::{ThreadPool, ThreadPoolBuilder};
+
+/// Errors of the shared runtime.
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+pub enum CoreError {
+    /// A thread count of zero, or one the operating system refused.
+    #[error("num_threads must be >= 1, got {0}")]
+    InvalidThreadCount(usize),
+    /// The operating system did not give us the worker threads.
+    #[error("could not start {threads} worker threads: {reason}")]
+    PoolStart { threads: usize, reason: String },
+}
+
+static POOL: RwLock<Option<Arc<ThreadPool>>> = RwLock::new(None);
+
+fn default_threads() -> usize {
+    std::env::var("ASYNCNAV_NUM_THREADS")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+        .filter(|&n| n >= 1)
+        .unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        })
+}
+
+fn build_pool(threads: usize) -> Result<Arc<ThreadPool>, CoreError> {
+    ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("asyncnav-worker-{i}"))
+        .build()
+        .map(Arc::new)
+        .map_err(|e| CoreError::PoolStart {
+            threads,
+            reason: e.to_string(),
+        })
+}
+
+/// The pool every batched kernel runs on, started on first use with `ASYNCNAV_NUM_THREADS` or
+/// the number of available cores.
+pub fn pool() -> Arc<ThreadPool> {
+    if let Some(p) = POOL.read().unwrap_or_else(|e| e.into_inner()).as_ref() {
+        return Arc::clone(p);
+    }
+    let mut slot = POOL.write().unwrap_or_else(|e| e.into_inner());
+    if let Some(p) = slot.as_ref() {
+        return Arc::clone(p);
+    }
+    let threads = default_threads();
+    // Falling back to one thread keeps kernels working if the OS refuses more.
+    let p = build_pool(threads)
+        .or_else(|_| build_pool(1))
+        .expect("the operating system refused to start even one worker thread");
+    *slot = Some(Arc::clone(&p));
+    p
+}
+
+/// Replace the worker pool by one of `threads` threads. Work already running finishes on the old
+/// pool.
+pub fn set_num_threads(threads: usize) -> Result<(), CoreError> {
+    if threads == 0 {
+        return Err(CoreError::InvalidThreadCount(threads));
+    }
+    let p = build_pool(threads)?;
+    *POOL.write().unwrap_or_else(|e| e.into_inner()) = Some(p);
+    Ok(())
+}
+
+/// Number of threads of the current worker pool.
+pub fn num_threads() -> usize {
+    pool().current_num_threads()
+}
+
+/// Run `f` inside the worker pool, so that rayon's parallel iterators in it use that pool.
+pub fn install<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    pool().install(f)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rayon::prelude::*;
+
+    #[test]
+    fn pool_size_follows_set_num_threads() {
+        set_num_threads(2).unwrap();
+        assert_eq!(num_threads(), 2);
+        let seen = install(rayon::current_num_threads);
+        assert_eq!(seen, 2);
+        set_num_threads(1).unwrap();
+        assert_eq!(install(rayon::current_num_threads), 1);
+        let sum: u64 = install(|| (0..1000u64).into_par_iter().sum());
+        assert_eq!(sum, 499_500);
+    }
+
+    #[test]
+    fn zero_threads_is_refused() {
+        assert_eq!(set_num_threads(0), Err(CoreError::InvalidThreadCount(0)));
+    }
+}
