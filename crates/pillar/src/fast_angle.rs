@@ -15,13 +15,16 @@ pub const ATAN2_MAX_ERROR: f32 = 1e-5;
 /// bound plus the float32 rounding of (angle - min) (below 4e-7 rad for |angle| <= pi).
 pub const ANGLE_MARGIN: f32 = 2.0 * ATAN2_MAX_ERROR;
 
-// Odd minimax polynomial for atan(t), t in [0, 1] (degree 11).
-const C1: f32 = 0.999_977_26;
-const C3: f32 = -0.332_623_47;
-const C5: f32 = 0.193_543_46;
-const C7: f32 = -0.116_432_87;
-const C9: f32 = 0.052_653_32;
-const C11: f32 = -0.011_721_2;
+/// Odd minimax polynomial for atan(t), t in [0, 1] (degree 11), shared with the SIMD kernel.
+pub(crate) mod coefficients {
+    pub const C1: f32 = 0.999_977_26;
+    pub const C3: f32 = -0.332_623_47;
+    pub const C5: f32 = 0.193_543_46;
+    pub const C7: f32 = -0.116_432_87;
+    pub const C9: f32 = 0.052_653_32;
+    pub const C11: f32 = -0.011_721_2;
+}
+use coefficients::*;
 
 /// atan2(y, x) in (-pi, pi], following libm's signed-zero conventions
 /// (atan2(+0, -0) = pi, atan2(-0, -0) = -pi). NaN in, NaN or garbage out: callers check.

@@ -5,6 +5,7 @@
 //! at r_max, and r_max when empty. [`PillarGrid::pillarize`] bins arbitrary clouds;
 //! [`RayPillarizer`] bins ranges along fixed directions (a simulated LiDAR) without any angle.
 
+mod classify;
 mod error;
 mod fast_angle;
 mod grid;

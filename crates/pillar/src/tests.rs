@@ -1,6 +1,19 @@
 //! Kernel tests against a direct float64 reference: every point binned by the exact formula.
 
+use crate::classify::Isa;
 use crate::{CloudView, PillarGrid, RayPillarizer};
+
+/// The image by every instruction set this CPU has; they must all equal `expected`.
+fn assert_all_isas(grid: &PillarGrid, view: CloudView<'_>, expected: &[f32], what: &str) {
+    for isa in Isa::available() {
+        assert_eq!(
+            grid.pillarize_with_isa(view, isa),
+            expected,
+            "{what}, {isa:?}"
+        );
+    }
+    assert_eq!(grid.pillarize(view), expected, "{what}, best");
+}
 
 /// The reference: one exact float64 bin per point, min-reduced.
 fn reference(grid: &PillarGrid, points: &[[f32; 3]]) -> Vec<f32> {
@@ -64,8 +77,13 @@ fn random_clouds_match_the_reference_exactly() {
         for seed in 0..5 {
             let pts = random_cloud(20_000, seed * 10 + g as u64);
             let data = flat(&pts);
-            let got = grid.pillarize(CloudView::new(&data, 3).unwrap());
-            assert_eq!(got, reference(grid, &pts), "grid {g} seed {seed}");
+            let view = CloudView::new(&data, 3).unwrap();
+            assert_all_isas(
+                grid,
+                view,
+                &reference(grid, &pts),
+                &format!("grid {g} seed {seed}"),
+            );
         }
     }
 }
@@ -122,9 +140,15 @@ fn extra_columns_are_ignored() {
         .iter()
         .flat_map(|p| [p[0], p[1], p[2], 42.0, -1.0])
         .collect();
-    assert_eq!(
-        grid.pillarize(CloudView::new(&with_intensity, 5).unwrap()),
-        reference(&grid, &pts)
+    let view = CloudView::new(&with_intensity, 5).unwrap();
+    assert_all_isas(&grid, view, &reference(&grid, &pts), "5 columns");
+    // A cloud whose length is not a multiple of the SIMD width or the chunk.
+    let odd = flat(&pts[..777]);
+    assert_all_isas(
+        &grid,
+        CloudView::new(&odd, 3).unwrap(),
+        &reference(&grid, &pts[..777]),
+        "tail",
     );
 }
 

@@ -1,0 +1,28 @@
+"""asyncnav: asynchronous end-to-end learning for LiDAR quadrotor navigation.
+
+The Rust core (``asyncnav._core``) holds the kernels; this package re-exports them.
+
+>>> import numpy as np, asyncnav
+>>> asyncnav.pillarize(np.array([[1.0, 0.0, 0.0]], dtype=np.float32)).shape
+(13, 60)
+"""
+
+from asyncnav import _core
+from asyncnav._core import (
+    PillarGrid,
+    RayPillarizer,
+    get_num_threads,
+    pillarize,
+    set_num_threads,
+)
+
+__version__: str = _core.__version__
+
+__all__ = [
+    "PillarGrid",
+    "RayPillarizer",
+    "__version__",
+    "get_num_threads",
+    "pillarize",
+    "set_num_threads",
+]
