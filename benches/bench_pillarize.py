@@ -18,9 +18,9 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _timing import machine, median_seconds  # noqa: E402
-
 import asyncnav  # noqa: E402
+
+from _timing import machine, median_seconds  # noqa: E402
 
 PAPER_MS_PER_FRAME = 0.54  # the paper's pillarization time per frame on its onboard NUC
 
@@ -77,15 +77,19 @@ def main() -> None:
         ours = median_seconds(lambda p=pts: asyncnav.pillarize(p, grid))
         ref_np = median_seconds(lambda p=pts: numpy_pillarize(p, grid), repeats=11)
         ref_t = median_seconds(lambda p=tp: torch_pillarize(p, grid), repeats=11)
-        print(f"| {n} | {ours / n * 1e9:.2f} | {ref_np / n * 1e9:.2f} | {ref_t / n * 1e9:.2f} "
-              f"| {ref_np / ours:.1f}x | {ref_t / ours:.1f}x |")
+        print(
+            f"| {n} | {ours / n * 1e9:.2f} | {ref_np / n * 1e9:.2f} | {ref_t / n * 1e9:.2f} "
+            f"| {ref_np / ours:.1f}x | {ref_t / ours:.1f}x |"
+        )
         if n == 1_000:
             call_us = ours * 1e6
         if n == 20_000:
             frame_ms = ours * 1e3
     print(f"\n1k-point call, Python overhead included: {call_us:.2f} us (target < 5 us)")
-    print(f"20k-point frame: {frame_ms:.3f} ms, {PAPER_MS_PER_FRAME / frame_ms:.1f}x under the "
-          f"paper's {PAPER_MS_PER_FRAME} ms")
+    print(
+        f"20k-point frame: {frame_ms:.3f} ms, {PAPER_MS_PER_FRAME / frame_ms:.1f}x under the "
+        f"paper's {PAPER_MS_PER_FRAME} ms"
+    )
 
     clouds = [cloud(20_000, seed) for seed in range(64)]
     times = {}
@@ -93,8 +97,10 @@ def main() -> None:
         asyncnav.set_num_threads(threads)
         times[threads] = median_seconds(lambda: grid.pillarize_batch(clouds), repeats=15)
         per_pt = times[threads] / (64 * 20_000) * 1e9
-        print(f"pillarize_batch 64 x 20k, {threads} thread(s): {times[threads] * 1e3:.2f} ms "
-              f"({per_pt:.2f} ns/pt)")
+        print(
+            f"pillarize_batch 64 x 20k, {threads} thread(s): {times[threads] * 1e3:.2f} ms "
+            f"({per_pt:.2f} ns/pt)"
+        )
     print(f"two threads / one: {times[1] / times[2]:.2f}x (target >= 1.7x)")
 
 

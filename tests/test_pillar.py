@@ -10,19 +10,32 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
-from pillar_reference import edge_distance, pillarize_reference
 
 import asyncnav
+
+from pillar_reference import edge_distance, pillarize_reference
 
 GRIDS = [
     asyncnav.PillarGrid(),
     asyncnav.PillarGrid(
-        theta_min=-math.pi, theta_max=math.pi, dtheta=math.pi / 90, phi_min=0.0,
-        phi_max=math.pi, dphi=math.pi / 45, r_min=0.0, r_max=30.0,
+        theta_min=-math.pi,
+        theta_max=math.pi,
+        dtheta=math.pi / 90,
+        phi_min=0.0,
+        phi_max=math.pi,
+        dphi=math.pi / 45,
+        r_min=0.0,
+        r_max=30.0,
     ),
     asyncnav.PillarGrid(
-        theta_min=-0.3, theta_max=2.9, dtheta=0.013, phi_min=1.2, phi_max=2.0, dphi=0.04,
-        r_min=1.0, r_max=5.0,
+        theta_min=-0.3,
+        theta_max=2.9,
+        dtheta=0.013,
+        phi_min=1.2,
+        phi_max=2.0,
+        dphi=0.04,
+        r_min=1.0,
+        r_max=5.0,
     ),
 ]
 
@@ -45,8 +58,9 @@ def test_default_grid_is_the_papers():
 
 
 def test_bin_count_rule():
-    g = asyncnav.PillarGrid(theta_min=0.0, theta_max=1.0, dtheta=0.1, phi_min=0.0, phi_max=0.35,
-                            dphi=0.1)
+    g = asyncnav.PillarGrid(
+        theta_min=0.0, theta_max=1.0, dtheta=0.1, phi_min=0.0, phi_max=0.35, dphi=0.1
+    )
     assert g.shape == (math.floor(0.35 / 0.1 + 1e-9), math.floor(1.0 / 0.1 + 1e-9)) == (3, 10)
 
 
@@ -112,14 +126,37 @@ def adversarial_points(grid):
             theta = grid.theta_min + i * grid.dtheta
             phi = grid.phi_min + j * grid.dphi
             for r in (grid.r_min, 1.0, grid.r_max, 2 * grid.r_max):
-                rows.append([r * math.sin(phi) * math.cos(theta),
-                             r * math.sin(phi) * math.sin(theta), r * math.cos(phi)])
+                rows.append(
+                    [
+                        r * math.sin(phi) * math.cos(theta),
+                        r * math.sin(phi) * math.sin(theta),
+                        r * math.cos(phi),
+                    ]
+                )
     nan, inf = float("nan"), float("inf")
     rows += [
-        [1, 0, 0], [0, 1, 0], [0, -1, 0], [-1, 0, 0], [-1, -0.0, 0], [-0.0, -0.0, 1],
-        [0, 0, 1], [0, 0, -1], [0, 0, 0], [grid.r_min, 0, 0], [grid.r_min * 0.999, 0, 0],
-        [-3, 0.5, 0.2], [-3, -0.5, 0.2], [nan, 1, 0], [1, nan, 0], [1, 0, nan], [inf, 0, 0],
-        [0, -inf, 0], [0, 0, inf], [1e30, 1e30, -1e30], [3e38, 1, -3e38], [1e-30, 1e-30, 0.5],
+        [1, 0, 0],
+        [0, 1, 0],
+        [0, -1, 0],
+        [-1, 0, 0],
+        [-1, -0.0, 0],
+        [-0.0, -0.0, 1],
+        [0, 0, 1],
+        [0, 0, -1],
+        [0, 0, 0],
+        [grid.r_min, 0, 0],
+        [grid.r_min * 0.999, 0, 0],
+        [-3, 0.5, 0.2],
+        [-3, -0.5, 0.2],
+        [nan, 1, 0],
+        [1, nan, 0],
+        [1, 0, nan],
+        [inf, 0, 0],
+        [0, -inf, 0],
+        [0, 0, inf],
+        [1e30, 1e30, -1e30],
+        [3e38, 1, -3e38],
+        [1e-30, 1e-30, 0.5],
     ]
     return np.array(rows, dtype=np.float32)
 
@@ -138,20 +175,22 @@ def test_exactness_claim_away_from_edges():
     # exact everywhere; here the clouds concentrate near edges to stress the fallback.
     grid = asyncnav.PillarGrid()
     rng = np.random.default_rng(3)
-    theta = grid.theta_min + grid.dtheta * (rng.integers(0, 61, 50_000) + rng.normal(0, 2e-5, 50_000))
-    phi = grid.phi_min + grid.dphi * (rng.integers(0, 14, 50_000) + rng.normal(0, 2e-5, 50_000))
-    r = rng.uniform(0.05, 12, 50_000)
-    pts = np.stack([r * np.sin(phi) * np.cos(theta), r * np.sin(phi) * np.sin(theta),
-                    r * np.cos(phi)], axis=1).astype(np.float32)
+    n = 50_000
+    theta = grid.theta_min + grid.dtheta * (rng.integers(0, 61, n) + rng.normal(0, 2e-5, n))
+    phi = grid.phi_min + grid.dphi * (rng.integers(0, 14, n) + rng.normal(0, 2e-5, n))
+    r = rng.uniform(0.05, 12, n)
+    pts = np.stack(
+        [r * np.sin(phi) * np.cos(theta), r * np.sin(phi) * np.sin(theta), r * np.cos(phi)], axis=1
+    ).astype(np.float32)
     assert np.median(edge_distance(pts, grid)) < 1e-4
     np.testing.assert_array_equal(grid.pillarize(pts), pillarize_reference(pts, grid))
 
 
 def test_pixels_are_min_range_capped_at_r_max():
-    grid = asyncnav.PillarGrid()
     # Three points in the bin straight ahead (row 11, column 30), one beyond r_max elsewhere.
-    pts = np.array([[3.0, 0.01, 0.0], [2.0, 0.01, 0.0], [5.0, 0.02, 0.0], [0.0, 50.0, 0.0]],
-                   dtype=np.float32)
+    pts = np.array(
+        [[3.0, 0.01, 0.0], [2.0, 0.01, 0.0], [5.0, 0.02, 0.0], [0.0, 50.0, 0.0]], dtype=np.float32
+    )
     img = asyncnav.pillarize(pts)
     assert img[11, 30] == np.float32(math.hypot(2.0, 0.01))
     assert img[11, 59] == 10.0  # the 50 m point, capped
@@ -177,8 +216,9 @@ def test_input_types_are_converted():
     for v in variants:
         np.testing.assert_array_equal(asyncnav.pillarize(v), expected)
     ints = np.array([[1, 0, 0], [3, 1, 0], [0, -2, 0]], dtype=np.int32)
-    np.testing.assert_array_equal(asyncnav.pillarize(ints),
-                                  pillarize_reference(ints, asyncnav.PillarGrid()))
+    np.testing.assert_array_equal(
+        asyncnav.pillarize(ints), pillarize_reference(ints, asyncnav.PillarGrid())
+    )
 
 
 def test_empty_cloud_is_all_r_max():
@@ -237,8 +277,9 @@ def test_batch_equals_one_by_one():
     for b, c in enumerate(clouds):
         np.testing.assert_array_equal(out[b], pillarize_reference(c, grid))
     stacked = np.stack([random_cloud(rng, 1000) for _ in range(4)])
-    np.testing.assert_array_equal(grid.pillarize_batch(stacked),
-                                  np.stack([grid.pillarize(c) for c in stacked]))
+    np.testing.assert_array_equal(
+        grid.pillarize_batch(stacked), np.stack([grid.pillarize(c) for c in stacked])
+    )
     assert grid.pillarize_batch([]).shape == (0, *grid.shape)
 
 
@@ -300,8 +341,9 @@ def test_extra_columns_change_nothing(pts, k, fill):
 @settings(max_examples=150, deadline=None)
 @given(clouds)
 def test_property_clouds_equal_the_reference(pts):
-    np.testing.assert_array_equal(asyncnav.pillarize(pts),
-                                  pillarize_reference(pts, asyncnav.PillarGrid()))
+    np.testing.assert_array_equal(
+        asyncnav.pillarize(pts), pillarize_reference(pts, asyncnav.PillarGrid())
+    )
 
 
 # --- the pillarizer bound to ray directions ---------------------------------------------------

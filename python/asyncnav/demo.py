@@ -22,8 +22,14 @@ def demo_cloud(num_rays: int = 20_000, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     azimuth = rng.uniform(-np.pi, np.pi, num_rays)
     elevation = np.radians(rng.uniform(-7.0, 52.0, num_rays))
-    d = np.stack([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
-                  np.sin(elevation)], axis=1)
+    d = np.stack(
+        [
+            np.cos(elevation) * np.cos(azimuth),
+            np.cos(elevation) * np.sin(azimuth),
+            np.sin(elevation),
+        ],
+        axis=1,
+    )
     t = np.full(num_rays, np.inf)
     with np.errstate(divide="ignore", invalid="ignore"):
         ground = np.where(d[:, 2] < 0, -SENSOR_HEIGHT / d[:, 2], np.inf)
@@ -65,7 +71,11 @@ def main(num_rays: int = 20_000, repeats: int = 200) -> None:
     print(f"asyncnav {asyncnav.__version__}: pillar pseudo-image of one generated LiDAR frame")
     print(f"points: {points.shape}  ->  image {image.shape} {image.dtype} (n_phi x n_theta)")
     print(ascii_image(image, grid.r_max))
-    print(f"nearest return {image.min():.2f} m; {np.count_nonzero(image < grid.r_max)} of "
-          f"{image.size} pixels hit")
-    print(f"pillarize: {median * 1e6:.1f} us per frame ({median / len(points) * 1e9:.2f} ns/point,"
-          f" median of {repeats})")
+    print(
+        f"nearest return {image.min():.2f} m; {np.count_nonzero(image < grid.r_max)} of "
+        f"{image.size} pixels hit"
+    )
+    print(
+        f"pillarize: {median * 1e6:.1f} us per frame ({median / len(points) * 1e9:.2f} ns/point,"
+        f" median of {repeats})"
+    )
