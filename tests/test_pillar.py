@@ -383,3 +383,27 @@ def test_ray_pillarizer_bins_directions_and_takes_ranges():
         asyncnav.RayPillarizer([[1, 0, 0], [0, 0, 0]])
     with pytest.raises(ValueError, match=r"directions must be \(R, 3\)"):
         asyncnav.RayPillarizer(np.zeros((4, 4)))
+
+
+def test_the_gil_is_released_while_the_kernel_runs():
+    import threading
+    import time
+
+    pts = random_cloud(np.random.default_rng(0), 3_000_000)
+    window = {}
+    ticks = []
+
+    def call():
+        window["start"] = time.perf_counter()
+        asyncnav.pillarize(pts)
+        window["end"] = time.perf_counter()
+
+    worker = threading.Thread(target=call)
+    worker.start()
+    while worker.is_alive():
+        ticks.append(time.perf_counter())
+    worker.join()
+    # With the GIL held for the whole call this thread could not tick inside the window.
+    inside = [t for t in ticks if window["start"] + 1e-3 < t < window["end"] - 1e-3]
+    assert window["end"] - window["start"] > 3e-3
+    assert len(inside) > 10
