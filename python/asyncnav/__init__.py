@@ -15,6 +15,7 @@ from asyncnav._core import (
     pillarize,
     set_num_threads,
 )
+from asyncnav.tem import temporal_encoding
 
 __version__: str = _core.__version__
 
@@ -25,4 +26,5 @@ __all__ = [
     "get_num_threads",
     "pillarize",
     "set_num_threads",
+    "temporal_encoding",
 ]

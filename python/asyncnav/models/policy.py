@@ -1,0 +1,159 @@
+"""The paper's network (Section III-D): CNN(image) -> z, TEM(AoI), shared MLP, Beta actor, critic.
+
+The CNN is a separate method (:meth:`TEMPolicy.encode`) because it is the expensive part on a
+CPU: a rollout runs it once per perception frame and reuses z for the control steps that share
+the frame, exactly what the deployed asynchronous policy does.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+from torch.distributions import Beta
+
+from asyncnav.tem import AOI_RESOLUTION_S, TEM_DIM
+
+#: Added after softplus + 1 so that alpha, beta > 1 strictly: a unimodal Beta (no U shape).
+BETA_EPSILON = 1e-6
+
+
+def temporal_encoding_torch(aoi: torch.Tensor) -> torch.Tensor:
+    """:func:`asyncnav.temporal_encoding` in torch: aoi (..., ) seconds -> (..., 4)."""
+    t = torch.round(aoi / AOI_RESOLUTION_S) * AOI_RESOLUTION_S
+    return torch.stack([torch.sin(t), torch.cos(t), torch.sin(t / 100), torch.cos(t / 100)], -1)
+
+
+class PerceptionCNN(nn.Module):
+    """Pseudo-image (B, 1, n_phi, n_theta) of ranges in metres -> feature z (B, feature_dim).
+
+    Ranges are scaled by 1 / r_max first so that the input lies in (0, 1].
+    """
+
+    def __init__(self, image_shape=(1, 13, 60), feature_dim: int = 32, r_max: float = 10.0):
+        super().__init__()
+        if r_max <= 0:
+            raise ValueError(f"r_max must be > 0, got {r_max}")
+        self.image_shape = tuple(image_shape)
+        self.input_scale = 1.0 / r_max
+        channels = self.image_shape[0]
+        self.conv = nn.Sequential(
+            nn.Conv2d(channels, 16, kernel_size=3, padding=1),
+            nn.ELU(),
+            nn.Conv2d(16, 32, kernel_size=3, stride=(1, 2), padding=1),
+            nn.ELU(),
+            nn.Conv2d(32, 32, kernel_size=3, stride=2, padding=1),
+            nn.ELU(),
+            nn.Flatten(),
+        )
+        with torch.no_grad():
+            flat = self.conv(torch.zeros(1, *self.image_shape)).shape[1]
+        self.head = nn.Sequential(nn.Linear(flat, feature_dim), nn.ELU())
+        self.feature_dim = feature_dim
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        if tuple(image.shape[1:]) != self.image_shape:
+            raise ValueError(
+                f"image must be (B, {', '.join(map(str, self.image_shape))}), "
+                f"got {tuple(image.shape)}"
+            )
+        return self.head(self.conv(image * self.input_scale))
+
+
+class BetaActionHead(nn.Module):
+    """Hidden features -> a Beta distribution per action dimension, actions in [-1, 1].
+
+    alpha, beta = 1 + softplus(.) + 1e-6 > 1, so every marginal is unimodal.
+    """
+
+    def __init__(self, hidden_dim: int, action_dim: int):
+        super().__init__()
+        self.linear = nn.Linear(hidden_dim, 2 * action_dim)
+        self.action_dim = action_dim
+
+    def forward(self, hidden: torch.Tensor) -> Beta:
+        alpha, beta = (nn.functional.softplus(self.linear(hidden)) + 1.0 + BETA_EPSILON).chunk(
+            2, dim=-1
+        )
+        return Beta(alpha, beta)
+
+    @staticmethod
+    def to_action(unit: torch.Tensor) -> torch.Tensor:
+        """Beta sample in (0, 1) -> action in (-1, 1)."""
+        return 2.0 * unit - 1.0
+
+    @staticmethod
+    def log_prob(dist: Beta, action: torch.Tensor) -> torch.Tensor:
+        """Log density of actions in [-1, 1] (summed over dimensions), including the Jacobian
+        of the affine map: log p(a) = log p_beta((a + 1) / 2) - log 2 per dimension."""
+        unit = ((action + 1.0) / 2.0).clamp(1e-6, 1.0 - 1e-6)
+        return (dist.log_prob(unit) - torch.log(torch.tensor(2.0))).sum(-1)
+
+
+class TEMPolicy(nn.Module):
+    """Actor-critic over [z, state, TEM(AoI)] (paper Eq. state vector).
+
+    state: (B, state_dim) = [p_rel (3, body), q (4, w x y z), v (3, body), omega (3, body),
+    a_prev (3), v_des (1)] = 17 by default; aoi: (B,) or (B, 1) seconds. ``use_tem=False`` is
+    the paper's ablation: the AoI is not an input at all.
+    """
+
+    def __init__(
+        self,
+        *,
+        image_shape=(1, 13, 60),
+        state_dim: int = 17,
+        action_dim: int = 3,
+        feature_dim: int = 32,
+        hidden_dims=(256, 256),
+        use_tem: bool = True,
+        r_max: float = 10.0,
+    ):
+        super().__init__()
+        self.cnn = PerceptionCNN(image_shape, feature_dim, r_max)
+        self.use_tem = use_tem
+        self.state_dim = state_dim
+        layers: list[nn.Module] = []
+        width = feature_dim + state_dim + (TEM_DIM if use_tem else 0)
+        for h in hidden_dims:
+            layers += [nn.Linear(width, h), nn.ELU()]
+            width = h
+        self.trunk = nn.Sequential(*layers)
+        self.actor = BetaActionHead(width, action_dim)
+        self.critic = nn.Linear(width, 1)
+
+    def encode(self, image: torch.Tensor) -> torch.Tensor:
+        """Perception feature z (B, feature_dim) of images (B, 1, n_phi, n_theta)."""
+        return self.cnn(image)
+
+    def hidden(self, z: torch.Tensor, state: torch.Tensor, aoi: torch.Tensor) -> torch.Tensor:
+        if state.shape[-1] != self.state_dim:
+            raise ValueError(f"state must be (B, {self.state_dim}), got {tuple(state.shape)}")
+        parts = [z, state]
+        if self.use_tem:
+            parts.append(temporal_encoding_torch(aoi.reshape(-1)).to(z.dtype))
+        return self.trunk(torch.cat(parts, dim=-1))
+
+    def forward(
+        self, z: torch.Tensor, state: torch.Tensor, aoi: torch.Tensor
+    ) -> tuple[Beta, torch.Tensor]:
+        """(action distribution over the unit box, value (B,)) from a feature z."""
+        h = self.hidden(z, state, aoi)
+        return self.actor(h), self.critic(h).squeeze(-1)
+
+    @torch.no_grad()
+    def act(
+        self, z: torch.Tensor, state: torch.Tensor, aoi: torch.Tensor, deterministic: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(action in [-1, 1] (B, action_dim), its log-probability (B,), value (B,)).
+
+        ``deterministic`` takes the Beta's mode (alpha - 1) / (alpha + beta - 2), defined since
+        both exceed 1.
+        """
+        dist, value = self(z, state, aoi)
+        if deterministic:
+            a, b = dist.concentration1, dist.concentration0
+            unit = (a - 1) / (a + b - 2)
+        else:
+            unit = dist.sample()
+        action = BetaActionHead.to_action(unit)
+        return action, BetaActionHead.log_prob(dist, action), value

@@ -1,0 +1,31 @@
+"""The Temporal Encoding Module's code of the age of information (paper Eq. TEM).
+
+Phi(aoi) = [sin t_j, cos t_j, sin(t_j / 100), cos(t_j / 100)] with j = round(aoi / 0.01) and
+t_j = 0.01 j: the AoI re-quantised to the 100 Hz control tick, then encoded at two frequencies.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+#: Re-quantisation step of the AoI, seconds (the paper's Delta t = 0.01 s).
+AOI_RESOLUTION_S = 0.01
+#: Width of the encoding.
+TEM_DIM = 4
+
+
+def temporal_encoding(aoi: npt.ArrayLike) -> npt.NDArray[np.float32]:
+    """Encode ages of information ``aoi`` (seconds, any shape S, >= 0) as float32 (*S, 4).
+
+    ``j = round(aoi / 0.01)`` rounds half to even (numpy's and torch's rule), so the numpy and
+    torch versions agree bit for bit on the quantised step. Raises ValueError for a negative or
+    non-finite age, which would otherwise reach the policy as a silent NaN or a wrong code.
+    """
+    a = np.asarray(aoi, dtype=np.float64)
+    if not np.all(np.isfinite(a)) or np.any(a < 0):
+        raise ValueError(f"aoi must be finite and >= 0 seconds, got {a.ravel()[:5]}...")
+    t = np.rint(a / AOI_RESOLUTION_S) * AOI_RESOLUTION_S
+    return np.stack([np.sin(t), np.cos(t), np.sin(t / 100), np.cos(t / 100)], axis=-1).astype(
+        np.float32
+    )

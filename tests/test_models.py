@@ -1,0 +1,83 @@
+"""The TEM policy: Beta actor bounds and density, the TEM ablation, shapes and errors."""
+
+import numpy as np
+import pytest
+import torch
+from scipy import stats
+
+from asyncnav.models import BetaActionHead, TEMPolicy
+
+
+def inputs(batch=8, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    image = torch.rand(batch, 1, 13, 60, generator=g) * 10
+    state = torch.randn(batch, 17, generator=g)
+    aoi = torch.rand(batch, generator=g) * 0.13
+    return image, state, aoi
+
+
+def test_beta_parameters_exceed_one_even_for_extreme_logits():
+    head = BetaActionHead(4, 3)
+    with torch.no_grad():
+        head.linear.weight.zero_()
+        for bias in (-1e4, -50.0, 0.0, 50.0):
+            head.linear.bias.fill_(bias)
+            dist = head(torch.zeros(2, 4))
+            assert torch.all(dist.concentration1 > 1) and torch.all(dist.concentration0 > 1)
+            assert torch.isfinite(dist.concentration1).all()
+
+
+def test_sampled_actions_stay_in_the_box():
+    policy = TEMPolicy()
+    image, state, aoi = inputs(256)
+    z = policy.encode(image)
+    for deterministic in (False, True):
+        action, log_prob, value = policy.act(z, state, aoi, deterministic=deterministic)
+        assert action.shape == (256, 3) and log_prob.shape == (256,) and value.shape == (256,)
+        assert torch.all(action >= -1) and torch.all(action <= 1)
+        assert torch.isfinite(log_prob).all()
+
+
+def test_log_prob_equals_scipy_beta_with_the_jacobian():
+    head = BetaActionHead(5, 3)
+    dist = head(torch.randn(4, 5))
+    action = torch.rand(4, 3) * 1.8 - 0.9
+    got = BetaActionHead.log_prob(dist, action).detach().numpy()
+    a, b = dist.concentration1.detach().numpy(), dist.concentration0.detach().numpy()
+    u = (action.numpy() + 1) / 2
+    expected = (stats.beta.logpdf(u, a, b) - np.log(2)).sum(-1)
+    np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-5)
+
+
+def test_deterministic_action_is_the_mode():
+    policy = TEMPolicy()
+    image, state, aoi = inputs(16)
+    z = policy.encode(image)
+    dist, _ = policy(z, state, aoi)
+    action, _, _ = policy.act(z, state, aoi, deterministic=True)
+    grid = torch.linspace(1e-4, 1 - 1e-4, 2001)
+    dens = dist.log_prob(grid[:, None, None].expand(-1, 16, 3))  # (G, 16, 3)
+    mode = 2 * grid[dens.argmax(0)] - 1
+    torch.testing.assert_close(action, mode, atol=2e-3, rtol=0)
+
+
+def test_the_tem_changes_the_output_and_the_ablation_ignores_aoi():
+    torch.manual_seed(0)
+    with_tem, without = TEMPolicy(use_tem=True), TEMPolicy(use_tem=False)
+    image, state, aoi = inputs()
+    for policy, should_change in ((with_tem, True), (without, False)):
+        z = policy.encode(image)
+        _, v1 = policy(z, state, aoi)
+        _, v2 = policy(z, state, aoi + 0.05)
+        assert (not torch.allclose(v1, v2)) == should_change
+    first = with_tem.trunk[0].in_features
+    assert first == 32 + 17 + 4 and without.trunk[0].in_features == 32 + 17
+
+
+def test_wrong_shapes_raise():
+    policy = TEMPolicy()
+    image, state, aoi = inputs()
+    with pytest.raises(ValueError, match=r"image must be \(B, 1, 13, 60\)"):
+        policy.encode(image[:, :, :12])
+    with pytest.raises(ValueError, match=r"state must be \(B, 17\)"):
+        policy(policy.encode(image), state[:, :16], aoi)

@@ -1,0 +1,118 @@
+"""PPO pieces: GAE against a brute-force reference, the loss falls, bad batches are skipped."""
+
+import pytest
+import torch
+
+from asyncnav.models import TEMPolicy
+from asyncnav.models.policy import BetaActionHead
+from asyncnav.training import PPOConfig, PPOLearner, RolloutBatch, RunningMeanStd, compute_gae
+
+
+def brute_force_gae(r, v, nv, term, end, gamma, lam):
+    """A_t = sum_k (gamma lam)^k delta_{t+k}, summed until the episode ends (per env)."""
+    steps, envs = r.shape
+    adv = torch.zeros_like(r)
+    for n in range(envs):
+        for t in range(steps):
+            total, weight = 0.0, 1.0
+            for k in range(t, steps):
+                delta = r[k, n] + gamma * (1 - term[k, n]) * nv[k, n] - v[k, n]
+                total += weight * delta
+                if end[k, n]:
+                    break
+                weight *= gamma * lam
+            adv[t, n] = total
+    return adv
+
+
+def test_gae_equals_the_brute_force_sum():
+    g = torch.Generator().manual_seed(1)
+    r, v, nv = (torch.randn(12, 3, generator=g, dtype=torch.float64) for _ in range(3))
+    term = (torch.rand(12, 3, generator=g) < 0.15).double()
+    trunc = (torch.rand(12, 3, generator=g) < 0.1).double()
+    end = torch.clamp(term + trunc, max=1)
+    adv, ret = compute_gae(r, v, nv, term, end, 0.99, 0.95)
+    torch.testing.assert_close(adv, brute_force_gae(r, v, nv, term, end, 0.99, 0.95))
+    torch.testing.assert_close(ret, adv + v)
+
+
+def test_running_mean_std_matches_numpy_on_the_concatenation():
+    rms = RunningMeanStd(epsilon=0.0)
+    chunks = [torch.randn(n) * 3 + 2 for n in (5, 50, 500)]
+    for c in chunks:
+        rms.update(c)
+    allx = torch.cat(chunks).double()
+    assert rms.mean == pytest.approx(allx.mean().item(), rel=1e-9)
+    assert rms.var == pytest.approx(allx.var(unbiased=False).item(), rel=1e-9)
+
+
+def fixed_batch(policy, m=512, frames=64, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    images = torch.rand(frames, 1, 13, 60, generator=g) * 10
+    frame_index = torch.randint(0, frames, (m,), generator=g)
+    states = torch.randn(m, 17, generator=g)
+    aoi = torch.rand(m, generator=g) * 0.13
+    with torch.no_grad():
+        z = policy.encode(images)[frame_index]
+        action, log_prob, _ = policy.act(z, states, aoi)
+    # A reward that prefers the first action component near +0.5: a learnable advantage.
+    advantages = -(action[:, 0] - 0.5).abs() + 0.3 * torch.randn(m, generator=g)
+    returns = advantages + torch.randn(m, generator=g)
+    return RolloutBatch(images, frame_index, states, aoi, action, log_prob, advantages, returns)
+
+
+def test_ppo_loss_falls_on_a_fixed_batch():
+    torch.manual_seed(0)
+    policy = TEMPolicy(hidden_dims=(64, 64))
+    learner = PPOLearner(policy, PPOConfig(epochs=1, minibatches=1, learning_rate=1e-3))
+    batch = fixed_batch(policy)
+    idx = torch.arange(len(batch))
+    learner.value_normalizer.update(batch.returns)
+    with torch.no_grad():
+        before = learner.losses(batch, idx)["loss"].item()
+    for _ in range(30):
+        stats = learner.update(batch)
+        assert stats["skipped"] == 0
+    with torch.no_grad():
+        after = learner.losses(batch, idx)["loss"].item()
+    assert after < before - 0.05, (before, after)
+
+
+def test_non_finite_minibatches_are_skipped_and_change_nothing():
+    torch.manual_seed(0)
+    policy = TEMPolicy(hidden_dims=(32,))
+    learner = PPOLearner(policy, PPOConfig(epochs=1, minibatches=4))
+    batch = fixed_batch(policy, m=64, frames=8)
+    batch.advantages[:] = float("nan")
+    params = [p.detach().clone() for p in policy.parameters()]
+    stats = learner.update(batch)
+    assert stats["steps"] == 0 and stats["skipped"] == 4
+    for p, q in zip(params, policy.parameters(), strict=True):
+        torch.testing.assert_close(p, q)
+
+
+def test_cnn_runs_once_per_frame_in_the_update():
+    policy = TEMPolicy(hidden_dims=(32,))
+    learner = PPOLearner(policy, PPOConfig(epochs=1, minibatches=1))
+    batch = fixed_batch(policy, m=300, frames=10)
+    seen = []
+    handle = policy.cnn.register_forward_hook(lambda m, i, o: seen.append(i[0].shape[0]))
+    learner.update(batch)
+    handle.remove()
+    assert seen == [10]  # 300 control steps, 10 frames: the CNN saw 10 images
+
+
+def test_config_is_validated():
+    with pytest.raises(ValueError, match="clip"):
+        PPOConfig(clip=0.0)
+    with pytest.raises(ValueError, match="epochs, minibatches"):
+        PPOConfig(epochs=0, minibatches=0)
+    assert PPOConfig().clip == 0.1
+
+
+def test_log_prob_in_batch_is_consistent_with_act():
+    policy = TEMPolicy(hidden_dims=(32,))
+    batch = fixed_batch(policy, m=50, frames=5)
+    z = policy.encode(batch.images)[batch.frame_index]
+    dist, _ = policy(z, batch.states, batch.aoi)
+    torch.testing.assert_close(BetaActionHead.log_prob(dist, batch.actions), batch.log_probs)
