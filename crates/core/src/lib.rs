@@ -1,9 +1,13 @@
-//! Shared runtime pieces of asyncnav.
+//! Shared runtime pieces of asyncnav: the worker pool and the per-env random stream.
 //!
 //! Every batched kernel (pillarize over clouds, ray casting over envs, dynamics over envs) runs on
 //! one process-wide worker pool whose size the user controls with [`set_num_threads`], so that a
 //! benchmark can compare one thread with two inside one process. Rayon's global pool can be sized
 //! only once, which is why the pool lives here instead.
+
+mod rng;
+
+pub use rng::EnvRng;
 
 use std::sync::{Arc, RwLock};
 

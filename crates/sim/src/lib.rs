@@ -1,0 +1,8 @@
+//! The asynchronous navigation simulator (paper Sections III-B, III-C, V): perception timing,
+//! rewards and episodes, batched over environments.
+
+mod error;
+pub mod schedule;
+
+pub use error::SimError;
+pub use schedule::{PerceptionSchedule, Tick, Timing, TimingConfig};
