@@ -1,0 +1,25 @@
+//! The one error type of the world crate.
+
+/// Why a world could not be built or queried. Every message names what was expected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WorldError {
+    /// A box whose centre, sides or yaw are not finite, or whose sides are not > 0.
+    #[error("box {index} is invalid: {reason}")]
+    BadBox { index: usize, reason: String },
+    /// A forest parameter out of its domain.
+    #[error("invalid forest parameter: {0}")]
+    BadForest(String),
+    /// The forest generator could not place the requested prisms outside the keep-clear discs.
+    #[error("could only place {placed} of {requested} prisms outside the keep-clear discs")]
+    ForestFull { placed: usize, requested: usize },
+    /// A query argument (origin, direction, range, point, radius, time) out of its domain.
+    #[error("{0}")]
+    BadQuery(String),
+    /// Buffers of inconsistent lengths.
+    #[error("{what} must have length {expected}, got {got}")]
+    LengthMismatch {
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
+}

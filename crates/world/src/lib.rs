@@ -1,0 +1,43 @@
+//! Obstacle worlds for asyncnav: upright rectangular prisms with a yaw (the paper's forest),
+//! prisms moving at constant velocity on the world's clock, and the ground plane z = 0.
+//!
+//! # Representation and kernels
+//!
+//! The prisms are held twice. [`parry_backend`] keeps them as parry3d cuboids in a `Compound`
+//! with its BVH: the general representation, the fallback ([`Backend::Parry`]) and the
+//! cross-check of the tests. The ray kernels exploit what the issue's worlds are, upright
+//! prisms over a plane, and are what [`Backend::Kernel`] (the default) runs:
+//!
+//! * rays from one origin (a LiDAR frame) use a per-scan [`SectorIndex`]: the prisms binned
+//!   by the azimuth interval they subtend from the origin and sorted by distance, so that a ray
+//!   tests the one or two prisms ahead of it and stops;
+//! * rays from many origins walk a 2-D uniform grid over the xy-plane with a DDA and test the
+//!   prisms of each cell crossed with an exact slab test in the prism's yawed frame;
+//! * the ground is analytic.
+//!
+//! Why both: on the issue's reference scene (160 prisms, one 20k-ray Mid-360 frame) parry3d's
+//! BVH casts several times slower than the kernels (figures in BENCHMARKS.md, reproduced by
+//! `cargo bench -p asyncnav-world` and `benches/bench_raycast.py`), below the 30 M rays/s per
+//! core the issue asks for; the kernels meet it by knowing the shapes are upright.
+//!
+//! # Conventions
+//!
+//! SI units, world frame x forward, y left, z up; all arrays float32. Ray casts count the
+//! ground and treat prisms and the ground as solid: a ray starting inside has range 0.
+
+mod error;
+mod forest;
+mod grid;
+mod parry_backend;
+mod prism;
+mod sector;
+mod world;
+
+#[cfg(test)]
+mod tests;
+
+pub use error::WorldError;
+pub use forest::{ForestParams, forest};
+pub use prism::Prism;
+pub use sector::SectorIndex;
+pub use world::{Backend, MovingObstacle, Origins, World};

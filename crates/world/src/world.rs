@@ -1,0 +1,401 @@
+//! The world: static prisms, moving prisms on a clock, the ground z = 0, and its queries.
+
+use rayon::prelude::*;
+
+use crate::error::WorldError;
+use crate::forest::{ForestParams, forest};
+use crate::grid::UniformGrid;
+use crate::parry_backend::{self, ParryPrisms};
+use crate::prism::{Prism, PrismKernel};
+use crate::sector::SectorIndex;
+
+/// Rays per parallel task: large enough that a task costs far more than its scheduling.
+const RAYS_PER_TASK: usize = 4096;
+
+/// Which implementation answers a query. Both give the same answers up to float32 rounding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Backend {
+    /// The specialised kernels: per-origin azimuth buckets for rays from one origin, the 2-D
+    /// grid walk for rays from many, analytic ground.
+    #[default]
+    Kernel,
+    /// parry3d's compound of cuboids and its BVH, analytic ground.
+    Parry,
+}
+
+/// A prism moving at constant velocity: where it is at world time t is
+/// `prism_at_zero` translated by `velocity * t`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MovingObstacle {
+    pub prism_at_zero: Prism,
+    /// Metres per second, world frame.
+    pub velocity: [f32; 3],
+}
+
+impl MovingObstacle {
+    /// The prism at world time `t` (seconds).
+    pub fn at(&self, t: f64) -> Prism {
+        let v = self.velocity;
+        self.prism_at_zero
+            .translated([0, 1, 2].map(|k| (f64::from(v[k]) * t) as f32))
+    }
+}
+
+/// Where rays start: one origin shared by all, or one per ray.
+#[derive(Debug, Clone, Copy)]
+pub enum Origins<'a> {
+    Shared([f32; 3]),
+    PerRay(&'a [[f32; 3]]),
+}
+
+/// Static prisms held in parry3d and in the ray kernels' grid, moving prisms, the ground.
+#[derive(Debug, Clone)]
+pub struct World {
+    statics: Vec<Prism>,
+    moving: Vec<MovingObstacle>,
+    time: f64,
+    grid: UniformGrid,
+    parry: ParryPrisms,
+}
+
+/// Entry time of a unit ray into the ground half-space z <= 0: 0 from below it.
+#[inline(always)]
+fn ground_hit(o: [f32; 3], d: [f32; 3]) -> f32 {
+    if o[2] <= 0.0 {
+        0.0
+    } else if d[2] < 0.0 {
+        -o[2] / d[2]
+    } else {
+        f32::INFINITY
+    }
+}
+
+fn check_finite3(what: &str, k: usize, v: [f32; 3]) -> Result<(), WorldError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(WorldError::BadQuery(format!(
+            "{what} must be finite, {what}[{k}] is {v:?}"
+        )))
+    }
+}
+
+/// The unit vector along `d`, or an error naming ray `k` for a zero or non-finite one.
+#[inline(always)]
+fn unit(d: [f32; 3], k: usize) -> Result<[f32; 3], WorldError> {
+    let n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    if !(n2.is_finite() && n2 > 0.0) || !d.iter().all(|x| x.is_finite()) {
+        return Err(WorldError::BadQuery(format!(
+            "directions must be finite and non-zero, directions[{k}] is {d:?}"
+        )));
+    }
+    let inv = 1.0 / n2.sqrt();
+    Ok(d.map(|x| x * inv))
+}
+
+fn check_range(max_range: f32) -> Result<(), WorldError> {
+    if max_range.is_nan() || max_range < 0.0 {
+        return Err(WorldError::BadQuery(format!(
+            "max_range must be >= 0 (inf allowed), got {max_range}"
+        )));
+    }
+    Ok(())
+}
+
+impl World {
+    /// A world of static prisms (each validated, errors name the row) and the ground.
+    pub fn from_prisms(prisms: Vec<Prism>) -> Result<Self, WorldError> {
+        for (k, p) in prisms.iter().enumerate() {
+            p.validate(k)?;
+        }
+        Ok(Self {
+            grid: UniformGrid::new(&prisms),
+            parry: ParryPrisms::new(&prisms),
+            statics: prisms,
+            moving: Vec::new(),
+            time: 0.0,
+        })
+    }
+
+    /// The forest of `params` (see [`crate::forest()`]).
+    pub fn forest(params: &ForestParams) -> Result<Self, WorldError> {
+        Self::from_prisms(forest(params)?)
+    }
+
+    /// Add a prism that is `prism` at the current world time and moves at `velocity` (m/s).
+    /// Returns its index among the moving obstacles.
+    pub fn add_moving(&mut self, prism: Prism, velocity: [f32; 3]) -> Result<usize, WorldError> {
+        prism.validate(self.moving.len())?;
+        if !velocity.iter().all(|v| v.is_finite()) {
+            return Err(WorldError::BadQuery(format!(
+                "velocity must be finite, got {velocity:?}"
+            )));
+        }
+        let back = [0, 1, 2].map(|k| (-f64::from(velocity[k]) * self.time) as f32);
+        self.moving.push(MovingObstacle {
+            prism_at_zero: prism.translated(back),
+            velocity,
+        });
+        Ok(self.moving.len() - 1)
+    }
+
+    /// World time in seconds.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Set the world time (seconds, finite); moving obstacles follow.
+    pub fn set_time(&mut self, t: f64) -> Result<(), WorldError> {
+        if !t.is_finite() {
+            return Err(WorldError::BadQuery(format!(
+                "time must be finite, got {t}"
+            )));
+        }
+        self.time = t;
+        Ok(())
+    }
+
+    /// Advance the clock by `dt` seconds (finite).
+    pub fn advance(&mut self, dt: f64) -> Result<(), WorldError> {
+        if !dt.is_finite() {
+            return Err(WorldError::BadQuery(format!("dt must be finite, got {dt}")));
+        }
+        self.set_time(self.time + dt)
+    }
+
+    /// Cells of the any-origin grid along x and y and the cell side (metres): diagnostics.
+    pub fn grid_dims(&self) -> (usize, usize, f32) {
+        self.grid.dims()
+    }
+
+    /// The static prisms.
+    pub fn static_prisms(&self) -> &[Prism] {
+        &self.statics
+    }
+
+    /// The moving obstacles (their pose at time 0 and velocity).
+    pub fn moving_obstacles(&self) -> &[MovingObstacle] {
+        &self.moving
+    }
+
+    /// Every prism at the current time: the static ones, then the moving ones.
+    pub fn prisms(&self) -> Vec<Prism> {
+        let mut all = self.statics.clone();
+        all.extend(self.moving.iter().map(|m| m.at(self.time)));
+        all
+    }
+
+    /// The per-scan index of every prism as seen from `origin` at the current time.
+    pub fn sector_index(&self, origin: [f32; 3], max_range: f32) -> SectorIndex {
+        let moving: Vec<Prism> = self.moving.iter().map(|m| m.at(self.time)).collect();
+        SectorIndex::new(origin, self.statics.iter().chain(&moving), max_range)
+    }
+
+    /// Ranges of unit rays from the index's origin: the kernel under the LiDAR. Serial, no
+    /// checks: `dirs` must be unit and finite. `out[k]` is the distance to the first hit
+    /// below `max_range`, ground included, else +inf.
+    pub fn cast_unit_from_index(
+        index: &SectorIndex,
+        dirs: &[[f32; 3]],
+        max_range: f32,
+        out: &mut [f32],
+    ) {
+        let o = index.origin();
+        for (d, r) in dirs.iter().zip(out.iter_mut()) {
+            let best = index.cast(*d, ground_hit(o, *d).min(max_range));
+            *r = if best < max_range {
+                best
+            } else {
+                f32::INFINITY
+            };
+        }
+    }
+
+    #[inline(always)]
+    fn cast_one(
+        &self,
+        backend: Backend,
+        moving: &[PrismKernel],
+        movp: &[Prism],
+        o: [f32; 3],
+        d: [f32; 3],
+        max_range: f32,
+    ) -> f32 {
+        let mut best = ground_hit(o, d).min(max_range);
+        match backend {
+            Backend::Kernel => {
+                best = self.grid.cast(o, d, best);
+                for m in moving {
+                    best = best.min(m.hit(o, d));
+                }
+            }
+            Backend::Parry => {
+                best = self.parry.cast(o, d, best);
+                for m in movp {
+                    best = parry_backend::cast_one(m, o, d, best);
+                }
+            }
+        }
+        if best < max_range {
+            best
+        } else {
+            f32::INFINITY
+        }
+    }
+
+    /// Distance along each ray to the first surface (prism or ground) below `max_range`
+    /// metres, +inf where none; 0 for a ray starting inside. `directions` need not be unit;
+    /// a zero or non-finite one, a non-finite origin or a negative or NaN range is an error.
+    /// `origins` is one origin or one per ray. Runs on the asyncnav worker pool.
+    pub fn cast_rays(
+        &self,
+        origins: Origins<'_>,
+        directions: &[[f32; 3]],
+        max_range: f32,
+        backend: Backend,
+        out: &mut [f32],
+    ) -> Result<(), WorldError> {
+        check_range(max_range)?;
+        if out.len() != directions.len() {
+            return Err(WorldError::LengthMismatch {
+                what: "the output",
+                expected: directions.len(),
+                got: out.len(),
+            });
+        }
+        match origins {
+            Origins::Shared(o) => check_finite3("origin", 0, o)?,
+            Origins::PerRay(os) => {
+                if os.len() != directions.len() {
+                    return Err(WorldError::LengthMismatch {
+                        what: "origins",
+                        expected: directions.len(),
+                        got: os.len(),
+                    });
+                }
+                for (k, o) in os.iter().enumerate() {
+                    check_finite3("origins", k, *o)?;
+                }
+            }
+        }
+        for (k, d) in directions.iter().enumerate() {
+            unit(*d, k)?;
+        }
+        let movk: Vec<PrismKernel> = self
+            .moving
+            .iter()
+            .map(|m| PrismKernel::from(&m.at(self.time)))
+            .collect();
+        let movp: Vec<Prism> = self.moving.iter().map(|m| m.at(self.time)).collect();
+        let index = match (origins, backend) {
+            (Origins::Shared(o), Backend::Kernel) => Some(self.sector_index(o, max_range)),
+            _ => None,
+        };
+        asyncnav_core::install(|| {
+            out.par_chunks_mut(RAYS_PER_TASK)
+                .zip(directions.par_chunks(RAYS_PER_TASK))
+                .enumerate()
+                .for_each(|(task, (out, dirs))| {
+                    let first = task * RAYS_PER_TASK;
+                    for (k, (r, d)) in out.iter_mut().zip(dirs).enumerate() {
+                        // Checked above: every direction is finite and non-zero.
+                        let n = 1.0 / (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                        let d = d.map(|x| x * n);
+                        *r = match (&index, origins) {
+                            (Some(ix), _) => {
+                                let o = ix.origin();
+                                let best = ix.cast(d, ground_hit(o, d).min(max_range));
+                                if best < max_range {
+                                    best
+                                } else {
+                                    f32::INFINITY
+                                }
+                            }
+                            (None, Origins::Shared(o)) => {
+                                self.cast_one(backend, &movk, &movp, o, d, max_range)
+                            }
+                            (None, Origins::PerRay(os)) => {
+                                self.cast_one(backend, &movk, &movp, os[first + k], d, max_range)
+                            }
+                        };
+                    }
+                });
+        });
+        Ok(())
+    }
+
+    /// Distance from each point to the nearest surface, the ground z = 0 included; 0 inside a
+    /// prism or below the ground.
+    pub fn distance(
+        &self,
+        points: &[[f32; 3]],
+        backend: Backend,
+        out: &mut [f32],
+    ) -> Result<(), WorldError> {
+        if out.len() != points.len() {
+            return Err(WorldError::LengthMismatch {
+                what: "the output",
+                expected: points.len(),
+                got: out.len(),
+            });
+        }
+        for (k, p) in points.iter().enumerate() {
+            check_finite3("points", k, *p)?;
+        }
+        let movp: Vec<Prism> = self.moving.iter().map(|m| m.at(self.time)).collect();
+        let movk: Vec<PrismKernel> = movp.iter().map(PrismKernel::from).collect();
+        asyncnav_core::install(|| {
+            out.par_chunks_mut(RAYS_PER_TASK)
+                .zip(points.par_chunks(RAYS_PER_TASK))
+                .for_each(|(out, pts)| {
+                    for (r, p) in out.iter_mut().zip(pts) {
+                        let mut best = p[2].max(0.0);
+                        match backend {
+                            Backend::Kernel => {
+                                best = self.grid.distance(*p, best);
+                                for m in &movk {
+                                    best = best.min(m.distance(*p));
+                                }
+                            }
+                            Backend::Parry => {
+                                best = self.parry.distance(*p, best);
+                                for m in &movp {
+                                    best = best.min(parry_backend::distance_one(m, *p));
+                                }
+                            }
+                        }
+                        *r = best;
+                    }
+                });
+        });
+        Ok(())
+    }
+
+    /// Whether a sphere of `radius` metres (finite, >= 0) at each point touches a surface:
+    /// distance <= radius, the ground included.
+    pub fn collides(
+        &self,
+        points: &[[f32; 3]],
+        radius: f32,
+        out: &mut [bool],
+    ) -> Result<(), WorldError> {
+        if !(radius.is_finite() && radius >= 0.0) {
+            return Err(WorldError::BadQuery(format!(
+                "radius must be finite and >= 0, got {radius}"
+            )));
+        }
+        if out.len() != points.len() {
+            return Err(WorldError::LengthMismatch {
+                what: "the output",
+                expected: points.len(),
+                got: out.len(),
+            });
+        }
+        let mut dist = vec![0.0f32; points.len()];
+        self.distance(points, Backend::Kernel, &mut dist)?;
+        for (c, d) in out.iter_mut().zip(&dist) {
+            *c = *d <= radius;
+        }
+        Ok(())
+    }
+}
