@@ -27,8 +27,8 @@ struct Entry {
     cos: f32,
     sin: f32,
     half: [f32; 3],
-    /// Horizontal distance from the origin to the footprint (metres).
-    near: f32,
+    /// Squared horizontal distance from the origin to the footprint (square metres).
+    near_sq: f32,
 }
 
 /// The prisms around one origin, bucketed by azimuth and sorted by distance in each bucket.
@@ -42,25 +42,20 @@ pub struct SectorIndex {
     z_max: f32,
 }
 
-/// The diamond angle of (x, y) in [0, 4): 0 along +x, 1 along +y, 2 along -x, 3 along -y.
+/// The "diamond angle" of (x, y) in [0, 4]: a monotone, branch-free stand-in for the polar
+/// angle with one division. 0 (and 4) along -y, 1 along +x, 2 along +y, 3 along -x.
 #[inline(always)]
 pub(crate) fn diamond_angle(x: f32, y: f32) -> f32 {
     let s = x.abs() + y.abs();
-    if s == 0.0 {
-        return 0.0;
-    }
-    let a = if y >= 0.0 {
-        if x >= 0.0 { y / s } else { 1.0 - x / s }
-    } else if x < 0.0 {
-        2.0 - y / s
-    } else {
-        3.0 + x / s
-    };
-    if a >= 4.0 { 0.0 } else { a }
+    // 0/0 for the zero vector: NaN, which `bucket_of` sends to bucket 0 (any bucket is right
+    // for a vertical ray: its reach is 0, so only prisms over the origin, in every bucket, count).
+    let r = y / s;
+    (if x >= 0.0 { r } else { 2.0 - r }) + 1.0
 }
 
 #[inline(always)]
 fn bucket_of(a: f32) -> usize {
+    // `as usize` saturates and sends NaN to 0.
     ((a * (BUCKETS as f32 / 4.0)) as usize).min(BUCKETS - 1)
 }
 
@@ -93,11 +88,11 @@ impl SectorIndex {
                 cos: k.cos,
                 sin: k.sin,
                 half: [k.hx, k.hy, k.hz],
-                near,
+                near_sq: near * near,
             };
             kept.push((entry, first, count));
         }
-        kept.sort_by(|a, b| a.0.near.total_cmp(&b.0.near));
+        kept.sort_by(|a, b| a.0.near_sq.total_cmp(&b.0.near_sq));
         let mut offsets = vec![0u32; BUCKETS + 1];
         for &(_, first, count) in &kept {
             for b in 0..count {
@@ -134,80 +129,91 @@ impl SectorIndex {
         self.origin
     }
 
-    /// Entry time of the unit ray from the origin along `d` into the nearest prism, if below
-    /// `t_best`, else `t_best`.
+    /// Range of the unit ray from the origin along `d` to the first prism or the ground below
+    /// `max_range`, else +inf (0 when the origin is inside a prism or below the ground).
     #[inline]
-    pub fn cast(&self, d: [f32; 3], t_best: f32) -> f32 {
+    pub fn cast(&self, d: [f32; 3], max_range: f32) -> f32 {
         let o = self.origin;
-        // Time at which the ray leaves the prisms' z span: no hit after it.
-        let t_z = if d[2] > 0.0 {
-            (self.z_max - o[2]) / d[2]
+        let inv_z = 1.0 / d[2];
+        // The ground, and the time at which the ray leaves the prisms' z span.
+        let ground = if o[2] <= 0.0 {
+            0.0
         } else if d[2] < 0.0 {
-            (self.z_min - o[2]) / d[2]
-        } else if o[2] >= self.z_min && o[2] <= self.z_max {
-            f32::INFINITY
+            -o[2] * inv_z
         } else {
-            return t_best;
+            f32::INFINITY
         };
-        if t_z < 0.0 {
-            return t_best;
-        }
-        let horizontal = (d[0] * d[0] + d[1] * d[1]).sqrt();
-        let b = bucket_of(diamond_angle(d[0], d[1]));
-        let list = &self.entries[self.offsets[b] as usize..self.offsets[b + 1] as usize];
-        let mut best = t_best;
-        let mut reach = best.min(t_z) * horizontal;
-        for e in list {
-            if e.near > reach {
-                break;
+        let mut best = ground.min(max_range);
+        let z_bound = if d[2] >= 0.0 { self.z_max } else { self.z_min };
+        let t_z = (z_bound - o[2]) * inv_z;
+        let inside_span = o[2] >= self.z_min && o[2] <= self.z_max;
+        // A negative (or NaN) time only for a ray away from the span, or for a horizontal ray
+        // whose dz is -0 or that lies on a bound: inside the span that ray never leaves it.
+        let t_z = if t_z >= 0.0 {
+            Some(t_z)
+        } else if inside_span {
+            Some(f32::INFINITY)
+        } else {
+            None
+        };
+        if let Some(t_z) = t_z {
+            let horizontal_sq = d[0] * d[0] + d[1] * d[1];
+            let b = bucket_of(diamond_angle(d[0], d[1]));
+            let list = &self.entries[self.offsets[b] as usize..self.offsets[b + 1] as usize];
+            let bound = best.min(t_z);
+            let mut reach_sq = bound * bound * horizontal_sq;
+            for e in list {
+                if e.near_sq > reach_sq {
+                    break;
+                }
+                let t = upright_slab(e, d, inv_z);
+                if t < best {
+                    best = t;
+                    let bound = best.min(t_z);
+                    reach_sq = bound * bound * horizontal_sq;
+                }
             }
-            let ld = [
-                e.cos * d[0] + e.sin * d[1],
-                -e.sin * d[0] + e.cos * d[1],
-                d[2],
-            ];
-            let t = crate::prism::slab(e.local_origin, ld, e.half);
-            if t < best {
-                best = t;
-                reach = best.min(t_z) * horizontal;
-            }
         }
-        best
+        if best < max_range { best } else { f32::INFINITY }
     }
 }
 
+/// Slab test of an upright prism with the ray's 1/dz shared by all prisms.
+#[inline(always)]
+fn upright_slab(e: &Entry, d: [f32; 3], inv_z: f32) -> f32 {
+    let o = e.local_origin;
+    let ix = 1.0 / (e.cos * d[0] + e.sin * d[1]);
+    let iy = 1.0 / (e.cos * d[1] - e.sin * d[0]);
+    let (x0, x1) = ((-e.half[0] - o[0]) * ix, (e.half[0] - o[0]) * ix);
+    let (y0, y1) = ((-e.half[1] - o[1]) * iy, (e.half[1] - o[1]) * iy);
+    let (z0, z1) = ((-e.half[2] - o[2]) * inv_z, (e.half[2] - o[2]) * inv_z);
+    let t_near = x0.min(x1).max(y0.min(y1)).max(z0.min(z1)).max(0.0);
+    let t_far = x0.max(x1).min(y0.max(y1)).min(z0.max(z1));
+    if t_near <= t_far { t_near } else { f32::INFINITY }
+}
+
 /// First bucket and number of buckets of the azimuth interval the footprint covers from
-/// `origin` (which lies outside it).
+/// `origin` (which lies outside it). The footprint is convex and misses the origin, so its
+/// corners lie within less than half a turn and the sign of a cross product orders them.
 fn interval_buckets(origin: [f32; 3], p: &Prism) -> (usize, usize) {
-    let centre = [
-        f64::from(p.center[0] - origin[0]),
-        f64::from(p.center[1] - origin[1]),
-    ];
-    let ac = centre[1].atan2(centre[0]);
-    // The corners with the least and the greatest angle relative to the centre's direction.
-    let (mut lo, mut hi) = (
-        (f64::INFINITY, [0.0f32; 2]),
-        (f64::NEG_INFINITY, [0.0f32; 2]),
-    );
-    for c in p.footprint_corners() {
-        let v = [c[0] - origin[0], c[1] - origin[1]];
-        let mut rel = f64::from(v[1]).atan2(f64::from(v[0])) - ac;
-        if rel > std::f64::consts::PI {
-            rel -= 2.0 * std::f64::consts::PI;
-        } else if rel < -std::f64::consts::PI {
-            rel += 2.0 * std::f64::consts::PI;
+    let corners = p
+        .footprint_corners()
+        .map(|c| [c[0] - origin[0], c[1] - origin[1]]);
+    let cross = |a: [f32; 2], b: [f32; 2]| a[0] * b[1] - a[1] * b[0];
+    let (mut lo, mut hi) = (corners[0], corners[0]);
+    for &v in &corners[1..] {
+        if cross(lo, v) < 0.0 {
+            lo = v;
         }
-        if rel < lo.0 {
-            lo = (rel, v);
-        }
-        if rel > hi.0 {
-            hi = (rel, v);
+        if cross(hi, v) > 0.0 {
+            hi = v;
         }
     }
-    let a0 = diamond_angle(lo.1[0], lo.1[1]) - PAD;
-    let a1 = diamond_angle(hi.1[0], hi.1[1]) + PAD;
-    let a0 = if a0 < 0.0 { a0 + 4.0 } else { a0 };
-    let a1 = if a1 >= 4.0 { a1 - 4.0 } else { a1 };
+    let a0 = diamond_angle(lo[0], lo[1]) - PAD;
+    let a1 = diamond_angle(hi[0], hi[1]) + PAD;
+    // The interval may cross the seam at -y (4 == 0): unwrap both ends into [0, 4).
+    let a0 = if a0 < 0.0 { a0 + 4.0 } else if a0 >= 4.0 { a0 - 4.0 } else { a0 };
+    let a1 = if a1 >= 4.0 { a1 - 4.0 } else if a1 < 0.0 { a1 + 4.0 } else { a1 };
     let (b0, b1) = (bucket_of(a0), bucket_of(a1));
     let count = if b1 >= b0 {
         b1 - b0 + 1

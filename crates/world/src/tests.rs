@@ -120,14 +120,15 @@ fn mismatches(
     for k in 0..dirs.len() {
         let want = brute_ray(prisms, origins[k], dirs[k], r);
         if !close(got[k], want) {
-            let wobble = [[1e-4f32, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 1e-4]]
-                .iter()
-                .any(|e| {
-                    let d2 = [0, 1, 2].map(|i| dirs[k][i] / 3.0 + e[i]);
-                    !close(got[k], brute_ray(prisms, origins[k], d2, r))
-                        || brute_ray(prisms, origins[k], d2, r) != want
-                });
-            if !wobble {
+            // Grazing: some direction within 1e-4 of the ray gives our answer.
+            let grazing = [-1e-4f32, 1e-4].iter().any(|&e| {
+                (0..3).any(|i| {
+                    let mut d2 = dirs[k];
+                    d2[i] += e * (d2[0].abs() + d2[1].abs() + d2[2].abs());
+                    close(got[k], brute_ray(prisms, origins[k], d2, r))
+                })
+            });
+            if !grazing {
                 bad += 1;
                 eprintln!(
                     "ray {k}: o {:?} d {:?} got {} want {}",
@@ -352,7 +353,7 @@ fn ground_and_inside_rays() {
         &mut out,
     )
     .unwrap();
-    assert!((out[0] - 2f32.sqrt()).abs() < 1e-5 && out[1].is_infinite());
+    assert!((out[0] - 2f32.sqrt()).abs() < 1e-5 && out[1].is_infinite(), "{out:?}");
     w.cast_rays(
         Origins::Shared([0.0, 0.0, 1.0]),
         &dirs,
@@ -363,3 +364,4 @@ fn ground_and_inside_rays() {
     .unwrap();
     assert_eq!(out, [0.0, 0.0]);
 }
+

@@ -93,6 +93,13 @@ fn unit(d: [f32; 3], k: usize) -> Result<[f32; 3], WorldError> {
     Ok(d.map(|x| x * inv))
 }
 
+/// Finite and non-zero, checked without a square root.
+#[inline(always)]
+fn is_valid_direction(d: &[f32; 3]) -> bool {
+    let n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    n2.is_finite() && n2 > 0.0
+}
+
 fn check_range(max_range: f32) -> Result<(), WorldError> {
     if max_range.is_nan() || max_range < 0.0 {
         return Err(WorldError::BadQuery(format!(
@@ -200,14 +207,8 @@ impl World {
         max_range: f32,
         out: &mut [f32],
     ) {
-        let o = index.origin();
         for (d, r) in dirs.iter().zip(out.iter_mut()) {
-            let best = index.cast(*d, ground_hit(o, *d).min(max_range));
-            *r = if best < max_range {
-                best
-            } else {
-                f32::INFINITY
-            };
+            *r = index.cast(*d, max_range);
         }
     }
 
@@ -278,8 +279,8 @@ impl World {
                 }
             }
         }
-        for (k, d) in directions.iter().enumerate() {
-            unit(*d, k)?;
+        if let Some(k) = directions.iter().position(|d| !is_valid_direction(d)) {
+            unit(directions[k], k)?;
         }
         let movk: Vec<PrismKernel> = self
             .moving
@@ -302,15 +303,7 @@ impl World {
                         let n = 1.0 / (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
                         let d = d.map(|x| x * n);
                         *r = match (&index, origins) {
-                            (Some(ix), _) => {
-                                let o = ix.origin();
-                                let best = ix.cast(d, ground_hit(o, d).min(max_range));
-                                if best < max_range {
-                                    best
-                                } else {
-                                    f32::INFINITY
-                                }
-                            }
+                            (Some(ix), _) => ix.cast(d, max_range),
                             (None, Origins::Shared(o)) => {
                                 self.cast_one(backend, &movk, &movp, o, d, max_range)
                             }
