@@ -45,21 +45,39 @@ fn bench(c: &mut Criterion) {
     g.bench_function("shared_origin_sector_index", |b| {
         b.iter(|| {
             world
-                .cast_rays(Origins::Shared(SENSOR), black_box(&dirs), 20.0, Backend::Kernel, &mut out)
+                .cast_rays(
+                    Origins::Shared(SENSOR),
+                    black_box(&dirs),
+                    20.0,
+                    Backend::Kernel,
+                    &mut out,
+                )
                 .expect("valid rays")
         })
     });
     g.bench_function("any_origin_grid_dda", |b| {
         b.iter(|| {
             world
-                .cast_rays(Origins::PerRay(&origins), black_box(&dirs), 20.0, Backend::Kernel, &mut out)
+                .cast_rays(
+                    Origins::PerRay(&origins),
+                    black_box(&dirs),
+                    20.0,
+                    Backend::Kernel,
+                    &mut out,
+                )
                 .expect("valid rays")
         })
     });
     g.bench_function("parry3d_bvh", |b| {
         b.iter(|| {
             world
-                .cast_rays(Origins::Shared(SENSOR), black_box(&dirs), 20.0, Backend::Parry, &mut out)
+                .cast_rays(
+                    Origins::Shared(SENSOR),
+                    black_box(&dirs),
+                    20.0,
+                    Backend::Parry,
+                    &mut out,
+                )
                 .expect("valid rays")
         })
     });

@@ -86,8 +86,8 @@ impl Prism {
     /// The prism moved by `offset` (metres).
     pub fn translated(&self, offset: [f32; 3]) -> Self {
         let mut p = *self;
-        for k in 0..3 {
-            p.center[k] += offset[k];
+        for (c, o) in p.center.iter_mut().zip(offset) {
+            *c += o;
         }
         p
     }
@@ -125,7 +125,7 @@ impl From<&Prism> for PrismKernel {
 impl PrismKernel {
     /// A world point in the box frame (yaw removed, origin at the centre).
     #[inline(always)]
-    pub fn to_local(&self, p: [f32; 3]) -> [f32; 3] {
+    pub fn local_point(&self, p: [f32; 3]) -> [f32; 3] {
         let (x, y) = (p[0] - self.cx, p[1] - self.cy);
         [
             self.cos * x + self.sin * y,
@@ -136,7 +136,7 @@ impl PrismKernel {
 
     /// A world direction in the box frame.
     #[inline(always)]
-    pub fn dir_to_local(&self, d: [f32; 3]) -> [f32; 3] {
+    pub fn dir_into_local(&self, d: [f32; 3]) -> [f32; 3] {
         [
             self.cos * d[0] + self.sin * d[1],
             -self.sin * d[0] + self.cos * d[1],
@@ -148,20 +148,20 @@ impl PrismKernel {
     /// box frame: 0 when it starts inside (solid boxes), +inf when it misses.
     #[inline(always)]
     pub fn hit_local_origin(&self, local_origin: [f32; 3], dir: [f32; 3]) -> f32 {
-        let d = self.dir_to_local(dir);
+        let d = self.dir_into_local(dir);
         slab(local_origin, d, [self.hx, self.hy, self.hz])
     }
 
     /// Entry time of the ray, see [`Self::hit_local_origin`].
     #[inline(always)]
     pub fn hit(&self, origin: [f32; 3], dir: [f32; 3]) -> f32 {
-        self.hit_local_origin(self.to_local(origin), dir)
+        self.hit_local_origin(self.local_point(origin), dir)
     }
 
     /// Distance from a world point to the box, 0 inside.
     #[inline(always)]
     pub fn distance(&self, p: [f32; 3]) -> f32 {
-        let l = self.to_local(p);
+        let l = self.local_point(p);
         let qx = (l[0].abs() - self.hx).max(0.0);
         let qy = (l[1].abs() - self.hy).max(0.0);
         let qz = (l[2].abs() - self.hz).max(0.0);
@@ -171,7 +171,7 @@ impl PrismKernel {
     /// Horizontal distance from a world point to the footprint, 0 over it.
     #[inline(always)]
     pub fn footprint_distance(&self, p: [f32; 3]) -> f32 {
-        let l = self.to_local(p);
+        let l = self.local_point(p);
         let qx = (l[0].abs() - self.hx).max(0.0);
         let qy = (l[1].abs() - self.hy).max(0.0);
         (qx * qx + qy * qy).sqrt()

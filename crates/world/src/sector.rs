@@ -84,7 +84,7 @@ impl SectorIndex {
                 interval_buckets(origin, p)
             };
             let entry = Entry {
-                local_origin: k.to_local(origin),
+                local_origin: k.local_point(origin),
                 cos: k.cos,
                 sin: k.sin,
                 half: [k.hx, k.hy, k.hz],
@@ -174,7 +174,11 @@ impl SectorIndex {
                 }
             }
         }
-        if best < max_range { best } else { f32::INFINITY }
+        if best < max_range {
+            best
+        } else {
+            f32::INFINITY
+        }
     }
 }
 
@@ -189,7 +193,11 @@ fn upright_slab(e: &Entry, d: [f32; 3], inv_z: f32) -> f32 {
     let (z0, z1) = ((-e.half[2] - o[2]) * inv_z, (e.half[2] - o[2]) * inv_z);
     let t_near = x0.min(x1).max(y0.min(y1)).max(z0.min(z1)).max(0.0);
     let t_far = x0.max(x1).min(y0.max(y1)).min(z0.max(z1));
-    if t_near <= t_far { t_near } else { f32::INFINITY }
+    if t_near <= t_far {
+        t_near
+    } else {
+        f32::INFINITY
+    }
 }
 
 /// First bucket and number of buckets of the azimuth interval the footprint covers from
@@ -212,8 +220,20 @@ fn interval_buckets(origin: [f32; 3], p: &Prism) -> (usize, usize) {
     let a0 = diamond_angle(lo[0], lo[1]) - PAD;
     let a1 = diamond_angle(hi[0], hi[1]) + PAD;
     // The interval may cross the seam at -y (4 == 0): unwrap both ends into [0, 4).
-    let a0 = if a0 < 0.0 { a0 + 4.0 } else if a0 >= 4.0 { a0 - 4.0 } else { a0 };
-    let a1 = if a1 >= 4.0 { a1 - 4.0 } else if a1 < 0.0 { a1 + 4.0 } else { a1 };
+    let a0 = if a0 < 0.0 {
+        a0 + 4.0
+    } else if a0 >= 4.0 {
+        a0 - 4.0
+    } else {
+        a0
+    };
+    let a1 = if a1 >= 4.0 {
+        a1 - 4.0
+    } else if a1 < 0.0 {
+        a1 + 4.0
+    } else {
+        a1
+    };
     let (b0, b1) = (bucket_of(a0), bucket_of(a1));
     let count = if b1 >= b0 {
         b1 - b0 + 1

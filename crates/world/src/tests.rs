@@ -353,7 +353,10 @@ fn ground_and_inside_rays() {
         &mut out,
     )
     .unwrap();
-    assert!((out[0] - 2f32.sqrt()).abs() < 1e-5 && out[1].is_infinite(), "{out:?}");
+    assert!(
+        (out[0] - 2f32.sqrt()).abs() < 1e-5 && out[1].is_infinite(),
+        "{out:?}"
+    );
     w.cast_rays(
         Origins::Shared([0.0, 0.0, 1.0]),
         &dirs,
@@ -364,4 +367,3 @@ fn ground_and_inside_rays() {
     .unwrap();
     assert_eq!(out, [0.0, 0.0]);
 }
-

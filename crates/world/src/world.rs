@@ -84,7 +84,7 @@ fn check_finite3(what: &str, k: usize, v: [f32; 3]) -> Result<(), WorldError> {
 #[inline(always)]
 fn unit(d: [f32; 3], k: usize) -> Result<[f32; 3], WorldError> {
     let n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-    if !(n2.is_finite() && n2 > 0.0) || !d.iter().all(|x| x.is_finite()) {
+    if !(n2.is_finite() && n2 > 0.0 && d.iter().all(|x| x.is_finite())) {
         return Err(WorldError::BadQuery(format!(
             "directions must be finite and non-zero, directions[{k}] is {d:?}"
         )));

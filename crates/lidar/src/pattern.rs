@@ -1,0 +1,152 @@
+//! Scan patterns: unit ray directions in the sensor frame (FLU), one list per frame.
+//!
+//! # The Mid-360-like pattern and how it approximates the vendor's
+//!
+//! What Livox publishes about the Mid-360 (DESIGN.md §5): 360 deg azimuth x -7..+52 deg
+//! elevation (zenith 38..97 deg), 200,000 points/s in 10 Hz frames, four emitters firing
+//! together about 3 deg apart in zenith, the azimuth advancing about 1.3 deg per firing, and a
+//! non-repetitive pattern whose bundle drifts through the field of view, so that one frame
+//! leaves gaps and coverage grows with integration time. This generator rebuilds exactly those
+//! published facts, firing by firing:
+//!
+//! * firing `g` (counted from t = 0 at points_per_second / 4 firings per second) points the
+//!   bundle at azimuth `g x 1.3 deg`, so one 10 Hz frame turns about 18 times and successive
+//!   turns shift by 0.1 deg;
+//! * the bundle's centre zenith follows a triangle wave between 42.5 and 92.5 deg (so the outer
+//!   emitters reach 38 and 97 deg) at 2.55 sweeps per frame: a sweep spans several turns, one
+//!   frame covers the field in slanted bands, and the next frame's bands fall between them;
+//! * the four emitters sit at -4.5, -1.5, +1.5, +4.5 deg of zenith around the centre.
+//!
+//! Where it differs: the real sensor's optics (a rotating scanner with its own rosette-like
+//! trace) give a different local structure and a density that varies with elevation in a way
+//! Livox does not publish; this pattern has a uniform zenith density per sweep. The pattern
+//! repeats exactly after [`MID360_CYCLE_FRAMES`] frames (4 s at 10 Hz) so that each frame's
+//! directions and bound pillarizer are computed once; the vendor's repeats far less often.
+//! All rays of a frame are cast from the pose at the frame's time (no motion distortion within
+//! a frame), and there is no angular noise.
+
+use crate::error::LidarError;
+
+/// Frames after which the Mid-360-like pattern repeats.
+pub const MID360_CYCLE_FRAMES: usize = 40;
+/// Azimuth advance per firing (degrees).
+const AZIMUTH_STEP_DEG: f64 = 1.3;
+/// Zenith offsets of the four emitters around the bundle centre (degrees).
+const EMITTER_ZENITH_DEG: [f64; 4] = [-4.5, -1.5, 1.5, 4.5];
+/// Field of view in zenith (degrees from +z): elevation +52 .. -7.
+const ZENITH_MIN_DEG: f64 = 38.0;
+const ZENITH_MAX_DEG: f64 = 97.0;
+/// Full triangle sweeps of the bundle over one cycle: 2.55 per frame, not a whole number, so
+/// that successive frames start their sweeps at different phases.
+const SWEEPS_PER_CYCLE: f64 = 102.0;
+
+/// Which directions a sensor casts.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Pattern {
+    /// The Livox Mid-360-like non-repetitive pattern (module docs).
+    Mid360,
+    /// A fixed grid, the same every frame: azimuth and elevation (min, max, step) in radians,
+    /// rays at the bin centres min + (i + 1/2) step, floor((max - min) / step + 1e-9) per axis;
+    /// elevation is measured from the xy-plane (+ up). Row-major: elevation rows ascending,
+    /// azimuth ascending within a row.
+    Grid {
+        azimuth: (f64, f64, f64),
+        elevation: (f64, f64, f64),
+    },
+}
+
+fn bins(what: &str, (lo, hi, step): (f64, f64, f64)) -> Result<usize, LidarError> {
+    if !(lo.is_finite() && hi.is_finite() && step.is_finite() && step > 0.0 && lo < hi) {
+        return Err(LidarError::BadConfig(format!(
+            "{what} must be (min, max, step) with min < max and step > 0, got ({lo}, {hi}, {step})"
+        )));
+    }
+    let n = ((hi - lo) / step + 1e-9).floor() as usize;
+    if n == 0 {
+        return Err(LidarError::BadConfig(format!(
+            "{what} has no bins: step {step} is larger than the span {}",
+            hi - lo
+        )));
+    }
+    Ok(n)
+}
+
+fn unit_from_zenith_azimuth(zenith: f64, azimuth: f64) -> [f32; 3] {
+    let (sz, cz) = zenith.sin_cos();
+    let (sa, ca) = azimuth.sin_cos();
+    [(sz * ca) as f32, (sz * sa) as f32, cz as f32]
+}
+
+/// The frames of one pattern cycle: `frames[j]` are the directions of frame j (mod the cycle).
+pub fn pattern_frames(
+    pattern: &Pattern,
+    rays_per_frame: usize,
+) -> Result<Vec<Vec<[f32; 3]>>, LidarError> {
+    match pattern {
+        Pattern::Grid { azimuth, elevation } => {
+            let (na, ne) = (bins("azimuth", *azimuth)?, bins("elevation", *elevation)?);
+            if na.saturating_mul(ne) > 10_000_000 {
+                return Err(LidarError::BadConfig(format!(
+                    "the grid has {ne} x {na} rays, more than 1e7"
+                )));
+            }
+            if elevation.0 < -std::f64::consts::FRAC_PI_2
+                || elevation.1 > std::f64::consts::FRAC_PI_2
+            {
+                return Err(LidarError::BadConfig(format!(
+                    "elevation must lie in [-pi/2, pi/2], got ({}, {})",
+                    elevation.0, elevation.1
+                )));
+            }
+            let mut dirs = Vec::with_capacity(na * ne);
+            for i in 0..ne {
+                let el = elevation.0 + (i as f64 + 0.5) * elevation.2;
+                for k in 0..na {
+                    let az = azimuth.0 + (k as f64 + 0.5) * azimuth.2;
+                    dirs.push(unit_from_zenith_azimuth(
+                        std::f64::consts::FRAC_PI_2 - el,
+                        az,
+                    ));
+                }
+            }
+            Ok(vec![dirs])
+        }
+        Pattern::Mid360 => {
+            if rays_per_frame == 0 || rays_per_frame > 10_000_000 {
+                return Err(LidarError::BadConfig(format!(
+                    "points_per_second / rate_hz must give 1 to 1e7 rays per frame, got {rays_per_frame}"
+                )));
+            }
+            let firings_per_frame = rays_per_frame.div_ceil(4);
+            let cycle_firings = (firings_per_frame * MID360_CYCLE_FRAMES) as f64;
+            let centre_lo = ZENITH_MIN_DEG - EMITTER_ZENITH_DEG[0];
+            let centre_hi = ZENITH_MAX_DEG - EMITTER_ZENITH_DEG[3];
+            let frames = (0..MID360_CYCLE_FRAMES)
+                .map(|j| {
+                    let mut dirs = Vec::with_capacity(rays_per_frame);
+                    for f in 0..firings_per_frame {
+                        let g = (j * firings_per_frame + f) as f64;
+                        let azimuth = (g * AZIMUTH_STEP_DEG).rem_euclid(360.0).to_radians();
+                        let phase = (g * SWEEPS_PER_CYCLE / cycle_firings).fract();
+                        let tri = if phase < 0.5 {
+                            2.0 * phase
+                        } else {
+                            2.0 - 2.0 * phase
+                        };
+                        let centre = centre_lo + (centre_hi - centre_lo) * tri;
+                        for off in EMITTER_ZENITH_DEG {
+                            if dirs.len() < rays_per_frame {
+                                dirs.push(unit_from_zenith_azimuth(
+                                    (centre + off).to_radians(),
+                                    azimuth,
+                                ));
+                            }
+                        }
+                    }
+                    dirs
+                })
+                .collect();
+            Ok(frames)
+        }
+    }
+}
