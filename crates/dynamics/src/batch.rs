@@ -1,0 +1,530 @@
+//! [`QuadrotorBatch`]: the vehicles of many envs, stepped together on the worker pool.
+
+use rayon::prelude::*;
+
+use crate::blocks::{
+    ControlBlock, EnvDraw, GainBlock, LANES, Lane, PlantBlock, SampledParam, StateBlock, ZERO,
+};
+use crate::controller::{CommandBlock, ControllerModel, control_block};
+use crate::error::DynamicsError;
+use crate::math::clamp;
+use crate::mixer::MixerGeometry;
+use crate::model::{PlantShared, integrate_block};
+use crate::params::QuadrotorParams;
+
+/// Blocks per rayon task (BLOCKS_PER_TASK * LANES envs).
+const BLOCKS_PER_TASK: usize = 16;
+/// Most physics substeps one control step may take.
+pub const MAX_SUBSTEPS: usize = 1000;
+
+/// A state array that [`QuadrotorBatch::write_state`] can copy out, row-major (num_envs, columns).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StateField {
+    /// World position, m, 3 columns.
+    Position,
+    /// World velocity, m/s, 3 columns.
+    Velocity,
+    /// Attitude (w, x, y, z) world-from-body, 4 columns.
+    Quaternion,
+    /// Body angular velocity, rad/s, 3 columns.
+    AngularVelocity,
+    /// Rotor thrusts k_f Omega_i^2 of the true (possibly randomised) rotors, N, 4 columns.
+    RotorThrust,
+    /// Rotor speeds, rad/s, 4 columns.
+    RotorSpeed,
+}
+
+impl StateField {
+    /// Columns per env.
+    pub fn columns(self) -> usize {
+        match self {
+            Self::Position | Self::Velocity | Self::AngularVelocity => 3,
+            Self::Quaternion | Self::RotorThrust | Self::RotorSpeed => 4,
+        }
+    }
+}
+
+/// Initial conditions for [`QuadrotorBatch::reset`]; row-major flat slices of num_envs rows.
+#[derive(Debug, Clone, Copy)]
+pub struct ResetState<'a> {
+    /// (N, 3) world positions, m.
+    pub positions: &'a [f32],
+    /// (N,) yaw angles about world z, rad (the vehicles start level).
+    pub yaws: &'a [f32],
+    /// (N, 3) world velocities, m/s; `None` for zero.
+    pub velocities: Option<&'a [f32]>,
+    /// (N, 3) body angular velocities, rad/s; `None` for zero.
+    pub angular_velocities: Option<&'a [f32]>,
+    /// (N, 4) rotor thrusts, N, clamped to [0, max]; `None` for each env's own hover thrust.
+    pub rotor_thrusts: Option<&'a [f32]>,
+}
+
+/// Per-call values every block reads.
+struct StepContext {
+    shared: PlantShared,
+    model: ControllerModel,
+    dt: f32,
+    h: f32,
+    substeps: usize,
+    num_envs: usize,
+}
+
+/// What drives the rotors during one control step.
+#[derive(Clone, Copy)]
+enum Drive<'a> {
+    /// (N, 3) heading-frame velocity commands and optional (N,) yaw rates.
+    Velocity(&'a [f32], Option<&'a [f32]>),
+    /// (N, 4) rotor thrust commands, N.
+    Rotors(&'a [f32]),
+}
+
+/// The vehicles of `num_envs` envs in structure-of-arrays blocks, with their controllers.
+#[derive(Debug, Clone)]
+pub struct QuadrotorBatch {
+    num_envs: usize,
+    params: QuadrotorParams,
+    physics_dt: f32,
+    seed: u64,
+    state: Vec<StateBlock>,
+    memory: Vec<ControlBlock>,
+    plant: Vec<PlantBlock>,
+    gains: Vec<GainBlock>,
+}
+
+fn check_len(
+    what: &'static str,
+    data: &[f32],
+    rows: usize,
+    cols: usize,
+) -> Result<(), DynamicsError> {
+    if data.len() == rows * cols {
+        Ok(())
+    } else {
+        Err(DynamicsError::Shape {
+            what,
+            rows,
+            cols,
+            expected: rows * cols,
+            got: data.len(),
+        })
+    }
+}
+
+fn check_finite(what: &'static str, data: &[f32]) -> Result<(), DynamicsError> {
+    match data.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(index) => Err(DynamicsError::NonFinite {
+            what,
+            index,
+            value: data[index],
+        }),
+    }
+}
+
+fn check_input(
+    what: &'static str,
+    data: &[f32],
+    rows: usize,
+    cols: usize,
+) -> Result<(), DynamicsError> {
+    check_len(what, data, rows, cols)?;
+    check_finite(what, data)
+}
+
+fn check_time(what: &'static str, v: f32) -> Result<(), DynamicsError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(DynamicsError::BadScalar {
+            what,
+            rule: "finite and > 0 s",
+            got: f64::from(v),
+        })
+    }
+}
+
+impl QuadrotorBatch {
+    /// `num_envs` vehicles drawn from `params` (per-env randomisation from (seed, env index) when
+    /// enabled), integrated with substeps of at most about `physics_dt` seconds, all at rest,
+    /// level, at the origin with yaw 0 and rotors at hover speed until [`Self::reset`].
+    pub fn new(
+        num_envs: usize,
+        params: QuadrotorParams,
+        physics_dt: f32,
+        seed: u64,
+    ) -> Result<Self, DynamicsError> {
+        if num_envs == 0 {
+            return Err(DynamicsError::BadScalar {
+                what: "num_envs",
+                rule: ">= 1",
+                got: 0.0,
+            });
+        }
+        params.validate()?;
+        check_time("physics_dt", physics_dt)?;
+        let blocks = num_envs.div_ceil(LANES);
+        let nominal = EnvDraw::sample(
+            &QuadrotorParams {
+                randomization: Default::default(),
+                ..params
+            },
+            0,
+            0,
+        );
+        let mut plant = Vec::with_capacity(blocks);
+        let mut gains = Vec::with_capacity(blocks);
+        for b in 0..blocks {
+            let mut pb = PlantBlock {
+                mass: ZERO,
+                inv_mass: ZERO,
+                inertia: [ZERO; 3],
+                inv_inertia: [ZERO; 3],
+                thrust_coefficient: ZERO,
+                moment_coefficient: ZERO,
+                motor_time_constant: ZERO,
+                inv_motor_time_constant: ZERO,
+                drag_linear: [ZERO; 3],
+                drag_quadratic: ZERO,
+            };
+            let mut gb = GainBlock {
+                velocity: [ZERO; 3],
+                integral: [ZERO; 3],
+                attitude: [ZERO; 3],
+                rate: [ZERO; 3],
+            };
+            for l in 0..LANES {
+                let env = b * LANES + l;
+                let draw = if env < num_envs {
+                    EnvDraw::sample(&params, seed, env as u64)
+                } else {
+                    nominal
+                };
+                draw.store(l, &mut pb, &mut gb);
+            }
+            plant.push(pb);
+            gains.push(gb);
+        }
+        let mut batch = Self {
+            num_envs,
+            params,
+            physics_dt,
+            seed,
+            state: vec![StateBlock::zeroed(); blocks],
+            memory: vec![ControlBlock::zeroed(); blocks],
+            plant,
+            gains,
+        };
+        let zeros3 = vec![0.0; num_envs * 3];
+        let zeros1 = vec![0.0; num_envs];
+        batch.reset(&ResetState {
+            positions: &zeros3,
+            yaws: &zeros1,
+            velocities: None,
+            angular_velocities: None,
+            rotor_thrusts: None,
+        })?;
+        Ok(batch)
+    }
+
+    /// Number of envs.
+    pub fn num_envs(&self) -> usize {
+        self.num_envs
+    }
+
+    /// The parameters the batch was built from.
+    pub fn params(&self) -> &QuadrotorParams {
+        &self.params
+    }
+
+    /// The requested physics step, s.
+    pub fn physics_dt(&self) -> f32 {
+        self.physics_dt
+    }
+
+    /// The seed of the per-env randomisation.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// Substeps per control step of `dt` seconds: max(1, round(dt / physics_dt)); each is dt / n.
+    pub fn substeps(&self, dt: f32) -> usize {
+        ((dt / self.physics_dt).round() as usize).max(1)
+    }
+
+    /// Put every env at `init` (level at the given yaw), clear the controllers' integral terms and
+    /// set their desired headings to the initial yaws. The per-env vehicles are kept.
+    pub fn reset(&mut self, init: &ResetState<'_>) -> Result<(), DynamicsError> {
+        let n = self.num_envs;
+        check_input("positions", init.positions, n, 3)?;
+        check_input("yaws", init.yaws, n, 1)?;
+        if let Some(v) = init.velocities {
+            check_input("velocities", v, n, 3)?;
+        }
+        if let Some(w) = init.angular_velocities {
+            check_input("angular_velocities", w, n, 3)?;
+        }
+        if let Some(t) = init.rotor_thrusts {
+            check_input("rotor_thrusts", t, n, 4)?;
+        }
+        let max_speed = self.params.max_rotor_speed;
+        let gravity = self.params.gravity;
+        for (b, ((s, m), p)) in self
+            .state
+            .iter_mut()
+            .zip(self.memory.iter_mut())
+            .zip(self.plant.iter())
+            .enumerate()
+        {
+            *s = StateBlock::zeroed();
+            *m = ControlBlock::zeroed();
+            for l in 0..LANES {
+                let env = b * LANES + l;
+                let kf = p.thrust_coefficient[l];
+                let hover = (p.mass[l] * gravity / (4.0 * kf)).sqrt().min(max_speed);
+                s.rotor_speed.iter_mut().for_each(|r| r[l] = hover);
+                if env >= n {
+                    continue;
+                }
+                let half = 0.5 * init.yaws[env];
+                let (sin, cos) = half.sin_cos();
+                s.quaternion[0][l] = cos;
+                s.quaternion[3][l] = sin;
+                m.heading[0][l] = init.yaws[env].cos();
+                m.heading[1][l] = init.yaws[env].sin();
+                for k in 0..3 {
+                    s.position[k][l] = init.positions[env * 3 + k];
+                    s.velocity[k][l] = init.velocities.map_or(0.0, |v| v[env * 3 + k]);
+                    m.reference_velocity[k][l] = s.velocity[k][l];
+                    s.angular_velocity[k][l] =
+                        init.angular_velocities.map_or(0.0, |w| w[env * 3 + k]);
+                }
+                if let Some(t) = init.rotor_thrusts {
+                    for i in 0..4 {
+                        let thrust = clamp(t[env * 4 + i], 0.0, kf * max_speed * max_speed);
+                        s.rotor_speed[i][l] = (thrust / kf).sqrt();
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// One control step of `dt` seconds: the Lee controller tracks `velocity_cmd` ((N, 3), m/s,
+    /// heading frame, see [`crate::controller`]) with yaw hold, or the yaw rates `yaw_rate`
+    /// ((N,), rad/s) when given; then the plant is integrated over [`Self::substeps`] RK4 steps.
+    pub fn step(
+        &mut self,
+        velocity_cmd: &[f32],
+        yaw_rate: Option<&[f32]>,
+        dt: f32,
+    ) -> Result<(), DynamicsError> {
+        check_input("velocity_cmd", velocity_cmd, self.num_envs, 3)?;
+        if let Some(y) = yaw_rate {
+            check_input("yaw_rate", y, self.num_envs, 1)?;
+        }
+        self.advance(Drive::Velocity(velocity_cmd, yaw_rate), dt)
+    }
+
+    /// One open-loop step of `dt` seconds: each rotor's speed command is the speed whose nominal
+    /// thrust is the requested one (`thrusts` (N, 4), N, clamped to [0, max rotor thrust]); the
+    /// rotors follow with their lag. The controller's memory is left untouched.
+    pub fn step_rotors(&mut self, thrusts: &[f32], dt: f32) -> Result<(), DynamicsError> {
+        check_input("thrusts", thrusts, self.num_envs, 4)?;
+        self.advance(Drive::Rotors(thrusts), dt)
+    }
+
+    fn context(&self, dt: f32) -> Result<StepContext, DynamicsError> {
+        check_time("dt", dt)?;
+        let substeps = self.substeps(dt);
+        if substeps > MAX_SUBSTEPS {
+            return Err(DynamicsError::BadScalar {
+                what: "dt / physics_dt",
+                rule: "<= 1000 substeps",
+                got: f64::from(dt / self.physics_dt),
+            });
+        }
+        let p = &self.params;
+        let c = &p.controller;
+        let max_thrust = p.max_rotor_thrust();
+        Ok(StepContext {
+            shared: PlantShared {
+                arm_length: p.arm_length,
+                gravity: p.gravity,
+            },
+            model: ControllerModel {
+                mass: p.mass,
+                inertia: p.inertia,
+                inv_thrust_coefficient: 1.0 / p.thrust_coefficient,
+                gravity: p.gravity,
+                tan_max_tilt: c.max_tilt.tan(),
+                min_vertical_accel: c.min_vertical_accel_fraction * p.gravity,
+                max_vertical_accel: 0.9 * 4.0 * max_thrust / p.mass,
+                integral_limit: c.integral_limit,
+                max_rate: c.max_rate,
+                drag_linear: p.drag_linear,
+                drag_quadratic: p.drag_quadratic,
+                mixer: MixerGeometry {
+                    arm_length: p.arm_length,
+                    yaw_ratio: p.moment_coefficient / p.thrust_coefficient,
+                    max_thrust,
+                },
+            },
+            dt,
+            h: dt / substeps as f32,
+            substeps,
+            num_envs: self.num_envs,
+        })
+    }
+
+    fn advance(&mut self, drive: Drive<'_>, dt: f32) -> Result<(), DynamicsError> {
+        let ctx = self.context(dt)?;
+        let (state, memory, plant, gains) =
+            (&mut self.state, &mut self.memory, &self.plant, &self.gains);
+        asyncnav_core::install(|| {
+            state
+                .par_chunks_mut(BLOCKS_PER_TASK)
+                .zip(memory.par_chunks_mut(BLOCKS_PER_TASK))
+                .zip(plant.par_chunks(BLOCKS_PER_TASK))
+                .zip(gains.par_chunks(BLOCKS_PER_TASK))
+                .enumerate()
+                .for_each(|(task, (((s, m), p), g))| {
+                    let first = task * BLOCKS_PER_TASK;
+                    run_task(s, m, p, g, first, drive, &ctx);
+                });
+        });
+        Ok(())
+    }
+
+    /// Copy a state array into `out` (row-major (N, columns)).
+    pub fn write_state(&self, field: StateField, out: &mut [f32]) -> Result<(), DynamicsError> {
+        let cols = field.columns();
+        check_len("out", out, self.num_envs, cols)?;
+        for (env, row) in out.chunks_exact_mut(cols).enumerate() {
+            let (s, p, l) = (
+                &self.state[env / LANES],
+                &self.plant[env / LANES],
+                env % LANES,
+            );
+            for (k, o) in row.iter_mut().enumerate() {
+                *o = match field {
+                    StateField::Position => s.position[k][l],
+                    StateField::Velocity => s.velocity[k][l],
+                    StateField::Quaternion => s.quaternion[k][l],
+                    StateField::AngularVelocity => s.angular_velocity[k][l],
+                    StateField::RotorSpeed => s.rotor_speed[k][l],
+                    StateField::RotorThrust => {
+                        p.thrust_coefficient[l] * s.rotor_speed[k][l] * s.rotor_speed[k][l]
+                    }
+                };
+            }
+        }
+        Ok(())
+    }
+
+    /// Copy one per-env (possibly randomised) parameter into `out` (row-major (N, columns)).
+    pub fn write_sampled(&self, param: SampledParam, out: &mut [f32]) -> Result<(), DynamicsError> {
+        let cols = param.columns();
+        check_len("out", out, self.num_envs, cols)?;
+        for (env, row) in out.chunks_exact_mut(cols).enumerate() {
+            let b = env / LANES;
+            param.read(&self.plant[b], &self.gains[b], env % LANES, row);
+        }
+        Ok(())
+    }
+}
+
+/// Gather lane commands of block `b` from a row-major (N, cols) slice; padding lanes get 0.
+#[inline(always)]
+fn gather<const C: usize>(data: &[f32], b: usize, num_envs: usize) -> [Lane; C] {
+    let mut out = [ZERO; C];
+    for l in 0..LANES {
+        let env = b * LANES + l;
+        if env < num_envs {
+            for (k, o) in out.iter_mut().enumerate() {
+                o[l] = data[env * C + k];
+            }
+        }
+    }
+    out
+}
+
+#[inline(always)]
+fn task_body(
+    state: &mut [StateBlock],
+    memory: &mut [ControlBlock],
+    plant: &[PlantBlock],
+    gains: &[GainBlock],
+    first_block: usize,
+    drive: Drive<'_>,
+    ctx: &StepContext,
+) {
+    for (i, (((s, m), p), g)) in state
+        .iter_mut()
+        .zip(memory.iter_mut())
+        .zip(plant)
+        .zip(gains)
+        .enumerate()
+    {
+        let b = first_block + i;
+        let mut rotor_cmd = [ZERO; 4];
+        match drive {
+            Drive::Velocity(v, yaw) => {
+                let cmd = CommandBlock {
+                    velocity: gather::<3>(v, b, ctx.num_envs),
+                    yaw_rate: yaw.map_or(ZERO, |y| gather::<1>(y, b, ctx.num_envs)[0]),
+                };
+                control_block(s, m, g, &ctx.model, &cmd, ctx.dt, &mut rotor_cmd);
+            }
+            Drive::Rotors(t) => {
+                let thrust = gather::<4>(t, b, ctx.num_envs);
+                let max = ctx.model.mixer.max_thrust;
+                for l in 0..LANES {
+                    for i in 0..4 {
+                        rotor_cmd[i][l] = (clamp(thrust[i][l], 0.0, max)
+                            * ctx.model.inv_thrust_coefficient)
+                            .sqrt();
+                    }
+                }
+            }
+        }
+        integrate_block(s, p, &ctx.shared, &rotor_cmd, ctx.h, ctx.substeps);
+    }
+}
+
+/// `task_body` compiled for AVX2 (8 f32 lanes per instruction).
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn task_body_avx2(
+    state: &mut [StateBlock],
+    memory: &mut [ControlBlock],
+    plant: &[PlantBlock],
+    gains: &[GainBlock],
+    first_block: usize,
+    drive: Drive<'_>,
+    ctx: &StepContext,
+) {
+    task_body(state, memory, plant, gains, first_block, drive, ctx);
+}
+
+/// Run one rayon task's blocks with the widest SIMD the CPU has. Results are bit-identical
+/// across paths: no fused multiply-add is used, and sqrt and division are exact in IEEE 754.
+fn run_task(
+    state: &mut [StateBlock],
+    memory: &mut [ControlBlock],
+    plant: &[PlantBlock],
+    gains: &[GainBlock],
+    first_block: usize,
+    drive: Drive<'_>,
+    ctx: &StepContext,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 support was just detected at run time.
+        unsafe { task_body_avx2(state, memory, plant, gains, first_block, drive, ctx) };
+        return;
+    }
+    task_body(state, memory, plant, gains, first_block, drive, ctx);
+}

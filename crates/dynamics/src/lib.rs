@@ -1,0 +1,32 @@
+//! Batched rigid-body quadrotor dynamics and a Lee velocity controller (asyncnav issue 4).
+//!
+//! [`QuadrotorBatch`] holds the vehicles of many envs in structure-of-arrays blocks
+//! ([`LANES`] envs each) and steps them on the shared worker pool: one call is one 100 Hz control
+//! step (controller once, then RK4 physics substeps under a zero-order hold of the rotor
+//! commands). Equations: [`model`](crate::model) docs; controller and its command frame:
+//! [`controller`](crate::controller) docs; rotor layout and defaults: [`QuadrotorParams`].
+//! Conventions (DESIGN.md §4): SI units, world x forward / y left / z up, body FLU, quaternions
+//! (w, x, y, z) world-from-body, f32 everywhere.
+
+// The kernels index a dozen lane arrays by the same lane number; a range loop is the clearest form
+// and the one LLVM vectorises.
+#![allow(clippy::needless_range_loop)]
+
+mod batch;
+mod blocks;
+pub mod controller;
+mod error;
+mod math;
+mod mixer;
+pub mod model;
+mod params;
+mod rng;
+
+pub use batch::{MAX_SUBSTEPS, QuadrotorBatch, ResetState, StateField};
+pub use blocks::{LANES, SampledParam};
+pub use error::DynamicsError;
+pub use params::{ControllerParams, QuadrotorParams, Randomization};
+pub use rng::EnvRng;
+
+#[cfg(test)]
+mod tests;
