@@ -8,7 +8,7 @@
 use crate::params::QuadrotorParams;
 use crate::rng::EnvRng;
 
-/// Envs per block: one AVX2 register of f32.
+/// Envs per block: one 256-bit register of f32.
 pub const LANES: usize = 8;
 
 /// One f32 per lane.
@@ -65,6 +65,8 @@ pub(crate) struct GainBlock {
     pub integral: [Lane; 3],
     pub attitude: [Lane; 3],
     pub rate: [Lane; 3],
+    /// attitude / rate, 1/s (the rate reference per rad of attitude error).
+    pub attitude_over_rate: [Lane; 3],
 }
 
 impl StateBlock {
@@ -149,6 +151,7 @@ impl EnvDraw {
             gains.integral[k][l] = self.integral_gain[k];
             gains.attitude[k][l] = self.attitude_gain[k];
             gains.rate[k][l] = self.rate_gain[k];
+            gains.attitude_over_rate[k][l] = self.attitude_gain[k] / self.rate_gain[k];
         }
         plant.thrust_coefficient[l] = self.thrust_coefficient;
         plant.moment_coefficient[l] = self.moment_coefficient;

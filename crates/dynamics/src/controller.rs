@@ -28,9 +28,10 @@
 //! The controller knows only the nominal vehicle (mass, inertia, motor constants): under
 //! randomisation the integral term absorbs the model error, as a real flight stack's would.
 
-use crate::blocks::{ControlBlock, GainBlock, LANES, Lane, StateBlock};
-use crate::math::{V3, clamp, cross, dot, mul, mul_t, rotation};
+use crate::blocks::{ControlBlock, GainBlock, Lane, StateBlock};
+use crate::math::{V3, cross, dot, mul, mul_t, rotation};
 use crate::mixer::{MixerGeometry, allocate};
+use crate::simd::F;
 
 /// What the controller believes about the vehicle, and its shared limits.
 #[derive(Debug, Clone, Copy)]
@@ -56,6 +57,12 @@ pub(crate) struct CommandBlock {
     pub yaw_rate: Lane,
 }
 
+#[inline(always)]
+fn normalized(v: V3<F>) -> V3<F> {
+    let inv = 1.0 / dot(v, v).sqrt();
+    [v[0] * inv, v[1] * inv, v[2] * inv]
+}
+
 /// Run the controller for every lane of a block: update its memory and write the rotor speed
 /// commands (rad/s) into `rotor_cmd`. `dt` is the control period, s.
 #[inline(always)]
@@ -68,171 +75,135 @@ pub(crate) fn control_block(
     dt: f32,
     rotor_cmd: &mut [Lane; 4],
 ) {
-    for l in 0..LANES {
-        let q = [
-            state.quaternion[0][l],
-            state.quaternion[1][l],
-            state.quaternion[2][l],
-            state.quaternion[3][l],
-        ];
-        let r = rotation(q);
-        let v = [
-            state.velocity[0][l],
-            state.velocity[1][l],
-            state.velocity[2][l],
-        ];
-        let w = [
-            state.angular_velocity[0][l],
-            state.angular_velocity[1][l],
-            state.angular_velocity[2][l],
-        ];
-        let (mut hx, mut hy) = (memory.heading[0][l], memory.heading[1][l]);
+    let splat = F::splat;
+    let r = rotation(state.quaternion.map(F));
+    let v = state.velocity.map(F);
+    let w = state.angular_velocity.map(F);
+    let [hx, hy] = memory.heading.map(F);
+    let kv = gains.velocity.map(F);
 
-        // Heading frame of the command: the body x axis projected on the ground.
-        let (bx, by) = (r[0][0], r[1][0]);
-        let bn = (bx * bx + by * by).sqrt();
-        let level = bn > 1e-3;
-        let inv_bn = 1.0 / bn.max(1e-3);
-        let cx = if level { bx * inv_bn } else { hx };
-        let cy = if level { by * inv_bn } else { hy };
-        let vc = [cmd.velocity[0][l], cmd.velocity[1][l], cmd.velocity[2][l]];
-        let v_des = [cx * vc[0] - cy * vc[1], cy * vc[0] + cx * vc[1], vc[2]];
-        let e = [v[0] - v_des[0], v[1] - v_des[1], v[2] - v_des[2]];
+    // Heading frame of the command: the body x axis projected on the ground (the desired heading
+    // when the body x axis is vertical).
+    let (bx, by) = (r[0][0], r[1][0]);
+    let bn = (bx * bx + by * by).sqrt();
+    let inv_bn = 1.0 / bn.max(splat(1e-3));
+    let cx = bn.gt_select(splat(1e-3), bx * inv_bn, hx);
+    let cy = bn.gt_select(splat(1e-3), by * inv_bn, hy);
+    let vc = cmd.velocity.map(F);
+    let v_des = [cx * vc[0] - cy * vc[1], cy * vc[0] + cx * vc[1], vc[2]];
+    let e = [v[0] - v_des[0], v[1] - v_des[1], v[2] - v_des[2]];
 
-        // 1. Commanded acceleration under the vertical and tilt limits.
-        let mut integral = [
-            memory.integral[0][l],
-            memory.integral[1][l],
-            memory.integral[2][l],
-        ];
-        let vb = mul_t(&r, v);
-        let drag_b = [
-            model.drag_linear[0] * vb[0],
-            model.drag_linear[1] * vb[1],
-            model.drag_linear[2] * vb[2],
-        ];
-        let drag_w = mul(&r, drag_b);
-        let cq = model.drag_quadratic * dot(v, v).sqrt();
-        let inv_m = 1.0 / model.mass;
-        let mut a = [0.0f32; 3];
-        for k in 0..3 {
-            a[k] = -gains.velocity[k][l] * e[k] - integral[k] + (drag_w[k] + cq * v[k]) * inv_m;
-        }
-        let az_raw = a[2] + model.gravity;
-        let az = clamp(az_raw, model.min_vertical_accel, model.max_vertical_accel);
-        let z_limited = az != az_raw;
-        let horiz = (a[0] * a[0] + a[1] * a[1]).sqrt();
-        let horiz_max = az * model.tan_max_tilt;
-        let xy_limited = horiz > horiz_max;
-        let shrink = if xy_limited {
-            horiz_max / horiz.max(1e-12)
-        } else {
-            1.0
-        };
-        let acc = [a[0] * shrink, a[1] * shrink, az];
-
-        // 2. Reference model and integral (clamped, conditional).
-        let mut vm = [
-            memory.reference_velocity[0][l],
-            memory.reference_velocity[1][l],
-            memory.reference_velocity[2][l],
-        ];
-        let mut am = [0.0f32; 3];
-        for k in 0..3 {
-            am[k] = gains.velocity[k][l] * (v_des[k] - vm[k]);
-        }
-        let amz = clamp(
-            am[2],
-            0.9 * model.min_vertical_accel - model.gravity,
-            0.9 * model.max_vertical_accel - model.gravity,
-        );
-        let am_h = (am[0] * am[0] + am[1] * am[1]).sqrt();
-        let am_h_max = 0.9 * (amz + model.gravity) * model.tan_max_tilt;
-        let am_shrink = (am_h_max / am_h.max(1e-12)).min(1.0);
-        am = [am[0] * am_shrink, am[1] * am_shrink, amz];
-        let limited = [xy_limited, xy_limited, z_limited];
-        for k in 0..3 {
-            let di = gains.integral[k][l] * (v[k] - vm[k]) * dt;
-            let shrinks = di * integral[k] < 0.0;
-            let next = clamp(
-                integral[k] + di,
-                -model.integral_limit,
-                model.integral_limit,
-            );
-            integral[k] = if !limited[k] || shrinks {
-                next
-            } else {
-                integral[k]
-            };
-            memory.integral[k][l] = integral[k];
-            vm[k] += am[k] * dt;
-            memory.reference_velocity[k][l] = vm[k];
-        }
-
-        // 3. Desired attitude (Lee): b3d along the force, b1d from the desired heading.
-        let force = [
-            model.mass * acc[0],
-            model.mass * acc[1],
-            model.mass * acc[2],
-        ];
-        let b3 = [r[0][2], r[1][2], r[2][2]];
-        let collective = dot(force, b3);
-        let inv_fn = 1.0 / dot(force, force).sqrt();
-        let b3d = [force[0] * inv_fn, force[1] * inv_fn, force[2] * inv_fn];
-        let b2 = cross(b3d, [hx, hy, 0.0]);
-        let inv_b2 = 1.0 / dot(b2, b2).sqrt();
-        let b2d = [b2[0] * inv_b2, b2[1] * inv_b2, b2[2] * inv_b2];
-        let b1d = cross(b2d, b3d);
-        // Columns of Rd are b1d, b2d, b3d. M = Rd^T R: M[i][j] = bid . (column j of R).
-        let rc = [
-            [r[0][0], r[1][0], r[2][0]],
-            [r[0][1], r[1][1], r[2][1]],
-            [r[0][2], r[1][2], r[2][2]],
-        ];
-        let m01 = dot(b1d, rc[1]);
-        let m02 = dot(b1d, rc[2]);
-        let m10 = dot(b2d, rc[0]);
-        let m12 = dot(b2d, rc[2]);
-        let m20 = dot(b3d, rc[0]);
-        let m21 = dot(b3d, rc[1]);
-        let e_r = [0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)];
-
-        // 4. Rate reference (rate limits) and torque.
-        let yaw_rate = clamp(cmd.yaw_rate[l], -model.max_rate[2], model.max_rate[2]);
-        let ff = mul_t(&r, [0.0, 0.0, yaw_rate]);
-        let jw = [
-            model.inertia[0] * w[0],
-            model.inertia[1] * w[1],
-            model.inertia[2] * w[2],
-        ];
-        let gyro = cross(w, jw);
-        let mut tau = [0.0f32; 3];
-        for k in 0..3 {
-            let kw = gains.rate[k][l];
-            let w_ref = clamp(
-                ff[k] - gains.attitude[k][l] / kw * e_r[k],
-                -model.max_rate[k],
-                model.max_rate[k],
-            );
-            tau[k] = kw * (w_ref - w[k]) + gyro[k];
-        }
-
-        // 5. Allocation and rotor speed commands.
-        let thrusts = allocate(collective, tau, &model.mixer);
-        for i in 0..4 {
-            rotor_cmd[i][l] = (thrusts[i] * model.inv_thrust_coefficient).sqrt();
-        }
-
-        // Turn the desired heading by the yaw-rate input (rotation by angle y, |error| ~ y^5/5!).
-        let ang = yaw_rate * dt;
-        let ang2 = ang * ang;
-        let cos_a = 1.0 - 0.5 * ang2 + ang2 * ang2 / 24.0;
-        let sin_a = ang * (1.0 - ang2 / 6.0);
-        let (nx, ny) = (cos_a * hx - sin_a * hy, sin_a * hx + cos_a * hy);
-        let inv_h = 1.0 / (nx * nx + ny * ny).sqrt();
-        hx = nx * inv_h;
-        hy = ny * inv_h;
-        memory.heading[0][l] = hx;
-        memory.heading[1][l] = hy;
+    // 1. Commanded acceleration with drag compensation, under the vertical and tilt limits.
+    let integral = memory.integral.map(F);
+    let vb = mul_t(&r, v);
+    let drag_b = [
+        vb[0] * model.drag_linear[0],
+        vb[1] * model.drag_linear[1],
+        vb[2] * model.drag_linear[2],
+    ];
+    let drag_w = mul(&r, drag_b);
+    let cq = if model.drag_quadratic != 0.0 {
+        dot(v, v).sqrt() * model.drag_quadratic
+    } else {
+        F::splat(0.0)
+    };
+    let inv_m = 1.0 / model.mass;
+    let mut a = [F::splat(0.0); 3];
+    for k in 0..3 {
+        a[k] = (drag_w[k] + cq * v[k]) * inv_m - kv[k] * e[k] - integral[k];
     }
+    let az_raw = a[2] + model.gravity;
+    let az = az_raw.clamp(
+        splat(model.min_vertical_accel),
+        splat(model.max_vertical_accel),
+    );
+    let horiz = (a[0] * a[0] + a[1] * a[1]).sqrt();
+    let horiz_max = az * model.tan_max_tilt;
+    let shrink = (horiz_max / horiz.max(splat(1e-12))).min(splat(1.0));
+    let acc = [a[0] * shrink, a[1] * shrink, az];
+
+    // 2. Reference model and integral (clamped, conditional). `limited` is 1 where step 1 cut
+    // the command on that axis.
+    let xy_limited = horiz.gt_select(horiz_max, splat(1.0), splat(0.0));
+    let z_limited = az_raw.ne_select(az, splat(1.0), splat(0.0));
+    let limited = [xy_limited, xy_limited, z_limited];
+    let vm = memory.reference_velocity.map(F);
+    let am = [
+        kv[0] * (v_des[0] - vm[0]),
+        kv[1] * (v_des[1] - vm[1]),
+        kv[2] * (v_des[2] - vm[2]),
+    ];
+    let amz = am[2].clamp(
+        splat(0.9 * model.min_vertical_accel - model.gravity),
+        splat(0.9 * model.max_vertical_accel - model.gravity),
+    );
+    let am_h = (am[0] * am[0] + am[1] * am[1]).sqrt();
+    let am_h_max = (amz + model.gravity) * (0.9 * model.tan_max_tilt);
+    let am_shrink = (am_h_max / am_h.max(splat(1e-12))).min(splat(1.0));
+    let am = [am[0] * am_shrink, am[1] * am_shrink, amz];
+    let lim = splat(model.integral_limit);
+    for k in 0..3 {
+        let di = F(gains.integral[k]) * (v[k] - vm[k]) * dt;
+        let next = (integral[k] + di).clamp(-lim, lim);
+        // Integrate unless limited, or when integrating shrinks the term (di * I < 0).
+        let freeze = splat(0.0).gt_select(di * integral[k], splat(0.0), limited[k]);
+        let updated = freeze.gt_select(splat(0.5), integral[k], next);
+        memory.integral[k] = updated.0;
+        memory.reference_velocity[k] = (vm[k] + am[k] * dt).0;
+    }
+
+    // 3. Desired attitude (Lee): b3d along the force, b1d from the desired heading.
+    let force = acc.map(|x| x * model.mass);
+    let b3 = [r[0][2], r[1][2], r[2][2]];
+    let collective = dot(force, b3);
+    let b3d = normalized(force);
+    let b2d = normalized(cross(b3d, [hx, hy, splat(0.0)]));
+    let b1d = cross(b2d, b3d);
+    // Columns of Rd are b1d, b2d, b3d; M = Rd^T R has M[i][j] = b_id . (column j of R).
+    let rc = [
+        [r[0][0], r[1][0], r[2][0]],
+        [r[0][1], r[1][1], r[2][1]],
+        [r[0][2], r[1][2], r[2][2]],
+    ];
+    let m01 = dot(b1d, rc[1]);
+    let m02 = dot(b1d, rc[2]);
+    let m10 = dot(b2d, rc[0]);
+    let m12 = dot(b2d, rc[2]);
+    let m20 = dot(b3d, rc[0]);
+    let m21 = dot(b3d, rc[1]);
+    let e_r = [(m21 - m12) * 0.5, (m02 - m20) * 0.5, (m10 - m01) * 0.5];
+
+    // 4. Rate reference (rate limits) and torque.
+    let max_yaw = splat(model.max_rate[2]);
+    let yaw_rate = F(cmd.yaw_rate).clamp(-max_yaw, max_yaw);
+    let ff = [r[2][0] * yaw_rate, r[2][1] * yaw_rate, r[2][2] * yaw_rate];
+    let jw = [
+        w[0] * model.inertia[0],
+        w[1] * model.inertia[1],
+        w[2] * model.inertia[2],
+    ];
+    let gyro = cross(w, jw);
+    let mut tau = [F::splat(0.0); 3];
+    for k in 0..3 {
+        let kw = F(gains.rate[k]);
+        let max = splat(model.max_rate[k]);
+        let w_ref = (ff[k] - F(gains.attitude_over_rate[k]) * e_r[k]).clamp(-max, max);
+        tau[k] = kw * (w_ref - w[k]) + gyro[k];
+    }
+
+    // 5. Allocation and rotor speed commands.
+    let thrusts = allocate(collective, tau, &model.mixer);
+    for i in 0..4 {
+        rotor_cmd[i] = (thrusts[i] * model.inv_thrust_coefficient).sqrt().0;
+    }
+
+    // Turn the desired heading by the yaw-rate input (rotation by y = rate dt; the truncated
+    // series' error is ~ y^5 / 120).
+    let ang = yaw_rate * dt;
+    let ang2 = ang * ang;
+    let cos_a = 1.0 - ang2 * 0.5 + ang2 * ang2 * (1.0 / 24.0);
+    let sin_a = ang * (1.0 - ang2 * (1.0 / 6.0));
+    let (nx, ny) = (cos_a * hx - sin_a * hy, sin_a * hx + cos_a * hy);
+    let inv_h = 1.0 / (nx * nx + ny * ny).sqrt();
+    memory.heading = [(nx * inv_h).0, (ny * inv_h).0];
 }

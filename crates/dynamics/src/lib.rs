@@ -21,6 +21,7 @@ mod mixer;
 pub mod model;
 mod params;
 mod rng;
+mod simd;
 
 pub use batch::{MAX_SUBSTEPS, QuadrotorBatch, ResetState, StateField};
 pub use blocks::{LANES, SampledParam};

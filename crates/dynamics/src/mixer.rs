@@ -11,7 +11,7 @@
 //!    that fits them;
 //! 3. the yaw differential tau_z / (4 c) (signs +, -, +, -) is clipped to the headroom left.
 
-use crate::math::clamp;
+use crate::simd::F;
 
 /// The nominal geometry the allocation assumes.
 #[derive(Debug, Clone, Copy)]
@@ -24,33 +24,39 @@ pub(crate) struct MixerGeometry {
 }
 
 /// Rotor thrusts (N) producing collective `f` (N) and body torques `tau` (N m) as closely as the
-/// limits allow.
+/// limits allow, for every lane.
 #[inline(always)]
-pub(crate) fn allocate(f: f32, tau: [f32; 3], g: &MixerGeometry) -> [f32; 4] {
-    let t_max = g.max_thrust;
+pub(crate) fn allocate(f: F, tau: [F; 3], g: &MixerGeometry) -> [F; 4] {
+    let zero = F::splat(0.0);
+    let t_max = F::splat(g.max_thrust);
     let half_inv_arm = 0.5 / g.arm_length;
-    let mut dx = tau[0] * half_inv_arm;
-    let mut dy = tau[1] * half_inv_arm;
+    let dx = tau[0] * half_inv_arm;
+    let dy = tau[1] * half_inv_arm;
     let spread = dx.abs().max(dy.abs());
-    let fit = (0.5 * t_max / spread.max(1e-12)).min(1.0);
-    dx *= fit;
-    dy *= fit;
+    let fit = ((0.5 * g.max_thrust) / spread.max(F::splat(1e-12))).min(F::splat(1.0));
+    let (dx, dy) = (dx * fit, dy * fit);
     let a = spread * fit;
-    let base = clamp(0.25 * f, a, t_max - a);
+    let base = (f * 0.25).clamp(a, t_max - a);
     let t = [base - dy, base + dx, base + dy, base - dx];
     let up = (t_max - t[0])
         .min(t_max - t[2])
         .min(t[1])
         .min(t[3])
-        .max(0.0);
-    let down = t[0].min(t[2]).min(t_max - t[1]).min(t_max - t[3]).max(0.0);
-    let y = clamp(tau[2] / (4.0 * g.yaw_ratio), -down, up);
+        .max(zero);
+    let down = t[0].min(t[2]).min(t_max - t[1]).min(t_max - t[3]).max(zero);
+    let y = (tau[2] * (0.25 / g.yaw_ratio)).clamp(-down, up);
     [
-        clamp(t[0] + y, 0.0, t_max),
-        clamp(t[1] - y, 0.0, t_max),
-        clamp(t[2] + y, 0.0, t_max),
-        clamp(t[3] - y, 0.0, t_max),
+        (t[0] + y).clamp(zero, t_max),
+        (t[1] - y).clamp(zero, t_max),
+        (t[2] + y).clamp(zero, t_max),
+        (t[3] - y).clamp(zero, t_max),
     ]
+}
+
+/// One lane of [`allocate`], for tests.
+#[cfg(test)]
+fn allocate_one(f: f32, tau: [f32; 3], g: &MixerGeometry) -> [f32; 4] {
+    allocate(F::splat(f), tau.map(F::splat), g).map(|x| x.0[0])
 }
 
 /// The wrench of rotor thrusts `t` under geometry `g`: (f, tau_x, tau_y, tau_z).
@@ -81,7 +87,7 @@ mod tests {
     fn feasible_wrench_is_reproduced() {
         let g = geometry();
         let want = [7.0, 0.1, -0.2, 0.01];
-        let t = allocate(want[0], [want[1], want[2], want[3]], &g);
+        let t = allocate_one(want[0], [want[1], want[2], want[3]], &g);
         let got = wrench(t, &g);
         for k in 0..4 {
             assert!((got[k] - want[k]).abs() < 1e-5, "{got:?} vs {want:?}");
@@ -92,7 +98,7 @@ mod tests {
     fn yaw_is_dropped_before_roll_pitch_and_thrust() {
         let g = geometry();
         // Roll torque and thrust are feasible, the yaw request is not: yaw is clipped.
-        let t = allocate(12.0, [0.3, 0.0, 1.0], &g);
+        let t = allocate_one(12.0, [0.3, 0.0, 1.0], &g);
         let got = wrench(t, &g);
         assert!((got[0] - 12.0).abs() < 1e-4);
         assert!((got[1] - 0.3).abs() < 1e-5);
@@ -103,14 +109,14 @@ mod tests {
     #[test]
     fn roll_pitch_saturation_keeps_direction_and_limits() {
         let g = geometry();
-        let t = allocate(20.0, [3.0, 1.5, 0.0], &g);
+        let t = allocate_one(20.0, [3.0, 1.5, 0.0], &g);
         assert!(t.iter().all(|&x| (0.0..=6.0).contains(&x)), "{t:?}");
         let w = wrench(t, &g);
         assert!((w[1] / w[2] - 2.0).abs() < 1e-4, "{w:?}");
         // Over-asked collective is cut at 4 t_max.
-        let t = allocate(100.0, [0.0; 3], &g);
+        let t = allocate_one(100.0, [0.0; 3], &g);
         assert_eq!(t, [6.0; 4]);
-        let t = allocate(-5.0, [0.0; 3], &g);
+        let t = allocate_one(-5.0, [0.0; 3], &g);
         assert_eq!(t, [0.0; 4]);
     }
 }

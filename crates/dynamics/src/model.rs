@@ -17,12 +17,14 @@
 //! classical RK4 step followed by renormalising q (RK4 does not keep |q| = 1 exactly). Rotor
 //! inertia, gyroscopic rotor torques and ground contact are not modelled.
 
-use crate::blocks::{LANES, Lane, PlantBlock, StateBlock};
-use crate::math::{V3, cross, mul, mul_t, rotation};
+use crate::blocks::{Lane, PlantBlock, StateBlock};
+use crate::math::{cross, mul, mul_t, rotation};
+use crate::simd::F;
 
 /// Length of the per-lane state vector x.
 pub(crate) const STATE_DIM: usize = 17;
-type X = [f32; STATE_DIM];
+/// The state of every lane of a block.
+type X = [F; STATE_DIM];
 
 /// Values every lane shares: geometry and gravity.
 #[derive(Debug, Clone, Copy)]
@@ -31,66 +33,65 @@ pub(crate) struct PlantShared {
     pub gravity: f32,
 }
 
-/// The plant of one lane.
+/// The plant of a block's lanes as lane vectors.
 #[derive(Clone, Copy)]
-struct LanePlant {
-    inv_mass: f32,
-    inertia: V3,
-    inv_inertia: V3,
-    kf: f32,
-    km: f32,
-    inv_tau: f32,
-    drag: V3,
-    cq: f32,
-    arm: f32,
+struct Plant {
+    inv_mass: F,
+    inertia: [F; 3],
+    inv_inertia: [F; 3],
+    kf: F,
+    arm_kf: F,
+    km: F,
+    inv_tau: F,
+    drag: [F; 3],
+    cq: F,
+    has_quadratic: bool,
     gravity: f32,
 }
 
 #[inline(always)]
-fn lane_plant(b: &PlantBlock, s: &PlantShared, l: usize) -> LanePlant {
-    LanePlant {
-        inv_mass: b.inv_mass[l],
-        inertia: [b.inertia[0][l], b.inertia[1][l], b.inertia[2][l]],
-        inv_inertia: [
-            b.inv_inertia[0][l],
-            b.inv_inertia[1][l],
-            b.inv_inertia[2][l],
-        ],
-        kf: b.thrust_coefficient[l],
-        km: b.moment_coefficient[l],
-        inv_tau: b.inv_motor_time_constant[l],
-        drag: [
-            b.drag_linear[0][l],
-            b.drag_linear[1][l],
-            b.drag_linear[2][l],
-        ],
-        cq: b.drag_quadratic[l],
-        arm: s.arm_length,
+fn plant_of(b: &PlantBlock, s: &PlantShared) -> Plant {
+    let kf = F(b.thrust_coefficient);
+    Plant {
+        inv_mass: F(b.inv_mass),
+        inertia: b.inertia.map(F),
+        inv_inertia: b.inv_inertia.map(F),
+        kf,
+        arm_kf: kf * s.arm_length,
+        km: F(b.moment_coefficient),
+        inv_tau: F(b.inv_motor_time_constant),
+        drag: b.drag_linear.map(F),
+        cq: F(b.drag_quadratic),
+        has_quadratic: b.drag_quadratic.iter().any(|&c| c != 0.0),
         gravity: s.gravity,
     }
 }
 
-/// dx/dt for one lane under the rotor speed command `cmd`.
+/// dx/dt for every lane under the rotor speed command `cmd` (rad/s).
 #[inline(always)]
-fn derivative(x: &X, p: &LanePlant, cmd: [f32; 4]) -> X {
+fn derivative(x: &X, p: &Plant, cmd: &[F; 4]) -> X {
     let r = rotation([x[6], x[7], x[8], x[9]]);
     let o2 = [x[13] * x[13], x[14] * x[14], x[15] * x[15], x[16] * x[16]];
     let thrust = p.kf * (o2[0] + o2[1] + o2[2] + o2[3]);
-    let lk = p.arm * p.kf;
     let tau = [
-        lk * (o2[1] - o2[3]),
-        lk * (o2[2] - o2[0]),
+        p.arm_kf * (o2[1] - o2[3]),
+        p.arm_kf * (o2[2] - o2[0]),
         p.km * (o2[0] - o2[1] + o2[2] - o2[3]),
     ];
     let v = [x[3], x[4], x[5]];
     let vb = mul_t(&r, v);
     let fb = [
-        -p.drag[0] * vb[0],
-        -p.drag[1] * vb[1],
+        -(p.drag[0] * vb[0]),
+        -(p.drag[1] * vb[1]),
         thrust - p.drag[2] * vb[2],
     ];
     let fw = mul(&r, fb);
-    let cqs = p.cq * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    // |v| costs a square root per stage; skipped (exactly) when no lane has quadratic drag.
+    let cqs = if p.has_quadratic {
+        p.cq * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+    } else {
+        F::splat(0.0)
+    };
     let a = [
         (fw[0] - cqs * v[0]) * p.inv_mass,
         (fw[1] - cqs * v[1]) * p.inv_mass,
@@ -111,10 +112,10 @@ fn derivative(x: &X, p: &LanePlant, cmd: [f32; 4]) -> X {
         a[0],
         a[1],
         a[2],
-        -0.5 * (qx * w[0] + qy * w[1] + qz * w[2]),
-        0.5 * (qw * w[0] + qy * w[2] - qz * w[1]),
-        0.5 * (qw * w[1] + qz * w[0] - qx * w[2]),
-        0.5 * (qw * w[2] + qx * w[1] - qy * w[0]),
+        (qx * w[0] + qy * w[1] + qz * w[2]) * -0.5,
+        (qw * w[0] + qy * w[2] - qz * w[1]) * 0.5,
+        (qw * w[1] + qz * w[0] - qx * w[2]) * 0.5,
+        (qw * w[2] + qx * w[1] - qy * w[0]) * 0.5,
         (tau[0] - gyro[0]) * p.inv_inertia[0],
         (tau[1] - gyro[1]) * p.inv_inertia[1],
         (tau[2] - gyro[2]) * p.inv_inertia[2],
@@ -129,14 +130,14 @@ fn derivative(x: &X, p: &LanePlant, cmd: [f32; 4]) -> X {
 fn axpy(x: &X, h: f32, k: &X) -> X {
     let mut out = *x;
     for i in 0..STATE_DIM {
-        out[i] += h * k[i];
+        out[i] += k[i] * h;
     }
     out
 }
 
 /// One classical RK4 step of length `h`, then |q| = 1.
 #[inline(always)]
-fn rk4(x: &X, p: &LanePlant, cmd: [f32; 4], h: f32) -> X {
+fn rk4(x: &X, p: &Plant, cmd: &[F; 4], h: f32) -> X {
     let k1 = derivative(x, p, cmd);
     let k2 = derivative(&axpy(x, 0.5 * h, &k1), p, cmd);
     let k3 = derivative(&axpy(x, 0.5 * h, &k2), p, cmd);
@@ -144,49 +145,38 @@ fn rk4(x: &X, p: &LanePlant, cmd: [f32; 4], h: f32) -> X {
     let h6 = h / 6.0;
     let mut out = *x;
     for i in 0..STATE_DIM {
-        out[i] += h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+        out[i] += (k1[i] + (k2[i] + k3[i]) * 2.0 + k4[i]) * h6;
     }
     let n2 = out[6] * out[6] + out[7] * out[7] + out[8] * out[8] + out[9] * out[9];
     let inv = 1.0 / n2.sqrt();
     for v in &mut out[6..10] {
-        *v *= inv;
+        *v = *v * inv;
     }
     out
 }
 
 #[inline(always)]
-fn load(s: &StateBlock, l: usize) -> X {
+fn load(s: &StateBlock) -> X {
+    let [p0, p1, p2] = s.position.map(F);
+    let [v0, v1, v2] = s.velocity.map(F);
+    let [q0, q1, q2, q3] = s.quaternion.map(F);
+    let [w0, w1, w2] = s.angular_velocity.map(F);
+    let [o0, o1, o2, o3] = s.rotor_speed.map(F);
     [
-        s.position[0][l],
-        s.position[1][l],
-        s.position[2][l],
-        s.velocity[0][l],
-        s.velocity[1][l],
-        s.velocity[2][l],
-        s.quaternion[0][l],
-        s.quaternion[1][l],
-        s.quaternion[2][l],
-        s.quaternion[3][l],
-        s.angular_velocity[0][l],
-        s.angular_velocity[1][l],
-        s.angular_velocity[2][l],
-        s.rotor_speed[0][l],
-        s.rotor_speed[1][l],
-        s.rotor_speed[2][l],
-        s.rotor_speed[3][l],
+        p0, p1, p2, v0, v1, v2, q0, q1, q2, q3, w0, w1, w2, o0, o1, o2, o3,
     ]
 }
 
 #[inline(always)]
-fn store(s: &mut StateBlock, l: usize, x: &X) {
+fn store(s: &mut StateBlock, x: &X) {
     for k in 0..3 {
-        s.position[k][l] = x[k];
-        s.velocity[k][l] = x[3 + k];
-        s.angular_velocity[k][l] = x[10 + k];
+        s.position[k] = x[k].0;
+        s.velocity[k] = x[3 + k].0;
+        s.angular_velocity[k] = x[10 + k].0;
     }
     for k in 0..4 {
-        s.quaternion[k][l] = x[6 + k];
-        s.rotor_speed[k][l] = x[13 + k];
+        s.quaternion[k] = x[6 + k].0;
+        s.rotor_speed[k] = x[13 + k].0;
     }
 }
 
@@ -201,13 +191,11 @@ pub(crate) fn integrate_block(
     h: f32,
     substeps: usize,
 ) {
+    let p = plant_of(plant, shared);
+    let c = cmd.map(F);
+    let mut x = load(state);
     for _ in 0..substeps {
-        for l in 0..LANES {
-            let p = lane_plant(plant, shared, l);
-            let x = load(state, l);
-            let c = [cmd[0][l], cmd[1][l], cmd[2][l], cmd[3][l]];
-            let next = rk4(&x, &p, c, h);
-            store(state, l, &next);
-        }
+        x = rk4(&x, &p, &c, h);
     }
+    store(state, &x);
 }

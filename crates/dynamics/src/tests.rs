@@ -214,3 +214,39 @@ fn bad_arguments_are_errors() {
     assert!(QuadrotorBatch::new(0, QuadrotorParams::default(), 0.01, 0).is_err());
     assert!(QuadrotorBatch::new(1, QuadrotorParams::default(), f32::NAN, 0).is_err());
 }
+
+/// Quick timing while developing: `cargo test --release -p asyncnav-dynamics -- --ignored
+/// --nocapture timing`. Prints the minimum over repeats, ns per env-step (4096 envs, 1 thread).
+#[test]
+#[ignore]
+fn timing() {
+    asyncnav_core::set_num_threads(1).unwrap();
+    for substeps in [1usize, 2, 4] {
+        let mut b =
+            QuadrotorBatch::new(4096, QuadrotorParams::default(), 0.01 / substeps as f32, 0)
+                .unwrap();
+        let cmd: Vec<f32> = (0..4096 * 3).map(|i| (i % 7) as f32 * 0.1).collect();
+        let mut best = f64::MAX;
+        for _ in 0..200 {
+            let t = std::time::Instant::now();
+            for _ in 0..10 {
+                b.step(&cmd, None, 0.01).unwrap();
+            }
+            best = best.min(t.elapsed().as_secs_f64() / 10.0);
+        }
+        println!(
+            "substeps {substeps}: {:.2} ns/env-step",
+            best * 1e9 / 4096.0
+        );
+        let thrusts = vec![1.7f32; 4096 * 4];
+        let mut best = f64::MAX;
+        for _ in 0..200 {
+            let t = std::time::Instant::now();
+            for _ in 0..10 {
+                b.step_rotors(&thrusts, 0.01).unwrap();
+            }
+            best = best.min(t.elapsed().as_secs_f64() / 10.0);
+        }
+        println!("  open loop: {:.2} ns/env-step", best * 1e9 / 4096.0);
+    }
+}
