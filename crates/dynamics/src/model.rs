@@ -1,0 +1,201 @@
+//! The equations of motion of one vehicle and their RK4 integration over a block of lanes.
+//!
+//! State x = (p, v, q, w, Omega): world position (m) and velocity (m/s), attitude quaternion
+//! (w, x, y, z) world-from-body, body angular velocity (rad/s), the four rotor speeds (rad/s).
+//! With R = R(q), T_i = k_f Omega_i^2, the rotor layout of [`crate::QuadrotorParams`]:
+//!
+//! ```text
+//! p' = v
+//! v' = -g e3 + (R (T e3 - D R^T v) - c_q |v| v) / m        T = sum T_i, D = diag(drag_linear)
+//! q' = 1/2 q (x) (0, w)
+//! w' = J^-1 (tau - w x J w)    tau = (l k_f (O1^2 - O3^2), l k_f (O2^2 - O0^2),
+//!                                     k_m (O0^2 - O1^2 + O2^2 - O3^2))
+//! O_i' = (O_cmd,i - O_i) / tau_m
+//! ```
+//!
+//! The rotor speed command is held over the control step (zero-order hold). Each substep is one
+//! classical RK4 step followed by renormalising q (RK4 does not keep |q| = 1 exactly). Rotor
+//! inertia, gyroscopic rotor torques and ground contact are not modelled.
+
+use crate::blocks::{Lane, PlantBlock, StateBlock};
+use crate::math::{cross, mul, mul_t, rotation};
+use crate::simd::F;
+
+/// Length of the per-lane state vector x.
+pub(crate) const STATE_DIM: usize = 17;
+/// The state of every lane of a block.
+type X = [F; STATE_DIM];
+
+/// Values every lane shares: geometry and gravity.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PlantShared {
+    pub arm_length: f32,
+    pub gravity: f32,
+}
+
+/// The plant of a block's lanes as lane vectors.
+#[derive(Clone, Copy)]
+struct Plant {
+    inv_mass: F,
+    inertia: [F; 3],
+    inv_inertia: [F; 3],
+    kf: F,
+    arm_kf: F,
+    km: F,
+    inv_tau: F,
+    drag: [F; 3],
+    cq: F,
+    has_quadratic: bool,
+    gravity: f32,
+}
+
+#[inline(always)]
+fn plant_of(b: &PlantBlock, s: &PlantShared) -> Plant {
+    let kf = F(b.thrust_coefficient);
+    Plant {
+        inv_mass: F(b.inv_mass),
+        inertia: b.inertia.map(F),
+        inv_inertia: b.inv_inertia.map(F),
+        kf,
+        arm_kf: kf * s.arm_length,
+        km: F(b.moment_coefficient),
+        inv_tau: F(b.inv_motor_time_constant),
+        drag: b.drag_linear.map(F),
+        cq: F(b.drag_quadratic),
+        has_quadratic: b.drag_quadratic.iter().any(|&c| c != 0.0),
+        gravity: s.gravity,
+    }
+}
+
+/// dx/dt for every lane under the rotor speed command `cmd` (rad/s).
+#[inline(always)]
+fn derivative(x: &X, p: &Plant, cmd: &[F; 4]) -> X {
+    let r = rotation([x[6], x[7], x[8], x[9]]);
+    let o2 = [x[13] * x[13], x[14] * x[14], x[15] * x[15], x[16] * x[16]];
+    let thrust = p.kf * (o2[0] + o2[1] + o2[2] + o2[3]);
+    let tau = [
+        p.arm_kf * (o2[1] - o2[3]),
+        p.arm_kf * (o2[2] - o2[0]),
+        p.km * (o2[0] - o2[1] + o2[2] - o2[3]),
+    ];
+    let v = [x[3], x[4], x[5]];
+    let vb = mul_t(&r, v);
+    let fb = [
+        -(p.drag[0] * vb[0]),
+        -(p.drag[1] * vb[1]),
+        thrust - p.drag[2] * vb[2],
+    ];
+    let fw = mul(&r, fb);
+    // |v| costs a square root per stage; skipped (exactly) when no lane has quadratic drag.
+    let cqs = if p.has_quadratic {
+        p.cq * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+    } else {
+        F::splat(0.0)
+    };
+    let a = [
+        (fw[0] - cqs * v[0]) * p.inv_mass,
+        (fw[1] - cqs * v[1]) * p.inv_mass,
+        (fw[2] - cqs * v[2]) * p.inv_mass - p.gravity,
+    ];
+    let (qw, qx, qy, qz) = (x[6], x[7], x[8], x[9]);
+    let w = [x[10], x[11], x[12]];
+    let jw = [
+        p.inertia[0] * w[0],
+        p.inertia[1] * w[1],
+        p.inertia[2] * w[2],
+    ];
+    let gyro = cross(w, jw);
+    [
+        v[0],
+        v[1],
+        v[2],
+        a[0],
+        a[1],
+        a[2],
+        (qx * w[0] + qy * w[1] + qz * w[2]) * -0.5,
+        (qw * w[0] + qy * w[2] - qz * w[1]) * 0.5,
+        (qw * w[1] + qz * w[0] - qx * w[2]) * 0.5,
+        (qw * w[2] + qx * w[1] - qy * w[0]) * 0.5,
+        (tau[0] - gyro[0]) * p.inv_inertia[0],
+        (tau[1] - gyro[1]) * p.inv_inertia[1],
+        (tau[2] - gyro[2]) * p.inv_inertia[2],
+        (cmd[0] - x[13]) * p.inv_tau,
+        (cmd[1] - x[14]) * p.inv_tau,
+        (cmd[2] - x[15]) * p.inv_tau,
+        (cmd[3] - x[16]) * p.inv_tau,
+    ]
+}
+
+#[inline(always)]
+fn axpy(x: &X, h: f32, k: &X) -> X {
+    let mut out = *x;
+    for i in 0..STATE_DIM {
+        out[i] += k[i] * h;
+    }
+    out
+}
+
+/// One classical RK4 step of length `h`, then |q| = 1.
+#[inline(always)]
+fn rk4(x: &X, p: &Plant, cmd: &[F; 4], h: f32) -> X {
+    let k1 = derivative(x, p, cmd);
+    let k2 = derivative(&axpy(x, 0.5 * h, &k1), p, cmd);
+    let k3 = derivative(&axpy(x, 0.5 * h, &k2), p, cmd);
+    let k4 = derivative(&axpy(x, h, &k3), p, cmd);
+    let h6 = h / 6.0;
+    let mut out = *x;
+    for i in 0..STATE_DIM {
+        out[i] += (k1[i] + (k2[i] + k3[i]) * 2.0 + k4[i]) * h6;
+    }
+    let n2 = out[6] * out[6] + out[7] * out[7] + out[8] * out[8] + out[9] * out[9];
+    let inv = 1.0 / n2.sqrt();
+    for v in &mut out[6..10] {
+        *v = *v * inv;
+    }
+    out
+}
+
+#[inline(always)]
+fn load(s: &StateBlock) -> X {
+    let [p0, p1, p2] = s.position.map(F);
+    let [v0, v1, v2] = s.velocity.map(F);
+    let [q0, q1, q2, q3] = s.quaternion.map(F);
+    let [w0, w1, w2] = s.angular_velocity.map(F);
+    let [o0, o1, o2, o3] = s.rotor_speed.map(F);
+    [
+        p0, p1, p2, v0, v1, v2, q0, q1, q2, q3, w0, w1, w2, o0, o1, o2, o3,
+    ]
+}
+
+#[inline(always)]
+fn store(s: &mut StateBlock, x: &X) {
+    for k in 0..3 {
+        s.position[k] = x[k].0;
+        s.velocity[k] = x[3 + k].0;
+        s.angular_velocity[k] = x[10 + k].0;
+    }
+    for k in 0..4 {
+        s.quaternion[k] = x[6 + k].0;
+        s.rotor_speed[k] = x[13 + k].0;
+    }
+}
+
+/// Advance every lane of a block by `substeps` RK4 steps of `h` seconds under the held rotor
+/// speed command `cmd` (rad/s).
+#[inline(always)]
+pub(crate) fn integrate_block(
+    state: &mut StateBlock,
+    plant: &PlantBlock,
+    shared: &PlantShared,
+    cmd: &[Lane; 4],
+    h: f32,
+    substeps: usize,
+) {
+    let p = plant_of(plant, shared);
+    let c = cmd.map(F);
+    let mut x = load(state);
+    for _ in 0..substeps {
+        x = rk4(&x, &p, &c, h);
+    }
+    store(state, &x);
+}
