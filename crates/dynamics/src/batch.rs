@@ -310,6 +310,43 @@ impl QuadrotorBatch {
         Ok(())
     }
 
+    /// Put env `env` alone at `position` (m, world), level at `yaw` (rad), at rest on its hover
+    /// thrust, with its controller's memory cleared; every other env is untouched. This is the
+    /// autoreset of one env in a running batch.
+    pub fn reset_env(&mut self, env: usize, position: [f32; 3], yaw: f32) -> Result<(), DynamicsError> {
+        if env >= self.num_envs {
+            return Err(DynamicsError::BadScalar {
+                what: "env",
+                rule: "< num_envs",
+                got: env as f64,
+            });
+        }
+        check_input("position", &position, 1, 3)?;
+        check_input("yaw", &[yaw], 1, 1)?;
+        let (b, l) = (env / LANES, env % LANES);
+        let p = &self.plant[b];
+        let hover = (p.mass[l] * self.params.gravity / (4.0 * p.thrust_coefficient[l]))
+            .sqrt()
+            .min(self.params.max_rotor_speed);
+        let (s, m) = (&mut self.state[b], &mut self.memory[b]);
+        let (sin, cos) = (0.5 * yaw).sin_cos();
+        for k in 0..3 {
+            s.position[k][l] = position[k];
+            s.velocity[k][l] = 0.0;
+            s.angular_velocity[k][l] = 0.0;
+            m.integral[k][l] = 0.0;
+            m.reference_velocity[k][l] = 0.0;
+        }
+        s.quaternion[0][l] = cos;
+        s.quaternion[1][l] = 0.0;
+        s.quaternion[2][l] = 0.0;
+        s.quaternion[3][l] = sin;
+        s.rotor_speed.iter_mut().for_each(|r| r[l] = hover);
+        m.heading[0][l] = yaw.cos();
+        m.heading[1][l] = yaw.sin();
+        Ok(())
+    }
+
     /// One control step of `dt` seconds: the Lee controller tracks `velocity_cmd` ((N, 3), m/s,
     /// heading frame, see [`crate::controller`]) with yaw hold, or the yaw rates `yaw_rate`
     /// ((N,), rad/s) when given; then the plant is integrated over [`Self::substeps`] RK4 steps.

@@ -20,8 +20,10 @@ pub enum Timing {
     /// Frames at `perception_hz`, random phase, usable after a latency; the policy acts at every
     /// control tick on the newest usable frame (the paper's method; curriculum stage II).
     Async,
-    /// The conventional baseline: the policy acts only when a new frame becomes usable and its
-    /// action is held until the next one (frames timed as in `Async`).
+    /// The conventional baseline: one decision per perception period, on the frame measured
+    /// `latency_ticks()` before it (capture -> process -> act), the action held in between. Each
+    /// env's frames are measured `latency_ticks()` ticks before every period boundary of its own
+    /// episode clock, so every env of a batch decides at the same batch step.
     Sync,
 }
 
@@ -90,6 +92,13 @@ impl TimingConfig {
                 self.drop_prob
             ));
         }
+        if self.timing == Timing::Sync && self.latency_ticks() >= self.period_ticks() {
+            return invalid(format!(
+                "sync timing needs latency_max_s < one perception period ({} s), got {}",
+                self.period_ticks() as f64 * self.control_dt(),
+                self.latency_max_s
+            ));
+        }
         if self.slots() > MAX_SLOTS {
             return invalid(format!(
                 "latency_max_s = {} s holds {} frames of {} Hz in flight; at most {} fit",
@@ -114,6 +123,16 @@ impl TimingConfig {
     /// Control step, seconds.
     pub fn control_dt(&self) -> f64 {
         1.0 / self.control_hz
+    }
+
+    /// Control ticks per perception period (the period snaps to the control tick).
+    pub fn period_ticks(&self) -> u32 {
+        ((self.control_hz / self.perception_hz).round() as u32).max(1)
+    }
+
+    /// Ticks a synchronous pipeline waits for a frame: the worst-case latency, rounded up.
+    pub fn latency_ticks(&self) -> u32 {
+        (self.latency_max_s * self.control_hz - 1e-9).ceil().max(0.0) as u32
     }
 }
 
@@ -155,9 +174,16 @@ impl PerceptionSchedule {
     pub fn new(config: TimingConfig, t0: f64, rng: &mut EnvRng) -> Result<Self, SimError> {
         config.validate()?;
         let period = 1.0 / config.perception_hz;
+        let dt = config.control_dt();
+        let first = match config.timing {
+            Timing::Sync => {
+                t0 + f64::from(config.period_ticks() - config.latency_ticks()) * dt
+            }
+            _ => t0 + period * (1.0 - rng.unit()),
+        };
         Ok(Self {
             config,
-            next_capture_s: t0 + period * (1.0 - rng.unit()),
+            next_capture_s: first,
             in_flight: [None; MAX_SLOTS],
             latest_slot: 0,
             latest_measured_s: t0,
@@ -190,7 +216,10 @@ impl PerceptionSchedule {
         }
         let mut capture_slot = None;
         if t >= self.next_capture_s - TIME_EPS {
-            let period = 1.0 / self.config.perception_hz;
+            let period = match self.config.timing {
+                Timing::Sync => f64::from(self.config.period_ticks()) * self.config.control_dt(),
+                _ => 1.0 / self.config.perception_hz,
+            };
             // Skip whole periods a long gap (a coarse caller) may have jumped over.
             while self.next_capture_s <= t + TIME_EPS {
                 self.next_capture_s += period;
@@ -377,6 +406,25 @@ mod tests {
                 assert_ne!(c, *slot, "a capture never overwrites the frame in use");
             }
         }
+    }
+
+    #[test]
+    fn sync_frames_are_ready_at_every_period_boundary() {
+        let cfg = TimingConfig {
+            timing: Timing::Sync,
+            ..Default::default()
+        };
+        assert_eq!((cfg.period_ticks(), cfg.latency_ticks()), (10, 3));
+        let trace = run(cfg, 4, 200);
+        for (k, (tick, aoi, _)) in trace.iter().enumerate() {
+            let tick_index = k + 1;
+            assert_eq!(tick.capture_slot.is_some(), tick_index % 10 == 7, "tick {tick_index}");
+            if tick_index % 10 == 0 {
+                // The decision tick: the frame measured 3 ticks ago is usable (latency <= 30 ms).
+                assert!((aoi - 0.03).abs() < 1e-9, "tick {tick_index}: {aoi}");
+            }
+        }
+        assert!(TimingConfig { latency_max_s: 0.1, ..cfg }.validate().is_err());
     }
 
     #[test]
