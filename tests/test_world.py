@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 import reference as ref
-
 from asyncnav import World
 
 
@@ -35,9 +34,7 @@ def test_cast_rays_shared_origin_matches_brute_force(seed):
     boxes = ref.random_boxes(rng, 150)
     world = World.from_boxes(boxes)
     for _ in range(3):
-        origin = np.array(
-            [rng.uniform(0, 20), rng.uniform(-5, 5), rng.uniform(0.2, 4)], np.float32
-        )
+        origin = np.array([rng.uniform(0, 20), rng.uniform(-5, 5), rng.uniform(0.2, 4)], np.float32)
         directions = rng.normal(size=(5000, 3)).astype(np.float32)
         got = world.cast_rays(origin, directions, 25.0)
         want = ref.cast_rays(boxes, origin, directions, 25.0)
