@@ -9,8 +9,10 @@ The Rust core (``asyncnav._core``) holds the kernels; this package re-exports th
 
 from asyncnav import _core
 from asyncnav._core import (
+    Lidar,
     PillarGrid,
     RayPillarizer,
+    World,
     get_num_threads,
     pillarize,
     set_num_threads,
@@ -20,8 +22,10 @@ from asyncnav.tem import temporal_encoding
 __version__: str = _core.__version__
 
 __all__ = [
+    "Lidar",
     "PillarGrid",
     "RayPillarizer",
+    "World",
     "__version__",
     "get_num_threads",
     "pillarize",

@@ -7,7 +7,9 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 mod convert;
+mod lidar;
 mod pillar;
+mod world;
 
 /// Set the number of worker threads every batched kernel uses (default: all cores, or the
 /// ASYNCNAV_NUM_THREADS environment variable).
@@ -28,5 +30,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(set_num_threads, m)?)?;
     m.add_function(wrap_pyfunction!(get_num_threads, m)?)?;
     pillar::register(m)?;
+    world::register(m)?;
+    lidar::register(m)?;
     Ok(())
 }
