@@ -21,6 +21,20 @@ from asyncnav.tem import temporal_encoding
 
 __version__: str = _core.__version__
 
+
+def _register_environments() -> None:
+    import gymnasium
+
+    if "asyncnav/ForestNav-v0" not in gymnasium.registry:
+        gymnasium.register(
+            id="asyncnav/ForestNav-v0",
+            entry_point="asyncnav.envs.nav:ForestNavEnv",
+            vector_entry_point="asyncnav.envs.nav:ForestNavVectorEnv",
+        )
+
+
+_register_environments()
+
 __all__ = [
     "Lidar",
     "PillarGrid",

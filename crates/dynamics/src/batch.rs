@@ -313,7 +313,12 @@ impl QuadrotorBatch {
     /// Put env `env` alone at `position` (m, world), level at `yaw` (rad), at rest on its hover
     /// thrust, with its controller's memory cleared; every other env is untouched. This is the
     /// autoreset of one env in a running batch.
-    pub fn reset_env(&mut self, env: usize, position: [f32; 3], yaw: f32) -> Result<(), DynamicsError> {
+    pub fn reset_env(
+        &mut self,
+        env: usize,
+        position: [f32; 3],
+        yaw: f32,
+    ) -> Result<(), DynamicsError> {
         if env >= self.num_envs {
             return Err(DynamicsError::BadScalar {
                 what: "env",

@@ -9,6 +9,7 @@ use pyo3::prelude::*;
 mod convert;
 mod lidar;
 mod pillar;
+mod sim;
 mod world;
 
 /// Set the number of worker threads every batched kernel uses (default: all cores, or the
@@ -32,5 +33,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     pillar::register(m)?;
     world::register(m)?;
     lidar::register(m)?;
+    sim::register(m)?;
     Ok(())
 }

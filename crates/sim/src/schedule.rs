@@ -132,7 +132,9 @@ impl TimingConfig {
 
     /// Ticks a synchronous pipeline waits for a frame: the worst-case latency, rounded up.
     pub fn latency_ticks(&self) -> u32 {
-        (self.latency_max_s * self.control_hz - 1e-9).ceil().max(0.0) as u32
+        (self.latency_max_s * self.control_hz - 1e-9)
+            .ceil()
+            .max(0.0) as u32
     }
 }
 
@@ -176,9 +178,7 @@ impl PerceptionSchedule {
         let period = 1.0 / config.perception_hz;
         let dt = config.control_dt();
         let first = match config.timing {
-            Timing::Sync => {
-                t0 + f64::from(config.period_ticks() - config.latency_ticks()) * dt
-            }
+            Timing::Sync => t0 + f64::from(config.period_ticks() - config.latency_ticks()) * dt,
             _ => t0 + period * (1.0 - rng.unit()),
         };
         Ok(Self {
@@ -418,13 +418,24 @@ mod tests {
         let trace = run(cfg, 4, 200);
         for (k, (tick, aoi, _)) in trace.iter().enumerate() {
             let tick_index = k + 1;
-            assert_eq!(tick.capture_slot.is_some(), tick_index % 10 == 7, "tick {tick_index}");
+            assert_eq!(
+                tick.capture_slot.is_some(),
+                tick_index % 10 == 7,
+                "tick {tick_index}"
+            );
             if tick_index % 10 == 0 {
                 // The decision tick: the frame measured 3 ticks ago is usable (latency <= 30 ms).
                 assert!((aoi - 0.03).abs() < 1e-9, "tick {tick_index}: {aoi}");
             }
         }
-        assert!(TimingConfig { latency_max_s: 0.1, ..cfg }.validate().is_err());
+        assert!(
+            TimingConfig {
+                latency_max_s: 0.1,
+                ..cfg
+            }
+            .validate()
+            .is_err()
+        );
     }
 
     #[test]

@@ -1,0 +1,198 @@
+//! The navigation task of one episode (paper Section V): a prism forest, a start at one end of
+//! the path, the goal at the other, a desired speed and the limits that end the episode.
+
+use asyncnav_core::EnvRng;
+use asyncnav_world::{ForestParams, World};
+
+use crate::error::{SimError, invalid};
+
+/// What every episode of a batch draws from. Lengths in m, speeds in m/s, times in s.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskConfig {
+    /// Path length along x: start near x = 0, goal at x = path_length (the paper: 20 m).
+    pub path_length: f32,
+    /// Width of the forest across y (centred on y = 0).
+    pub width: f32,
+    /// Prisms per m^2 (the paper's dense field: 0.2).
+    pub density: f32,
+    /// Horizontal side lengths of the prisms (the paper: 0.4-0.6 m).
+    pub side: (f32, f32),
+    /// Prism heights; all taller than the height corridor so that no policy can fly over.
+    pub height: (f32, f32),
+    /// Desired speed per episode, uniform in [lo, hi] (the paper's training: [1, 4]); fixed
+    /// when lo == hi (the paper's evaluation: 2.5).
+    pub v_des: (f32, f32),
+    /// Start and goal y are uniform in [-lateral, lateral].
+    pub lateral: f32,
+    /// Flight height of start and goal.
+    pub flight_height: f32,
+    /// No prism footprint within this distance of the start or the goal.
+    pub clear_radius: f32,
+    /// The goal is reached within this distance (3-D).
+    pub goal_radius: f32,
+    /// The vehicle is a sphere of this radius for collisions (the Hummingbird's arm is 0.17 m;
+    /// 0.3 m adds the propellers and a margin).
+    pub vehicle_radius: f32,
+    /// Leaving the forest's rectangle by more than this ends the episode (a limit violation).
+    pub area_margin: f32,
+    /// Flying above this ends the episode (a limit violation).
+    pub ceiling: f32,
+    /// Time limit = factor x path_length / v_des + slack (truncation, not failure).
+    pub time_limit_factor: f32,
+    pub time_limit_slack: f32,
+}
+
+impl Default for TaskConfig {
+    fn default() -> Self {
+        Self {
+            path_length: 20.0,
+            width: 10.0,
+            density: 0.2,
+            side: (0.4, 0.6),
+            height: (3.0, 6.0),
+            v_des: (1.0, 4.0),
+            lateral: 2.0,
+            flight_height: 1.5,
+            clear_radius: 1.0,
+            goal_radius: 1.0,
+            vehicle_radius: 0.3,
+            area_margin: 3.0,
+            ceiling: 4.0,
+            time_limit_factor: 2.0,
+            time_limit_slack: 2.0,
+        }
+    }
+}
+
+impl TaskConfig {
+    /// Check every field; the error names the rule broken.
+    pub fn validate(&self) -> Result<(), SimError> {
+        let rules = [
+            ("path_length > 0", self.path_length > 0.0),
+            ("width > 0", self.width > 0.0),
+            ("density >= 0", self.density >= 0.0),
+            (
+                "0 < side.0 <= side.1",
+                0.0 < self.side.0 && self.side.0 <= self.side.1,
+            ),
+            (
+                "0 < height.0 <= height.1",
+                0.0 < self.height.0 && self.height.0 <= self.height.1,
+            ),
+            (
+                "0 < v_des.0 <= v_des.1",
+                0.0 < self.v_des.0 && self.v_des.0 <= self.v_des.1,
+            ),
+            (
+                "0 <= lateral <= width / 2",
+                0.0 <= self.lateral && self.lateral <= self.width / 2.0,
+            ),
+            (
+                "vehicle_radius < flight_height < ceiling",
+                self.vehicle_radius < self.flight_height && self.flight_height < self.ceiling,
+            ),
+            (
+                "clear_radius >= vehicle_radius",
+                self.clear_radius >= self.vehicle_radius,
+            ),
+            ("goal_radius > 0", self.goal_radius > 0.0),
+            ("vehicle_radius > 0", self.vehicle_radius > 0.0),
+            ("area_margin >= 0", self.area_margin >= 0.0),
+            ("time_limit_factor > 0", self.time_limit_factor > 0.0),
+            ("time_limit_slack >= 0", self.time_limit_slack >= 0.0),
+        ];
+        let finite = [
+            self.path_length,
+            self.width,
+            self.density,
+            self.side.0,
+            self.side.1,
+            self.height.0,
+            self.height.1,
+            self.v_des.0,
+            self.v_des.1,
+            self.lateral,
+            self.flight_height,
+            self.clear_radius,
+            self.goal_radius,
+            self.vehicle_radius,
+            self.area_margin,
+            self.ceiling,
+            self.time_limit_factor,
+            self.time_limit_slack,
+        ];
+        if !finite.iter().all(|v| v.is_finite()) {
+            return invalid("task: every value must be finite".into());
+        }
+        match rules.iter().find(|(_, ok)| !ok) {
+            Some((rule, _)) => invalid(format!("task: {rule} is violated")),
+            None => Ok(()),
+        }
+    }
+}
+
+/// One drawn episode.
+#[derive(Debug, Clone)]
+pub struct Episode {
+    pub world: World,
+    pub start: [f32; 3],
+    pub goal: [f32; 3],
+    pub v_des: f32,
+    /// Seconds.
+    pub time_limit: f64,
+}
+
+impl Episode {
+    /// Draw an episode from `rng`: the forest's own seed comes from the stream, so the same
+    /// (seed, env, episode number) always gives the same world.
+    pub fn draw(cfg: &TaskConfig, rng: &mut EnvRng) -> Result<Self, SimError> {
+        let lateral =
+            |rng: &mut EnvRng| rng.uniform(-f64::from(cfg.lateral), f64::from(cfg.lateral)) as f32;
+        let start = [0.0, lateral(rng), cfg.flight_height];
+        let goal = [cfg.path_length, lateral(rng), cfg.flight_height];
+        let v_des = rng.uniform(f64::from(cfg.v_des.0), f64::from(cfg.v_des.1)) as f32;
+        let params = ForestParams {
+            length: cfg.path_length,
+            width: cfg.width,
+            density: cfg.density,
+            side: cfg.side,
+            height: cfg.height,
+            keep_clear: vec![
+                [start[0], start[1], cfg.clear_radius],
+                [goal[0], goal[1], cfg.clear_radius],
+            ],
+            seed: rng.next_u64(),
+        };
+        let world =
+            World::forest(&params).map_err(|e| SimError::InvalidConfig(format!("forest: {e}")))?;
+        let path = f64::from(cfg.path_length);
+        let time_limit = f64::from(cfg.time_limit_factor) * path / f64::from(v_des)
+            + f64::from(cfg.time_limit_slack);
+        Ok(Self {
+            world,
+            start,
+            goal,
+            v_des,
+            time_limit,
+        })
+    }
+
+    /// Whether `p` is outside the flight area or above the ceiling.
+    pub fn out_of_limits(&self, cfg: &TaskConfig, p: [f32; 3]) -> bool {
+        let m = cfg.area_margin;
+        p[0] < -m
+            || p[0] > cfg.path_length + m
+            || p[1].abs() > cfg.width / 2.0 + m
+            || p[2] > cfg.ceiling
+    }
+
+    /// Whether `p` is within the goal radius.
+    pub fn reached(&self, cfg: &TaskConfig, p: [f32; 3]) -> bool {
+        let d2: f32 = p
+            .iter()
+            .zip(self.goal)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum();
+        d2 <= cfg.goal_radius * cfg.goal_radius
+    }
+}

@@ -1,0 +1,182 @@
+"""The gymnasium environments of the paper's task: ``asyncnav/ForestNav-v0``.
+
+A policy flies 20 m through a prism forest at 100 Hz on LiDAR pseudo-images that, with
+``timing="async"``, arrive at 10 Hz and are already old; the observation carries their age.
+The simulation is the Rust ``NavBatch`` (one call per batch step); these classes give it the
+gymnasium API: :class:`ForestNavVectorEnv` (native batch) and :class:`ForestNavEnv` (one env).
+
+Observation (Dict): ``image`` (1, 13, 60) float32 min-range pseudo-image (m, the pillar grid),
+``state`` (17,) = [p_rel (3, body frame), q (4, w x y z), v (3, body), omega (3, body),
+a_prev (3), v_des (1)], ``aoi`` (1,) age of information of the image, seconds.
+Action: Box([-1, 1]^3), times ``v_max`` = (5, 5, 2) m/s: the velocity command in the heading
+frame (x forward, y left, rotated by yaw only; z up).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from asyncnav import _core
+from asyncnav.envs.render import render_topdown
+
+OUTCOMES = {1: "goal", 2: "collision", 3: "limit", 4: "timeout"}
+REWARD_TERM_NAMES = ("static_safety", "velocity", "height", "attitude", "terminal")
+STATE_DIM = 17
+
+
+def _spaces(batch: Any) -> tuple[spaces.Dict, spaces.Box]:
+    image_shape = batch.image_shape
+    obs = spaces.Dict(
+        {
+            "image": spaces.Box(0.0, 1e3, image_shape, np.float32),
+            "state": spaces.Box(-np.inf, np.inf, (STATE_DIM,), np.float32),
+            "aoi": spaces.Box(0.0, np.inf, (1,), np.float32),
+        }
+    )
+    return obs, spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+
+def _info(batch: Any) -> dict[str, np.ndarray]:
+    raw = batch.info()
+    outcome = raw["outcome"]
+    ended = outcome != 0
+    info = {k: raw[k] for k in ("reward_terms", "outcome", "v_des", "position")}
+    info["success"] = outcome == 1
+    info["collision"] = outcome == 2
+    info["limit"] = outcome == 3
+    info["timeout"] = outcome == 4
+    for k in ("path_length", "mean_speed", "mean_aoi", "duration", "episode_return"):
+        info[k] = raw[k]
+        info[f"_{k}"] = ended  # gymnasium's vector-info mask: valid where an episode ended
+    return info
+
+
+class _Trace:
+    """Positions flown by env 0, for the top-down picture."""
+
+    def __init__(self) -> None:
+        self.points: list[np.ndarray] = []
+
+    def restart(self, position: np.ndarray) -> None:
+        self.points = [position.copy()]
+
+    def add(self, position: np.ndarray) -> None:
+        self.points.append(position.copy())
+
+
+def _render(batch: Any, trace: _Trace, env: int = 0) -> np.ndarray:
+    start, goal = batch.start_goal(env)
+    position = trace.points[-1] if trace.points else np.asarray(start)
+    return render_topdown(
+        boxes=batch.boxes(env),
+        bounds=(-2.0, goal[0] + 2.0, -7.0, 7.0),
+        position=position,
+        trajectory=np.asarray(trace.points) if trace.points else None,
+        goal=goal,
+    )
+
+
+class ForestNavVectorEnv(VectorEnv):
+    """N envs in one Rust batch; autoreset in gymnasium's NEXT_STEP mode.
+
+    Keyword arguments configure the task and timing (see ``asyncnav._core.NavBatch``):
+    ``timing`` ("ideal" | "async" | "sync"), ``perception_hz``, ``control_hz``, ``latency``
+    (min, max) s, ``drop_prob``, ``density``, ``path_length``, ``width``, ``side``, ``height``,
+    ``v_des`` (lo, hi) m/s or a fixed float, ``lidar`` ("grid" | "mid360"), ``range_noise_std``,
+    ``dropout``, ``physics_dt``, ``randomize_vehicle``, ``seed``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs: Any):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        v_des = kwargs.get("v_des")
+        if isinstance(v_des, int | float):
+            kwargs["v_des"] = (float(v_des), float(v_des))
+        self._batch = _core.NavBatch(num_envs, **kwargs)
+        self.num_envs = num_envs
+        self.render_mode = render_mode
+        self.single_observation_space, self.single_action_space = _spaces(self._batch)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self._batch.control_dt)}
+        self._trace = _Trace()
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        image, state, aoi = self._batch.observation()
+        return {"image": image, "state": state, "aoi": aoi}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._batch.reset(seed)
+        info = _info(self._batch)
+        self._trace.restart(info["position"][0])
+        return self._observation(), info
+
+    def step(self, actions):
+        actions = np.asarray(actions, dtype=np.float32)
+        if actions.shape != (self.num_envs, 3):
+            raise ValueError(f"actions must be ({self.num_envs}, 3), got {actions.shape}")
+        self._batch.step(actions)
+        reward, terminated, truncated = self._batch.transition()
+        info = _info(self._batch)
+        self._trace.add(info["position"][0])
+        return self._observation(), reward, terminated, truncated, info
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return _render(self._batch, self._trace)
+        return None
+
+    @property
+    def batch(self) -> Any:
+        """The Rust batch underneath (boxes, start and goal of each env)."""
+        return self._batch
+
+
+class ForestNavEnv(gym.Env):
+    """One env of the task (a batch of one); same keyword arguments as the vector env."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any):
+        self._vec = ForestNavVectorEnv(1, render_mode=render_mode, **kwargs)
+        self.render_mode = render_mode
+        self.observation_space = self._vec.single_observation_space
+        self.action_space = self._vec.single_action_space
+
+    @staticmethod
+    def _first(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {k: v[0] for k, v in obs.items()}
+
+    @staticmethod
+    def _first_info(info: dict[str, np.ndarray]) -> dict[str, Any]:
+        return {k: v[0] for k, v in info.items() if not k.startswith("_")}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        obs, info = self._vec.reset(seed=seed)
+        return self._first(obs), self._first_info(info)
+
+    def step(self, action):
+        action = np.asarray(action, dtype=np.float32)
+        if action.shape != (3,):
+            raise ValueError(f"action must be (3,), got {action.shape}")
+        obs, reward, terminated, truncated, info = self._vec.step(action[None])
+        return (
+            self._first(obs),
+            float(reward[0]),
+            bool(terminated[0]),
+            bool(truncated[0]),
+            self._first_info(info),
+        )
+
+    def render(self):
+        return self._vec.render()
