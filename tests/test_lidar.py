@@ -4,6 +4,7 @@ float64 pillarization."""
 import numpy as np
 import pytest
 import reference as ref
+
 from asyncnav import Lidar, World
 
 SENSOR = np.array([10.0, 0.0, 1.5], np.float32)

@@ -35,8 +35,10 @@ def _spaces(batch: Any) -> tuple[spaces.Dict, spaces.Box]:
     obs = spaces.Dict(
         {
             "image": spaces.Box(0.0, 1e3, image_shape, np.float32),
-            "state": spaces.Box(-np.inf, np.inf, (STATE_DIM,), np.float32),
-            "aoi": spaces.Box(0.0, np.inf, (1,), np.float32),
+            # Finite bounds far outside any reachable value (positions within tens of metres,
+            # speeds of m/s, rates of rad/s; an AoI of seconds only with many dropped frames).
+            "state": spaces.Box(-1e4, 1e4, (STATE_DIM,), np.float32),
+            "aoi": spaces.Box(0.0, 1e4, (1,), np.float32),
         }
     )
     return obs, spaces.Box(-1.0, 1.0, (3,), np.float32)

@@ -1,0 +1,208 @@
+"""The asynchronous navigation environment through gymnasium's API."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from gymnasium.vector import AutoresetMode
+
+import asyncnav
+from asyncnav.envs.nav import REWARD_TERM_NAMES, ForestNavEnv, ForestNavVectorEnv
+
+ENV_ID = "asyncnav/ForestNav-v0"
+
+
+def forward(n, speed=0.5):
+    a = np.zeros((n, 3), np.float32)
+    a[:, 0] = speed
+    return a
+
+
+def test_registered_and_passes_gymnasiums_checker():
+    env = gym.make(ENV_ID)
+    assert isinstance(env.unwrapped, ForestNavEnv)
+    check_env(env.unwrapped, skip_render_check=False)
+    obs, _ = env.reset(seed=0)
+    assert obs["image"].shape == (1, 13, 60) and obs["image"].dtype == np.float32
+    assert obs["state"].shape == (17,) and obs["aoi"].shape == (1,)
+    env.close()
+
+
+def test_make_vec_gives_the_native_batch_with_next_step_autoreset():
+    venv = gym.make_vec(ENV_ID, num_envs=4, vectorization_mode="vector_entry_point")
+    assert isinstance(venv.unwrapped, ForestNavVectorEnv)
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    obs, info = venv.reset(seed=3)
+    assert obs["image"].shape == (4, 1, 13, 60) and obs["state"].shape == (4, 17)
+    assert venv.observation_space.contains(obs)
+    venv.close()
+
+
+def test_initial_state_points_at_the_goal_and_holds_v_des():
+    venv = ForestNavVectorEnv(3, seed=0, v_des=2.5)
+    obs, info = venv.reset(seed=0)
+    for i in range(3):
+        start, goal = venv.batch.start_goal(i)
+        p_rel = np.asarray(goal) - np.asarray(start)
+        # The vehicle starts level, facing the goal: p_rel in the body frame is (|g - s|, 0, 0).
+        np.testing.assert_allclose(obs["state"][i, :3], [np.linalg.norm(p_rel), 0, 0], atol=1e-4)
+        assert abs(np.linalg.norm(obs["state"][i, 3:7]) - 1) < 1e-6
+    np.testing.assert_array_equal(obs["state"][:, 13:16], 0)  # no previous action
+    np.testing.assert_allclose(obs["state"][:, 16], 2.5)
+    np.testing.assert_array_equal(obs["aoi"], 0)
+    assert np.all(obs["image"] <= 10.0) and np.all(obs["image"] >= 0.1)
+
+
+def test_the_same_seed_reproduces_a_rollout_with_one_or_two_threads():
+    def rollout(threads):
+        asyncnav.set_num_threads(threads)
+        venv = ForestNavVectorEnv(8, seed=5)
+        obs, _ = venv.reset(seed=11)
+        rng = np.random.default_rng(0)
+        out = [obs["image"].copy(), obs["state"].copy()]
+        for _ in range(120):
+            obs, r, te, tr, _ = venv.step(rng.uniform(-1, 1, (8, 3)).astype(np.float32))
+            out += [obs["image"].copy(), obs["state"].copy(), obs["aoi"].copy(), r, te, tr]
+        return out
+
+    before = asyncnav.get_num_threads()
+    try:
+        one, two = rollout(1), rollout(2)
+    finally:
+        asyncnav.set_num_threads(before)
+    for a, b in zip(one, two, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_bad_actions_raise_and_change_nothing():
+    venv = ForestNavVectorEnv(2, seed=0)
+    obs, _ = venv.reset(seed=0)
+    with pytest.raises(ValueError, match=r"actions must be \(2, 3\)"):
+        venv.step(np.zeros((2, 2), np.float32))
+    bad = forward(2)
+    bad[1, 2] = np.nan
+    with pytest.raises(ValueError, match="actions must be finite"):
+        venv.step(bad)
+    obs2, *_ = venv.step(np.zeros((2, 3), np.float32))
+    env = ForestNavEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must be \(3,\)"):
+        env.step(np.zeros(4, np.float32))
+
+
+def run_until_end(venv, actions, limit=3000):
+    for k in range(limit):
+        obs, r, te, tr, info = venv.step(actions)
+        if te[0] or tr[0]:
+            return k, obs, r, te, tr, info
+    raise AssertionError("episode did not end")
+
+
+def test_collision_ends_the_episode_and_next_step_resets():
+    venv = ForestNavVectorEnv(1, seed=2, v_des=2.5)
+    venv.reset(seed=2)
+    # Flying straight at 4 m/s through a 0.2 /m^2 forest hits a prism (or, rarely, gets through).
+    k, obs, r, te, tr, info = run_until_end(venv, forward(1, 0.8))
+    assert te[0] and not tr[0]
+    assert info["outcome"][0] in (1, 2)
+    if info["collision"][0]:
+        assert info["reward_terms"][0, 4] == -20.0
+        assert info["_path_length"][0] and 0 < info["path_length"][0] < 25
+    # NEXT_STEP: the following step ignores the action and starts the next episode.
+    obs, r, te, tr, info = venv.step(forward(1, 0.8))
+    assert r[0] == 0 and not te[0] and not tr[0] and obs["aoi"][0, 0] == 0
+    np.testing.assert_array_equal(obs["state"][0, 13:16], 0)
+
+
+def test_climbing_out_of_the_corridor_is_a_limit_violation():
+    venv = ForestNavVectorEnv(1, seed=0, density=0.0)
+    venv.reset(seed=0)
+    up = np.array([[0.0, 0.0, 1.0]], np.float32)
+    k, obs, r, te, tr, info = run_until_end(venv, up)
+    assert info["limit"][0] and te[0]
+    assert info["position"][0, 2] > 3.9
+    assert info["reward_terms"][0, 2] < 0  # the height penalty above z_max = 3 m
+
+
+def test_hovering_times_out_as_truncation():
+    venv = ForestNavVectorEnv(1, seed=0, density=0.0, v_des=4.0)
+    venv.reset(seed=0)
+    k, obs, r, te, tr, info = run_until_end(venv, np.zeros((1, 3), np.float32))
+    assert tr[0] and not te[0] and info["timeout"][0]
+    # Time limit = 2 x 20 m / 4 m/s + 2 s = 12 s = 1200 control steps.
+    assert k + 1 == 1200
+    assert info["duration"][0] == pytest.approx(12.0, abs=1e-3)
+
+
+def test_flying_to_the_goal_in_an_empty_world_succeeds():
+    venv = ForestNavVectorEnv(1, seed=4, density=0.0, v_des=2.0)
+    obs, _ = venv.reset(seed=4)
+    for _ in range(3000):
+        p_rel = obs["state"][:, :3]
+        # Steer along the body-frame goal direction at 2 m/s (body ~ heading frame when level).
+        a = np.clip(p_rel / np.linalg.norm(p_rel, axis=1, keepdims=True) * 2.0 / 5.0, -1, 1)
+        a[:, 2] = np.clip(p_rel[:, 2], -0.4, 0.4)
+        obs, r, te, tr, info = venv.step(a.astype(np.float32))
+        if te[0] or tr[0]:
+            break
+    assert info["success"][0], info["outcome"]
+    assert info["reward_terms"][0, 4] == 20.0
+    assert info["mean_speed"][0] == pytest.approx(2.0, abs=0.5)
+    assert 19.0 < info["path_length"][0] < 24.0
+
+
+def test_timing_modes_give_their_ages():
+    ages = {}
+    for timing in ("ideal", "async", "sync"):
+        venv = ForestNavVectorEnv(16, seed=1, timing=timing, density=0.0)
+        venv.reset(seed=1)
+        seen = []
+        for _ in range(60):
+            obs, *_ = venv.step(np.zeros((16, 3), np.float32))
+            seen.append(obs["aoi"][:, 0].copy())
+        ages[timing] = np.concatenate(seen)
+    np.testing.assert_array_equal(ages["ideal"], 0)
+    a = ages["async"][16 * 15 :]  # after the first frame of every env
+    assert a.min() >= 0.0 and a.max() <= 0.13 + 1e-6
+    assert 0.04 < a.mean() < 0.09  # about half a period plus the mean latency
+    # Sync: one step is one 10 Hz period; the frame is 30 ms old at every decision.
+    np.testing.assert_allclose(ages["sync"], 0.03, atol=1e-6)
+
+
+def test_sync_step_covers_a_perception_period():
+    venv = ForestNavVectorEnv(1, seed=0, timing="sync", density=0.0, v_des=4.0)
+    venv.reset(seed=0)
+    k, *_, info = run_until_end(venv, np.zeros((1, 3), np.float32))
+    assert k + 1 == 120  # 12 s at one decision per 0.1 s
+
+
+def test_reward_terms_sum_to_the_reward():
+    venv = ForestNavVectorEnv(8, seed=0)
+    venv.reset(seed=0)
+    for _ in range(50):
+        obs, r, te, tr, info = venv.step(forward(8, 0.4))
+        np.testing.assert_allclose(info["reward_terms"].sum(axis=1), r, rtol=1e-5, atol=1e-5)
+    assert len(REWARD_TERM_NAMES) == info["reward_terms"].shape[1]
+
+
+def test_rgb_array_render():
+    env = ForestNavEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    for _ in range(20):
+        env.step(np.array([0.3, 0.0, 0.0], np.float32))
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) >= 4  # background, prisms, vehicle, path
+
+
+def test_bad_configuration_raises():
+    with pytest.raises(ValueError, match="timing must be"):
+        ForestNavVectorEnv(1, timing="fast")
+    with pytest.raises(ValueError, match="perception_hz"):
+        ForestNavVectorEnv(1, perception_hz=0.0)
+    with pytest.raises(ValueError, match="lidar must be"):
+        ForestNavVectorEnv(1, lidar="velodyne")
+    with pytest.raises(ValueError, match="num_envs"):
+        ForestNavVectorEnv(0)
