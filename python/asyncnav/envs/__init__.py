@@ -1,0 +1,1 @@
+"""Gymnasium environments of the paper's task and their top-down rendering."""
