@@ -21,8 +21,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 import asyncnav  # noqa: E402
-from _timing import machine  # noqa: E402
 from asyncnav.envs.nav import ForestNavVectorEnv  # noqa: E402
+
+from _timing import machine  # noqa: E402
 
 
 def peak_rss_mib() -> float:

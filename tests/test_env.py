@@ -154,16 +154,21 @@ def test_flying_to_the_goal_in_an_empty_world_succeeds():
 
 
 def test_timing_modes_give_their_ages():
-    ages = {}
+    ages, new_frames = {}, {}
     for timing in ("ideal", "async", "sync"):
         venv = ForestNavVectorEnv(16, seed=1, timing=timing, density=0.0)
         venv.reset(seed=1)
-        seen = []
+        seen, fresh = [], []
         for _ in range(60):
-            obs, *_ = venv.step(np.zeros((16, 3), np.float32))
+            obs, _, _, _, info = venv.step(np.zeros((16, 3), np.float32))
             seen.append(obs["aoi"][:, 0].copy())
+            fresh.append(info["new_frame"].copy())
         ages[timing] = np.concatenate(seen)
+        new_frames[timing] = np.concatenate(fresh)
     np.testing.assert_array_equal(ages["ideal"], 0)
+    assert new_frames["ideal"].all()
+    # Async 10 Hz: about one new frame every 10 steps per env.
+    assert 0.07 < new_frames["async"][16 * 15 :].mean() < 0.13
     a = ages["async"][16 * 15 :]  # after the first frame of every env
     assert a.min() >= 0.0 and a.max() <= 0.13 + 1e-6
     assert 0.04 < a.mean() < 0.09  # about half a period plus the mean latency

@@ -179,6 +179,8 @@ struct EnvSlot {
     outcome: Outcome,
     /// The previous step ended the episode: this step resets the env.
     needs_reset: bool,
+    /// A frame became usable during this step (or the episode began).
+    new_frame: bool,
     // Per-step results, copied into the batch's buffers after the parallel section.
     step_reward: f32,
     step_terms: RewardTerms,
@@ -199,6 +201,9 @@ pub struct Outputs {
     pub state: Vec<f32>,
     /// (N,) age of information of the image, seconds.
     pub aoi: Vec<f32>,
+    /// (N,) the image is a frame the env has not shown before (always at a reset and in ideal
+    /// timing): a learner runs its CNN on these only and reuses the feature otherwise.
+    pub new_frame: Vec<bool>,
     /// (N,) reward of the step (summed over its ticks).
     pub reward: Vec<f32>,
     /// (N, 5) reward terms of the step (see [`REWARD_TERMS`]).
@@ -325,6 +330,7 @@ impl NavBatch {
                 stats: EpisodeStats::default(),
                 outcome: Outcome::Running,
                 needs_reset: false,
+                new_frame: true,
                 step_reward: 0.0,
                 step_terms: RewardTerms::default(),
                 summary: None,
@@ -483,6 +489,7 @@ impl NavBatch {
             v.resize(n, 0.0);
         }
         o.terminated.resize(n, false);
+        o.new_frame.resize(n, false);
         o.truncated.resize(n, false);
         o.outcome.resize(n, 0);
     }
@@ -523,6 +530,7 @@ impl NavBatch {
             env.step_reward = 0.0;
             env.step_terms = RewardTerms::default();
             env.summary = None;
+            env.new_frame = false;
             if !env.needs_reset {
                 env.stats.decisions += 1;
             }
@@ -611,6 +619,7 @@ impl NavBatch {
             s[13..16].copy_from_slice(&env.a_prev);
             s[16] = env.episode.v_des;
             o.aoi[i] = env.schedule.aoi(env.t) as f32;
+            o.new_frame[i] = env.new_frame;
             o.reward[i] = env.step_reward;
             let t = env.step_terms;
             o.reward_terms[i * REWARD_TERMS..(i + 1) * REWARD_TERMS].copy_from_slice(&[
@@ -663,6 +672,7 @@ fn tick_env(
         .rotation()
         .map_err(|e| sim_err("vehicle state")(e.to_string()))?;
     let tick = env.schedule.tick(env.t, &mut env.rng);
+    env.new_frame |= tick.new_frame;
     if let Some(slot) = tick.capture_slot {
         let key = (env.index as u64) << 32 | env.episode_number;
         lidar

@@ -48,7 +48,7 @@ def _info(batch: Any) -> dict[str, np.ndarray]:
     raw = batch.info()
     outcome = raw["outcome"]
     ended = outcome != 0
-    info = {k: raw[k] for k in ("reward_terms", "outcome", "v_des", "position")}
+    info = {k: raw[k] for k in ("reward_terms", "outcome", "new_frame", "v_des", "position")}
     info["success"] = outcome == 1
     info["collision"] = outcome == 2
     info["limit"] = outcome == 3
