@@ -22,6 +22,13 @@ from asyncnav.tem import temporal_encoding
 __version__: str = _core.__version__
 
 
+def load_policy(source="pretrained"):
+    """A trained TEMPolicy (torch) from a policy file, a checkpoint or "pretrained"."""
+    from asyncnav.training.policy_io import load_policy as _load
+
+    return _load(source)
+
+
 def _register_environments() -> None:
     import gymnasium
 
@@ -42,6 +49,7 @@ __all__ = [
     "World",
     "__version__",
     "get_num_threads",
+    "load_policy",
     "pillarize",
     "set_num_threads",
     "temporal_encoding",

@@ -22,6 +22,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     fly.add_argument("--speed", type=float, default=2.5, help="desired speed, m/s")
     fly.add_argument("--density", type=float, default=0.2, help="prisms per m^2")
     fly.add_argument("--out", default=".", help="folder for flight.png and flight.gif")
+    train = commands.add_parser("train", help="PPO with the two-stage curriculum (resumable)")
+    train.add_argument("--config", help="JSON or TOML file of TrainConfig fields")
+    train.add_argument("--out", help="run folder (checkpoint.pt, tb/ logs, config.json)")
+    train.add_argument("--envs", type=int, help="parallel envs")
+    train.add_argument("--stage1-steps", type=int, help="env steps of stage I (ideal timing)")
+    train.add_argument("--stage2-steps", type=int, help="env steps of stage II (async timing)")
+    train.add_argument("--seed", type=int)
+    train.add_argument("--no-tem", action="store_true", help="the TEM ablation")
+    train.add_argument("--resume", action="store_true", help="continue from --out/checkpoint.pt")
+    train.add_argument("--max-updates", type=int, help="stop after this many PPO updates")
+    ev = commands.add_parser("eval", help="success/collision/timeout rates of a policy")
+    ev.add_argument(
+        "--policy", default="pretrained", help="policy file, checkpoint or 'pretrained'"
+    )
+    ev.add_argument("--trials", type=int, default=100)
+    ev.add_argument("--density", type=float, default=0.2)
+    ev.add_argument("--speed", type=float, default=2.5)
+    ev.add_argument("--timing", choices=["async", "ideal", "sync"], default="async")
+    ev.add_argument("--perception-hz", type=float, default=10.0)
+    ev.add_argument("--seed", type=int, default=12345, help="evaluation worlds (not training's)")
+    ev.add_argument("--json", help="also write the result to this file")
     args = parser.parse_args(argv)
 
     if args.version:
@@ -36,6 +57,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         demo_main(num_rays=args.rays, repeats=args.repeats)
         return 0
+    if args.command == "train":
+        return _train(args)
+    if args.command == "eval":
+        return _eval(args)
     if args.command == "fly":
         from asyncnav.flight_demo import fly as fly_episode
 
@@ -55,6 +80,52 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     parser.print_help()
     return 2
+
+
+def _train(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from asyncnav.training.trainer import TrainConfig, Trainer
+
+    cfg = TrainConfig.from_file(args.config) if args.config else TrainConfig()
+    overrides = {
+        "out_dir": args.out,
+        "num_envs": args.envs,
+        "stage1_env_steps": args.stage1_steps,
+        "stage2_env_steps": args.stage2_steps,
+        "seed": args.seed,
+    }
+    cfg = dataclasses.replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
+    if args.no_tem:
+        cfg = dataclasses.replace(cfg, use_tem=False)
+    cfg.validate()
+    trainer = Trainer(cfg, resume=args.resume)
+    trainer.run(max_updates=args.max_updates)
+    print(f"checkpoint: {trainer.checkpoint_path}")
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    import json
+
+    from asyncnav.training.evaluate import evaluate
+    from asyncnav.training.policy_io import load_policy
+
+    policy = load_policy(args.policy)
+    result = evaluate(
+        policy,
+        trials=args.trials,
+        density=args.density,
+        speed=args.speed,
+        timing=args.timing,
+        perception_hz=args.perception_hz,
+        seed=args.seed,
+    )
+    print(json.dumps(result, indent=2))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(result, f, indent=2)
+    return 0
 
 
 if __name__ == "__main__":

@@ -36,12 +36,15 @@ class PerceptionCNN(nn.Module):
         self.image_shape = tuple(image_shape)
         self.input_scale = 1.0 / r_max
         channels = self.image_shape[0]
+        # Small on purpose: on a CPU the CNN's backward pass bounds PPO's throughput. Striding
+        # the azimuth at once (60 -> 30 columns) and 8/16/32 channels cost about 0.3 M
+        # multiply-adds per image, a ninth of a 16/32/32 stack at full resolution.
         self.conv = nn.Sequential(
-            nn.Conv2d(channels, 16, kernel_size=3, padding=1),
+            nn.Conv2d(channels, 8, kernel_size=3, stride=(1, 2), padding=1),
             nn.ELU(),
-            nn.Conv2d(16, 32, kernel_size=3, stride=(1, 2), padding=1),
+            nn.Conv2d(8, 16, kernel_size=3, stride=2, padding=1),
             nn.ELU(),
-            nn.Conv2d(32, 32, kernel_size=3, stride=2, padding=1),
+            nn.Conv2d(16, 32, kernel_size=3, stride=2, padding=1),
             nn.ELU(),
             nn.Flatten(),
         )

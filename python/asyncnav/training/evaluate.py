@@ -1,0 +1,82 @@
+"""Success, collision and timeout rates of a policy over a fixed set of worlds.
+
+Each of E envs flies a fixed quota of episodes (``trials`` in all), and env e's k-th episode
+always has the world drawn from the stream (seed, e) at episode k: every policy evaluated with
+the same seed meets the same worlds, whatever order its episodes end in.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from asyncnav.envs.nav import ForestNavVectorEnv
+from asyncnav.models.policy import TEMPolicy
+
+
+@torch.no_grad()
+def evaluate(
+    policy: TEMPolicy,
+    *,
+    trials: int = 100,
+    density: float = 0.2,
+    speed: float = 2.5,
+    timing: str = "async",
+    perception_hz: float = 10.0,
+    seed: int = 0,
+    num_envs: int | None = None,
+    deterministic: bool = True,
+    **env_kwargs,
+) -> dict[str, float | int]:
+    """Fly ``trials`` episodes; returns success_rate, collision_rate, timeout_rate (limit
+    violations count as neither and are reported as limit_rate), mean_speed (m/s, over all
+    episodes), mean_aoi (s) and trials."""
+    if trials < 1:
+        raise ValueError(f"trials must be >= 1, got {trials}")
+    envs = min(trials, num_envs or 64)
+    quota = np.full(envs, trials // envs)
+    quota[: trials % envs] += 1
+    env = ForestNavVectorEnv(
+        envs,
+        seed=seed,
+        timing=timing,
+        perception_hz=perception_hz,
+        density=density,
+        v_des=float(speed),
+        **env_kwargs,
+    )
+    obs, info = env.reset(seed=seed)
+    policy.eval()
+    z = torch.zeros(envs, policy.cnn.feature_dim)
+    fresh = np.ones(envs, dtype=bool)
+    flown = np.zeros(envs, dtype=np.int64)
+    counts = {1: 0, 2: 0, 3: 0, 4: 0}
+    speeds, aois = [], []
+    while (flown < quota).any():
+        idx = np.flatnonzero(fresh)
+        if len(idx):
+            z[idx] = policy.encode(torch.from_numpy(obs["image"][idx]))
+        action, _, _ = policy.act(
+            z,
+            torch.from_numpy(obs["state"]),
+            torch.from_numpy(obs["aoi"][:, 0]),
+            deterministic=deterministic,
+        )
+        obs, _, term, trunc, info = env.step(action.numpy())
+        fresh = info["new_frame"]
+        for k in np.flatnonzero(term | trunc):
+            if flown[k] < quota[k]:
+                counts[int(info["outcome"][k])] += 1
+                speeds.append(float(info["mean_speed"][k]))
+                aois.append(float(info["mean_aoi"][k]))
+            flown[k] += 1
+    env.close()
+    return {
+        "success_rate": counts[1] / trials,
+        "collision_rate": counts[2] / trials,
+        "limit_rate": counts[3] / trials,
+        "timeout_rate": counts[4] / trials,
+        "mean_speed": float(np.mean(speeds)),
+        "mean_aoi": float(np.mean(aois)),
+        "trials": trials,
+    }

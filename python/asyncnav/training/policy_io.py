@@ -1,0 +1,55 @@
+"""Loading policies: from a training checkpoint, an exported policy file, or "pretrained"."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from asyncnav.errors import CheckpointError
+from asyncnav.models.policy import TEMPolicy
+from asyncnav.training.checkpoint import load_checkpoint, save_checkpoint
+
+PRETRAINED = "pretrained"
+
+
+def _pretrained_path() -> Path:
+    return Path(str(resources.files("asyncnav") / "data" / "pretrained_policy.pt"))
+
+
+def export_policy(checkpoint: str | Path, out: str | Path) -> Path:
+    """Write the model and its architecture from a training checkpoint to a small policy file."""
+    state = load_checkpoint(checkpoint)
+    cfg = state["config"]
+    return save_checkpoint(
+        out,
+        {
+            "model": state["model"],
+            "use_tem": cfg["use_tem"],
+            "hidden_dims": list(cfg["hidden_dims"]),
+            "trained_env_steps": sum(state["stage_steps"]),
+        },
+    )
+
+
+def load_policy(source: str | Path = PRETRAINED) -> TEMPolicy:
+    """A TEMPolicy in eval mode from a policy file, a training checkpoint, or "pretrained"."""
+    if str(source) == PRETRAINED:
+        path = _pretrained_path()
+        if not path.is_file():
+            raise FileNotFoundError(
+                "this build of asyncnav ships no pretrained policy yet; train one with "
+                "`asyncnav train` and pass its checkpoint path instead"
+            )
+    else:
+        path = Path(source)
+    state: dict[str, Any] = load_checkpoint(path)
+    if "config" in state:  # a training checkpoint
+        use_tem, hidden = state["config"]["use_tem"], state["config"]["hidden_dims"]
+    elif "use_tem" in state:
+        use_tem, hidden = state["use_tem"], state["hidden_dims"]
+    else:
+        raise CheckpointError(f"{path} holds no policy")
+    policy = TEMPolicy(use_tem=bool(use_tem), hidden_dims=tuple(hidden))
+    policy.load_state_dict(state["model"])
+    return policy.eval()

@@ -1,0 +1,231 @@
+"""PPO training with the paper's two-stage curriculum (Section III-E), resumable.
+
+Stage I trains with ideal perception (a new image every control step, AoI = 0) until it
+converges (its success rate over recent episodes reaches ``stage1_success`` or its step budget
+runs out); stage II continues the same network with asynchronous 10 Hz perception. Every
+``checkpoint_every`` updates an atomic checkpoint holds the model, optimiser, value normaliser,
+curriculum stage, step counters and RNG states; ``resume`` continues from it exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import deque
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from asyncnav.envs.nav import ForestNavVectorEnv
+from asyncnav.models.policy import TEMPolicy
+from asyncnav.training.checkpoint import load_checkpoint, save_checkpoint
+from asyncnav.training.ppo import PPOConfig, PPOLearner
+from asyncnav.training.rollout import RolloutCollector
+
+STAGES = ("ideal", "async")
+
+
+@dataclass
+class TrainConfig:
+    """Everything a run needs; ``env`` holds extra ForestNav keyword arguments."""
+
+    out_dir: str = "runs/default"
+    seed: int = 0
+    num_envs: int = 64
+    rollout_steps: int = 64
+    stage1_env_steps: int = 3_000_000
+    stage2_env_steps: int = 3_000_000
+    #: Stage I ends early once the success rate over the last 200 episodes reaches this.
+    stage1_success: float = 0.9
+    perception_hz: float = 10.0
+    use_tem: bool = True
+    hidden_dims: tuple[int, ...] = (256, 256)
+    torch_threads: int = 1
+    checkpoint_every: int = 10
+    env: dict[str, Any] = field(default_factory=dict)
+    ppo: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"unknown training config keys: {sorted(unknown)}")
+        cfg = cls(**data)
+        cfg.hidden_dims = tuple(cfg.hidden_dims)
+        cfg.validate()
+        return cfg
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> TrainConfig:
+        """Read a JSON or TOML file of TrainConfig fields."""
+        path = Path(path)
+        text = path.read_text()
+        if path.suffix == ".toml":
+            import tomllib
+
+            return cls.from_dict(tomllib.loads(text))
+        return cls.from_dict(json.loads(text))
+
+    def validate(self) -> None:
+        rules = {
+            "num_envs >= 1": self.num_envs >= 1,
+            "rollout_steps >= 2": self.rollout_steps >= 2,
+            "stage1_env_steps >= 0": self.stage1_env_steps >= 0,
+            "stage2_env_steps >= 0": self.stage2_env_steps >= 0,
+            "0 < stage1_success <= 1": 0 < self.stage1_success <= 1,
+            "perception_hz > 0": self.perception_hz > 0,
+            "torch_threads >= 1": self.torch_threads >= 1,
+            "checkpoint_every >= 1": self.checkpoint_every >= 1,
+        }
+        bad = [rule for rule, ok in rules.items() if not ok]
+        if bad:
+            raise ValueError(f"invalid training config: {', '.join(bad)}")
+        PPOConfig(**self.ppo)
+
+
+class Trainer:
+    """Runs the curriculum; :meth:`run` trains until both stages' budgets are spent."""
+
+    def __init__(self, config: TrainConfig, *, resume: bool = False, log: bool = True):
+        self.config = config
+        self.out = Path(config.out_dir)
+        self.out.mkdir(parents=True, exist_ok=True)
+        torch.set_num_threads(config.torch_threads)
+        torch.manual_seed(config.seed)
+        self.policy = TEMPolicy(use_tem=config.use_tem, hidden_dims=config.hidden_dims)
+        self.learner = PPOLearner(self.policy, PPOConfig(**config.ppo))
+        self.stage = 0
+        self.stage_steps = [0, 0]
+        self.updates = 0
+        self.recent = deque(maxlen=200)  # 1 success, 0 otherwise
+        self.generator = torch.Generator().manual_seed(config.seed)
+        if resume:
+            self._restore(self.checkpoint_path)
+        self.collector = self._collector()
+        self.writer = None
+        if log:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.writer = SummaryWriter(str(self.out / "tb"))
+        (self.out / "config.json").write_text(json.dumps(asdict(config), indent=2))
+
+    @property
+    def checkpoint_path(self) -> Path:
+        return self.out / "checkpoint.pt"
+
+    def _collector(self) -> RolloutCollector:
+        cfg = self.config
+        env = ForestNavVectorEnv(
+            cfg.num_envs,
+            seed=cfg.seed + 1000 * self.stage,
+            timing=STAGES[self.stage],
+            perception_hz=cfg.perception_hz,
+            **cfg.env,
+        )
+        # The rollout seed moves with progress, so a resumed run sees new worlds, not replays.
+        return RolloutCollector(env, self.policy, seed=cfg.seed + self.updates + 1000 * self.stage)
+
+    def state(self) -> dict[str, Any]:
+        return {
+            "model": self.policy.state_dict(),
+            "optimizer": self.learner.optimizer.state_dict(),
+            "value_normalizer": self.learner.value_normalizer.state_dict(),
+            "stage": self.stage,
+            "stage_steps": list(self.stage_steps),
+            "updates": self.updates,
+            "recent": list(self.recent),
+            "torch_rng": torch.get_rng_state(),
+            "generator": self.generator.get_state(),
+            "config": asdict(self.config),
+        }
+
+    def _restore(self, path: Path) -> None:
+        s = load_checkpoint(path)
+        self.policy.load_state_dict(s["model"])
+        self.learner.optimizer.load_state_dict(s["optimizer"])
+        self.learner.value_normalizer.load_state_dict(s["value_normalizer"])
+        self.stage, self.stage_steps, self.updates = (
+            s["stage"],
+            list(s["stage_steps"]),
+            s["updates"],
+        )
+        self.recent.extend(s["recent"])
+        torch.set_rng_state(s["torch_rng"])
+        self.generator.set_state(s["generator"])
+
+    def budget(self, stage: int) -> int:
+        return (self.config.stage1_env_steps, self.config.stage2_env_steps)[stage]
+
+    def done(self) -> bool:
+        return self.stage >= 1 and self.stage_steps[1] >= self.budget(1)
+
+    def update_once(self) -> dict[str, float]:
+        """One rollout and one PPO update; advances the curriculum when stage I converges."""
+        cfg, ppo = self.config, self.learner.config
+        t0 = time.perf_counter()
+        sim0, pol0 = self.collector.sim_seconds, self.collector.policy_seconds
+        batch, episodes = self.collector.collect(
+            cfg.rollout_steps, self.learner.value_normalizer, ppo.gamma, ppo.gae_lambda
+        )
+        t1 = time.perf_counter()
+        stats = self.learner.update(batch, generator=self.generator)
+        t2 = time.perf_counter()
+        steps = cfg.rollout_steps * cfg.num_envs
+        self.stage_steps[self.stage] += steps
+        self.updates += 1
+        self.recent.extend([1] * episodes.success + [0] * (episodes.episodes - episodes.success))
+        sim = self.collector.sim_seconds - sim0
+        stats.update(
+            stage=self.stage,
+            env_steps=sum(self.stage_steps),
+            success_rate=float(np.mean(self.recent)) if self.recent else 0.0,
+            episodes=episodes.episodes,
+            collision_rate=episodes.collision / max(episodes.episodes, 1),
+            mean_speed=episodes.speed_sum / max(episodes.episodes, 1),
+            env_steps_per_s=steps / (t2 - t0),
+            sim_fraction=sim / (t2 - t0),
+            policy_fraction=(self.collector.policy_seconds - pol0) / (t2 - t0),
+            update_fraction=(t2 - t1) / (t2 - t0),
+        )
+        if self.writer is not None:
+            for k, v in stats.items():
+                self.writer.add_scalar(f"train/{k}", v, sum(self.stage_steps))
+        advance = self.stage == 0 and (
+            self.stage_steps[0] >= self.budget(0)
+            or (
+                len(self.recent) == self.recent.maxlen
+                and stats["success_rate"] >= cfg.stage1_success
+            )
+        )
+        if advance:
+            self.stage = 1
+            self.recent.clear()
+            self.collector = self._collector()
+        return stats
+
+    def run(self, progress: bool = True, max_updates: int | None = None) -> None:
+        from tqdm import tqdm
+
+        total = self.budget(0) + self.budget(1)
+        bar = tqdm(total=total, initial=sum(self.stage_steps), unit="step", disable=not progress)
+        done_updates = 0
+        while not self.done() and (max_updates is None or done_updates < max_updates):
+            before = sum(self.stage_steps)
+            stats = self.update_once()
+            done_updates += 1
+            bar.update(sum(self.stage_steps) - before)
+            bar.set_postfix(
+                stage=STAGES[int(stats["stage"])],
+                success=f"{stats['success_rate']:.2f}",
+                sps=f"{stats['env_steps_per_s']:.0f}",
+            )
+            if self.updates % self.config.checkpoint_every == 0:
+                save_checkpoint(self.checkpoint_path, self.state())
+        save_checkpoint(self.checkpoint_path, self.state())
+        bar.close()
+        if self.writer is not None:
+            self.writer.flush()
