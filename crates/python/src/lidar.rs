@@ -89,8 +89,9 @@ fn worlds_of<'py>(worlds: &Bound<'py, PyAny>) -> PyResult<Vec<PyRef<'py, PyWorld
         .try_iter()
         .map_err(|_| PyValueError::new_err("worlds must be a World or a sequence of Worlds"))?
         .map(|w| {
-            w?.extract::<PyRef<'py, PyWorld>>()
-                .map_err(|_| PyValueError::new_err("worlds must be a World or a sequence of Worlds"))
+            w?.extract::<PyRef<'py, PyWorld>>().map_err(|_| {
+                PyValueError::new_err("worlds must be a World or a sequence of Worlds")
+            })
         })
         .collect()
 }
@@ -188,7 +189,12 @@ impl PyLidar {
     /// time t, in the sensor frame (what scan_ranges' ranges are measured along) or, with
     /// frame="body", with the mount rotation applied.
     #[pyo3(signature = (t, *, frame="sensor"))]
-    fn directions<'py>(&self, py: Python<'py>, t: f64, frame: &str) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    fn directions<'py>(
+        &self,
+        py: Python<'py>,
+        t: f64,
+        frame: &str,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let dirs = match frame {
             "sensor" => self.inner.directions(t).map_err(lidar_err)?.to_vec(),
             "body" => self.inner.body_directions(t).map_err(lidar_err)?,
@@ -284,8 +290,11 @@ impl PyLidar {
         let times = times_of(t)?;
         let r = self.inner.rays_per_frame();
         let mut out = vec![0.0f32; poses.len() * r];
-        py.detach(|| self.inner.scan_ranges_batch(&refs, &poses, &times, &mut out))
-            .map_err(lidar_err)?;
+        py.detach(|| {
+            self.inner
+                .scan_ranges_batch(&refs, &poses, &times, &mut out)
+        })
+        .map_err(lidar_err)?;
         PyArray1::from_vec(py, out).reshape([poses.len(), r])
     }
 
@@ -306,8 +315,11 @@ impl PyLidar {
         let times = times_of(t)?;
         let r = self.inner.rays_per_frame();
         let mut out = vec![0.0f32; poses.len() * r * 3];
-        py.detach(|| self.inner.scan_points_batch(&refs, &poses, &times, &mut out))
-            .map_err(lidar_err)?;
+        py.detach(|| {
+            self.inner
+                .scan_points_batch(&refs, &poses, &times, &mut out)
+        })
+        .map_err(lidar_err)?;
         PyArray1::from_vec(py, out).reshape([poses.len(), r, 3])
     }
 

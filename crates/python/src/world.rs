@@ -185,13 +185,15 @@ impl PyWorld {
 
     /// add_moving(box, velocity) -> index: a box (7,) that is where `box` says at the current
     /// time and moves at `velocity` (3,) m/s. Returns its index among the moving boxes.
-    fn add_moving(&mut self, r#box: &Bound<'_, PyAny>, velocity: &Bound<'_, PyAny>) -> PyResult<usize> {
+    fn add_moving(
+        &mut self,
+        r#box: &Bound<'_, PyAny>,
+        velocity: &Bound<'_, PyAny>,
+    ) -> PyResult<usize> {
         let (b, single) = rows::<7>(r#box, "box", true)?;
         let (v, vsingle) = rows::<3>(velocity, "velocity", true)?;
         if !single || !vsingle {
-            return Err(PyValueError::new_err(
-                "box must be (7,) and velocity (3,)",
-            ));
+            return Err(PyValueError::new_err("box must be (7,) and velocity (3,)"));
         }
         let p = Prism::from_row(b[0], self.inner.moving_obstacles().len()).map_err(world_err)?;
         self.inner.add_moving(p, v[0]).map_err(world_err)
@@ -228,7 +230,8 @@ impl PyWorld {
             } else {
                 Origins::PerRay(&o)
             };
-            self.inner.cast_rays(origins, &d, max_range, backend, &mut out)
+            self.inner
+                .cast_rays(origins, &d, max_range, backend, &mut out)
         })
         .map_err(world_err)?;
         Ok(PyArray1::from_vec(py, out))

@@ -10,6 +10,24 @@ use crate::prism::{Prism, PrismKernel};
 
 /// Most cells along one axis; larger worlds get larger cells.
 const MAX_CELLS_PER_AXIS: usize = 1024;
+/// Prisms listed per cell the grid aims at.
+const ENTRIES_PER_CELL: f32 = 4.0;
+
+/// A prism in a cell list: its kernel data and its footprint's squared circumradius.
+#[derive(Debug, Clone, Copy)]
+struct GridEntry {
+    k: PrismKernel,
+    radius_sq: f32,
+}
+
+impl From<&Prism> for GridEntry {
+    fn from(p: &Prism) -> Self {
+        let k = PrismKernel::from(p);
+        // Slightly enlarged so float32 rounding never rejects a ray that touches the box.
+        let radius_sq = (k.hx * k.hx + k.hy * k.hy) * (1.0 + 1e-4) + 1e-8;
+        Self { k, radius_sq }
+    }
+}
 
 #[derive(Debug, Clone)]
 pub(crate) struct UniformGrid {
@@ -21,7 +39,7 @@ pub(crate) struct UniformGrid {
     ny: usize,
     /// CSR offsets into `entries`, nx * ny + 1 of them, cell (i, j) at j * nx + i.
     offsets: Vec<u32>,
-    entries: Vec<PrismKernel>,
+    entries: Vec<GridEntry>,
     /// Every prism once, for points far outside the grid.
     all: Vec<PrismKernel>,
     /// The z span of all prisms: rays outside it in z cannot hit any.
@@ -66,11 +84,19 @@ impl UniformGrid {
             z_max = z_max.max(hi);
             diag_sum += f64::from(p.size[0]).hypot(f64::from(p.size[1]));
         }
-        // A cell about the mean footprint diagonal keeps both the lists and the walk short
-        // (measured in benches/raycast.rs: 1.0x to 1.5x the diagonal are within a few percent).
+        // Cells sized so that about ENTRIES_PER_CELL prisms are listed in each: a prism is
+        // listed in a cell when its centre lies within about half a diagonal of it, so a cell of
+        // side s lists density x (s + diagonal)^2 of them. Rays mostly cross empty space in the
+        // issue's forests, and the cheap circumradius rejection makes a listed prism cost less
+        // than a cell step: measured with examples/profile.rs on the reference forest, 1.25
+        // diagonals per cell cast at 85 ns/ray, 4 at 67; this rule with 2, 3, 4, 6, 8 entries
+        // per cell at 67, 65, 63, 69, 66.
         let mean_diag = (diag_sum / prisms.len() as f64) as f32;
         let (w, h) = ((b[2] - b[0]).max(1e-3), (b[3] - b[1]).max(1e-3));
-        let mut cell = (1.25 * mean_diag).max(1e-3);
+        let density = prisms.len() as f32 / (w * h);
+        let mut cell = ((ENTRIES_PER_CELL / density).sqrt() - mean_diag)
+            .max(mean_diag)
+            .max(1e-3);
         let limit = MAX_CELLS_PER_AXIS as f32;
         if w / cell > limit || h / cell > limit {
             cell = w.max(h) / limit;
@@ -102,11 +128,11 @@ impl UniformGrid {
             grid.offsets[k] += grid.offsets[k - 1];
         }
         let total = grid.offsets[nx * ny] as usize;
-        let filler = PrismKernel::from(&prisms[0]);
+        let filler = GridEntry::from(&prisms[0]);
         grid.entries = vec![filler; total];
         let mut fill = grid.offsets.clone();
         for (p, &(i0, j0, i1, j1)) in prisms.iter().zip(&ranges) {
-            let k = PrismKernel::from(p);
+            let k = GridEntry::from(p);
             for j in j0..=j1 {
                 for i in i0..=i1 {
                     let slot = &mut fill[j * nx + i];
@@ -137,7 +163,7 @@ impl UniformGrid {
     }
 
     #[inline(always)]
-    fn cell_entries(&self, i: usize, j: usize) -> &[PrismKernel] {
+    fn cell_entries(&self, i: usize, j: usize) -> &[GridEntry] {
         let c = j * self.nx + i;
         &self.entries[self.offsets[c] as usize..self.offsets[c + 1] as usize]
     }
@@ -171,51 +197,48 @@ impl UniformGrid {
         }
         let px = o[0] + t0 * d[0];
         let py = o[1] + t0 * d[1];
-        let clamp_cell =
-            |v: f32, n: usize| ((v * self.inv_cell).floor().max(0.0) as usize).min(n - 1);
-        let mut i = clamp_cell(px - self.x0, self.nx);
-        let mut j = clamp_cell(py - self.y0, self.ny);
+        // Truncation is floor for the non-negative values max(0) leaves (and needs no libm
+        // call on baseline x86-64).
+        let clamp_cell = |v: f32, n: usize| ((v * self.inv_cell).max(0.0) as usize).min(n - 1);
+        let i0 = clamp_cell(px - self.x0, self.nx);
+        let j0 = clamp_cell(py - self.y0, self.ny);
         // Time at which the ray crosses the next cell boundary along x and along y.
-        let (step_i, mut next_x, dt_x) = axis_walk(o[0], d[0], inv[0], self.x0, i, self.cell);
-        let (step_j, mut next_y, dt_y) = axis_walk(o[1], d[1], inv[1], self.y0, j, self.cell);
+        let (step_i, mut next_x, dt_x) = axis_walk(o[0], d[0], inv[0], self.x0, i0, self.cell);
+        let (step_j, mut next_y, dt_y) = axis_walk(o[1], d[1], inv[1], self.y0, j0, self.cell);
+        let (nx, ny) = (self.nx as isize, self.ny as isize);
+        let (mut i, mut j) = (i0 as isize, j0 as isize);
+        let (si, sj) = (step_i as isize, step_j as isize);
         let mut best = t_best;
+        let horizontal_sq = d[0] * d[0] + d[1] * d[1];
         loop {
-            for p in self.cell_entries(i, j) {
-                let t = p.hit(o, d);
+            let c = (j * nx + i) as usize;
+            let list = &self.entries[self.offsets[c] as usize..self.offsets[c + 1] as usize];
+            for e in list {
+                // Cheap rejection: the ray's line passes farther from the prism's axis than
+                // its footprint's circumradius (no division).
+                let (vx, vy) = (e.k.cx - o[0], e.k.cy - o[1]);
+                let cross = d[0] * vy - d[1] * vx;
+                if cross * cross > e.radius_sq * horizontal_sq {
+                    continue;
+                }
+                let t = e.k.hit_upright(o, d, inv[2]);
                 if t < best {
                     best = t;
                 }
             }
-            let t_exit = next_x.min(next_y);
+            // Step along x or y without a branch (which way is close to a coin toss).
+            let along_x = next_x < next_y;
+            let t_exit = if along_x { next_x } else { next_y };
             if best <= t_exit || t_exit > t1 {
                 return best;
             }
-            if next_x < next_y {
-                if step_i > 0 {
-                    i += 1;
-                    if i >= self.nx {
-                        return best;
-                    }
-                } else {
-                    if i == 0 {
-                        return best;
-                    }
-                    i -= 1;
-                }
-                next_x += dt_x;
-            } else {
-                if step_j > 0 {
-                    j += 1;
-                    if j >= self.ny {
-                        return best;
-                    }
-                } else {
-                    if j == 0 {
-                        return best;
-                    }
-                    j -= 1;
-                }
-                next_y += dt_y;
+            i += if along_x { si } else { 0 };
+            j += if along_x { 0 } else { sj };
+            next_x += if along_x { dt_x } else { 0.0 };
+            next_y += if along_x { 0.0 } else { dt_y };
+            // Rounding can step out a cell before t1 says so.
+            if (i as usize) >= nx as usize || (j as usize) >= ny as usize {
+                return best;
             }
         }
     }
@@ -257,7 +280,7 @@ impl UniformGrid {
                 break;
             }
             self.visit_ring(ci, cj, ring, |e| {
-                let d = e.distance(p);
+                let d = e.k.distance(p);
                 if d < best {
                     best = d;
                 }
@@ -270,7 +293,7 @@ impl UniformGrid {
         best
     }
 
-    fn visit_ring(&self, ci: i64, cj: i64, ring: i64, mut f: impl FnMut(&PrismKernel)) {
+    fn visit_ring(&self, ci: i64, cj: i64, ring: i64, mut f: impl FnMut(&GridEntry)) {
         let (nx, ny) = (self.nx as i64, self.ny as i64);
         let mut cell = |i: i64, j: i64| {
             if (0..nx).contains(&i) && (0..ny).contains(&j) {

@@ -158,6 +158,26 @@ impl PrismKernel {
         self.hit_local_origin(self.local_point(origin), dir)
     }
 
+    /// [`Self::hit`] with the ray's 1/dz given: two divisions instead of three, and plain
+    /// compare-selects (a NaN from an origin exactly on a slab plane with a parallel ray decides
+    /// that grazing case either way).
+    #[inline(always)]
+    pub fn hit_upright(&self, origin: [f32; 3], dir: [f32; 3], inv_z: f32) -> f32 {
+        let o = self.local_point(origin);
+        let ix = 1.0 / (self.cos * dir[0] + self.sin * dir[1]);
+        let iy = 1.0 / (self.cos * dir[1] - self.sin * dir[0]);
+        let (x0, x1) = ((-self.hx - o[0]) * ix, (self.hx - o[0]) * ix);
+        let (y0, y1) = ((-self.hy - o[1]) * iy, (self.hy - o[1]) * iy);
+        let (z0, z1) = ((-self.hz - o[2]) * inv_z, (self.hz - o[2]) * inv_z);
+        let t_near = fmax(fmax(fmin(x0, x1), fmin(y0, y1)), fmax(fmin(z0, z1), 0.0));
+        let t_far = fmin(fmin(fmax(x0, x1), fmax(y0, y1)), fmax(z0, z1));
+        if t_near <= t_far {
+            t_near
+        } else {
+            f32::INFINITY
+        }
+    }
+
     /// Distance from a world point to the box, 0 inside.
     #[inline(always)]
     pub fn distance(&self, p: [f32; 3]) -> f32 {
@@ -198,4 +218,16 @@ pub(crate) fn slab(o: [f32; 3], d: [f32; 3], h: [f32; 3]) -> f32 {
     } else {
         f32::INFINITY
     }
+}
+
+/// min by one compare-select (the second operand when either is NaN).
+#[inline(always)]
+pub(crate) fn fmin(a: f32, b: f32) -> f32 {
+    if a < b { a } else { b }
+}
+
+/// max by one compare-select (the second operand when either is NaN).
+#[inline(always)]
+pub(crate) fn fmax(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
 }

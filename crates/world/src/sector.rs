@@ -9,7 +9,7 @@
 //! Building costs O(prisms x buckets covered), microseconds for the forests, and is
 //! counted in every figure of BENCHMARKS.md.
 
-use crate::prism::{Prism, PrismKernel};
+use crate::prism::{Prism, PrismKernel, fmax, fmin};
 
 /// Buckets over the diamond angle [0, 4). 1024 keeps a bucket near 0.35 deg on average, below
 /// the angle a 0.4 m prism subtends at 40 m, so most buckets hold only the prisms truly ahead.
@@ -191,8 +191,10 @@ fn upright_slab(e: &Entry, d: [f32; 3], inv_z: f32) -> f32 {
     let (x0, x1) = ((-e.half[0] - o[0]) * ix, (e.half[0] - o[0]) * ix);
     let (y0, y1) = ((-e.half[1] - o[1]) * iy, (e.half[1] - o[1]) * iy);
     let (z0, z1) = ((-e.half[2] - o[2]) * inv_z, (e.half[2] - o[2]) * inv_z);
-    let t_near = x0.min(x1).max(y0.min(y1)).max(z0.min(z1)).max(0.0);
-    let t_far = x0.max(x1).min(y0.max(y1)).min(z0.max(z1));
+    // Plain compare-selects (one minss/maxss each): a NaN from an origin exactly on a slab
+    // plane with a parallel ray (0 x inf) decides that grazing case either way.
+    let t_near = fmax(fmax(fmin(x0, x1), fmin(y0, y1)), fmax(fmin(z0, z1), 0.0));
+    let t_far = fmin(fmin(fmax(x0, x1), fmax(y0, y1)), fmax(z0, z1));
     if t_near <= t_far {
         t_near
     } else {

@@ -10,7 +10,7 @@ use crate::prism::{Prism, PrismKernel};
 use crate::sector::SectorIndex;
 
 /// Rays per parallel task: large enough that a task costs far more than its scheduling.
-const RAYS_PER_TASK: usize = 4096;
+const RAYS_PER_TASK: usize = 1024;
 
 /// Which implementation answers a query. Both give the same answers up to float32 rounding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -91,6 +91,27 @@ fn unit(d: [f32; 3], k: usize) -> Result<[f32; 3], WorldError> {
     }
     let inv = 1.0 / n2.sqrt();
     Ok(d.map(|x| x * inv))
+}
+
+/// Cast every ray of a chunk with `cast(k, unit direction)`; false if a direction is zero or
+/// not finite (its slot is left as it was).
+#[inline(always)]
+fn cast_chunk(
+    out: &mut [f32],
+    dirs: &[[f32; 3]],
+    mut cast: impl FnMut(usize, [f32; 3]) -> f32,
+) -> bool {
+    let mut valid = true;
+    for (k, (r, d)) in out.iter_mut().zip(dirs).enumerate() {
+        let n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        if n2.is_finite() && n2 > 0.0 {
+            let n = 1.0 / n2.sqrt();
+            *r = cast(k, [d[0] * n, d[1] * n, d[2] * n]);
+        } else {
+            valid = false;
+        }
+    }
+    valid
 }
 
 /// Finite and non-zero, checked without a square root.
@@ -274,13 +295,7 @@ impl World {
                         got: os.len(),
                     });
                 }
-                for (k, o) in os.iter().enumerate() {
-                    check_finite3("origins", k, *o)?;
-                }
             }
-        }
-        if let Some(k) = directions.iter().position(|d| !is_valid_direction(d)) {
-            unit(directions[k], k)?;
         }
         let movk: Vec<PrismKernel> = self
             .moving
@@ -292,28 +307,41 @@ impl World {
             (Origins::Shared(o), Backend::Kernel) => Some(self.sector_index(o, max_range)),
             _ => None,
         };
-        asyncnav_core::install(|| {
+        // Directions and per-ray origins are checked inside the parallel loop (a separate
+        // pass would be serial work); on a bad one the first offender is found afterwards.
+        let all_valid = asyncnav_core::install(|| {
             out.par_chunks_mut(RAYS_PER_TASK)
                 .zip(directions.par_chunks(RAYS_PER_TASK))
                 .enumerate()
-                .for_each(|(task, (out, dirs))| {
+                .map(|(task, (out, dirs))| {
                     let first = task * RAYS_PER_TASK;
-                    for (k, (r, d)) in out.iter_mut().zip(dirs).enumerate() {
-                        // Checked above: every direction is finite and non-zero.
-                        let n = 1.0 / (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-                        let d = d.map(|x| x * n);
-                        *r = match (&index, origins) {
-                            (Some(ix), _) => ix.cast(d, max_range),
-                            (None, Origins::Shared(o)) => {
-                                self.cast_one(backend, &movk, &movp, o, d, max_range)
-                            }
-                            (None, Origins::PerRay(os)) => {
-                                self.cast_one(backend, &movk, &movp, os[first + k], d, max_range)
-                            }
-                        };
+                    match (&index, origins) {
+                        (Some(ix), _) => cast_chunk(out, dirs, |_, d| ix.cast(d, max_range)),
+                        (None, Origins::Shared(o)) => cast_chunk(out, dirs, |_, d| {
+                            self.cast_one(backend, &movk, &movp, o, d, max_range)
+                        }),
+                        (None, Origins::PerRay(os)) => {
+                            let os = &os[first..first + dirs.len()];
+                            let finite = os.iter().all(|o| o.iter().all(|v| v.is_finite()));
+                            finite
+                                && cast_chunk(out, dirs, |k, d| {
+                                    self.cast_one(backend, &movk, &movp, os[k], d, max_range)
+                                })
+                        }
                     }
-                });
+                })
+                .reduce(|| true, |a, b| a && b)
         });
+        if !all_valid {
+            if let Origins::PerRay(os) = origins {
+                for (k, o) in os.iter().enumerate() {
+                    check_finite3("origins", k, *o)?;
+                }
+            }
+            if let Some(k) = directions.iter().position(|d| !is_valid_direction(d)) {
+                unit(directions[k], k)?;
+            }
+        }
         Ok(())
     }
 

@@ -1,0 +1,184 @@
+"""Ray casting on the issue's reference scene: asyncnav vs Open3D's RaycastingScene (Embree).
+
+Scene: a forest of 160 prisms over 40 x 20 m (density 0.2, sides 0.4..0.6 m, 10 m tall) on the
+ground, the sensor at 1.5 m inside it, one 20k-ray Mid-360-like frame, 20 m range. Prints the
+median rays/s of every path over many interleaved repeats, and their ratios, from one run.
+
+    python benches/bench_raycast.py [--repeats 200]
+
+asyncnav's figures include everything a call does (argument conversion, the per-scan azimuth
+index built for that origin, the cast); Open3D's scene (its BVH) is built once outside the
+timing, which favours it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import subprocess
+import time
+
+import numpy as np
+
+import asyncnav
+from asyncnav import Lidar, World
+
+SENSOR = np.array([20.0, 0.0, 1.5], np.float32)
+MAX_RANGE = 20.0
+
+
+def reference_scene():
+    world = World.forest(
+        length=40.0,
+        width=20.0,
+        density=0.2,
+        side=(0.4, 0.6),
+        height=(10.0, 10.0),
+        keep_clear=[(float(SENSOR[0]), float(SENSOR[1]), 0.5)],
+        seed=0,
+    )
+    directions = Lidar().directions(0.0)
+    return world, directions
+
+
+def box_triangles(boxes: np.ndarray, ground_half: float = 500.0):
+    """Vertices (V, 3) and triangles (T, 3) of every box (12 triangles) and the ground."""
+    corners = np.array(
+        [[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], np.float64
+    )
+    faces = np.array(
+        [
+            [0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+            [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3],
+        ]
+    )  # fmt: skip
+    verts, tris = [], []
+    for cx, cy, cz, sx, sy, sz, yaw in boxes.astype(np.float64):
+        local = corners * 0.5 * np.array([sx, sy, sz])
+        c, s = np.cos(yaw), np.sin(yaw)
+        world = np.stack(
+            [c * local[:, 0] - s * local[:, 1] + cx, s * local[:, 0] + c * local[:, 1] + cy,
+             local[:, 2] + cz],
+            axis=1,
+        )  # fmt: skip
+        tris.append(faces + 8 * len(verts))
+        verts.append(world)
+    g = ground_half
+    base = 8 * len(verts)
+    verts.append(np.array([[-g, -g, 0], [g, -g, 0], [g, g, 0], [-g, g, 0]], np.float64))
+    tris.append(np.array([[base, base + 1, base + 2], [base, base + 2, base + 3]]))
+    return np.concatenate(verts).astype(np.float32), np.concatenate(tris).astype(np.uint32)
+
+
+def median_seconds(fn, repeats: int) -> float:
+    fn()
+    samples = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        samples.append(time.perf_counter() - t0)
+    return float(np.median(samples))
+
+
+def machine() -> str:
+    try:
+        model = next(
+            line.split(":", 1)[1].strip()
+            for line in subprocess.run(["lscpu"], capture_output=True, text=True).stdout.split(
+                "\n"
+            )
+            if line.startswith("Model name")
+        )
+    except (StopIteration, OSError):
+        model = platform.processor()
+    nproc = subprocess.run(["nproc"], capture_output=True, text=True).stdout.strip()
+    return f"{model}, nproc {nproc}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeats", type=int, default=200)
+    args = ap.parse_args()
+    world, dirs = reference_scene()
+    n = len(dirs)
+    boxes = world.boxes
+    origins = np.repeat(SENSOR[None], n, axis=0)
+    lidar = Lidar(max_range=MAX_RANGE, min_range=0.0)
+    ident = np.array([1, 0, 0, 0], np.float32)
+    print(f"# machine: {machine()}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
+    print(f"# scene: {len(boxes)} prisms, {n} rays, range {MAX_RANGE} m, sensor {SENSOR}")
+
+    paths = {}
+    for threads in (1, 2):
+        asyncnav.set_num_threads(threads)
+        paths[f"asyncnav cast_rays, shared origin, {threads} thread"] = (
+            lambda: world.cast_rays(SENSOR, dirs, MAX_RANGE)
+        )
+        paths[f"asyncnav cast_rays, any origin (R, 3), {threads} thread"] = (
+            lambda: world.cast_rays(origins, dirs, MAX_RANGE)
+        )
+    figures = {}
+    # Interleave the thread counts so that machine noise hits both alike.
+    for threads in (1, 2):
+        asyncnav.set_num_threads(threads)
+        for name, fn in paths.items():
+            if name.endswith(f"{threads} thread"):
+                figures[name] = median_seconds(fn, args.repeats)
+        if threads == 1:
+            figures["asyncnav cast_rays, parry3d BVH backend, 1 thread"] = median_seconds(
+                lambda: world.cast_rays(SENSOR, dirs, MAX_RANGE, backend="parry"),
+                max(args.repeats // 4, 5),
+            )
+            figures["asyncnav Lidar.scan_ranges (attitude + cast), 1 thread"] = median_seconds(
+                lambda: lidar.scan_ranges(world, SENSOR, ident, 0.0), args.repeats
+            )
+    ours = world.cast_rays(SENSOR, dirs, MAX_RANGE)
+
+    try:
+        import open3d as o3d
+
+        verts, tris = box_triangles(boxes)
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(tris))
+        rays = o3d.core.Tensor(np.concatenate([origins, dirs], axis=1).astype(np.float32))
+        for threads in (1, 2):
+            figures[f"Open3D RaycastingScene (Embree), {threads} thread"] = median_seconds(
+                lambda t=threads: scene.cast_rays(rays, nthreads=t), args.repeats
+            )
+        t_hit = scene.cast_rays(rays, nthreads=1)["t_hit"].numpy()
+        t_hit = np.where(t_hit < MAX_RANGE, t_hit, np.inf)
+        both = np.isfinite(t_hit) & np.isfinite(ours)
+        agree = (np.isinf(t_hit) == np.isinf(ours)).mean()
+        err = np.abs(t_hit[both] - ours[both]).max() if both.any() else 0.0
+        print(f"# agreement with Embree: hit/miss {agree:.5f}, max |dt| {err:.2e} m")
+        reference = "Open3D RaycastingScene (Embree), 1 thread"
+    except ImportError:
+        print("# open3d not importable: no Embree reference in this run")
+        reference = None
+
+    print()
+    print("| path | median ms / frame | M rays/s |")
+    print("|---|---:|---:|")
+    for name, sec in figures.items():
+        print(f"| {name} | {sec * 1e3:.3f} | {n / sec / 1e6:.1f} |")
+    print()
+    one = figures["asyncnav cast_rays, shared origin, 1 thread"]
+    two = figures["asyncnav cast_rays, shared origin, 2 thread"]
+    any1 = figures["asyncnav cast_rays, any origin (R, 3), 1 thread"]
+    any2 = figures["asyncnav cast_rays, any origin (R, 3), 2 thread"]
+    print(f"shared origin, 2 threads / 1 thread: {one / two:.2f}x (target >= 1.8x)")
+    print(f"any origin, 2 threads / 1 thread: {any1 / any2:.2f}x")
+    print(
+        f"shared origin, 1 thread: {n / one / 1e6:.1f} M rays/s (target >= 30); "
+        f"any origin: {n / any1 / 1e6:.1f} M rays/s (target >= 15)"
+    )
+    if reference:
+        emb = figures[reference]
+        print(f"shared origin vs Embree, 1 thread each: {emb / one:.2f}x (target >= 4x)")
+        print(f"any origin vs Embree, 1 thread each: {emb / any1:.2f}x")
+        emb2 = figures["Open3D RaycastingScene (Embree), 2 thread"]
+        print(f"Embree 2 threads / 1 thread: {emb / emb2:.2f}x")
+
+
+if __name__ == "__main__":
+    main()
