@@ -1,7 +1,9 @@
 //! Binding of `asyncnav.World`: converts and validates, then calls asyncnav-world.
 
 use asyncnav_world::{Backend, ForestParams, Origins, Prism, World as CoreWorld, WorldError};
-use numpy::{PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{
+    PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -24,13 +26,28 @@ pub(crate) fn f32_array<'py>(
         .map_err(|_| PyValueError::new_err(format!("{what} must be a float array")))
 }
 
-/// Rows of a (N, C) array, or the single row of a (C,) one when `allow_single`; the bool says
-/// which it was. Copies into fixed-size rows.
-pub(crate) fn rows<const C: usize>(
-    obj: &Bound<'_, PyAny>,
+/// A borrowed (N, C) float32 array, or (C,) when the caller allows a single row.
+pub(crate) struct Rows<'py, const C: usize> {
+    arr: PyReadonlyArrayDyn<'py, f32>,
+    /// True when the array was a single (C,) row.
+    pub single: bool,
+}
+
+impl<const C: usize> Rows<'_, C> {
+    /// The rows, without copying.
+    pub fn get(&self) -> PyResult<&[[f32; C]]> {
+        let flat = self.arr.as_slice()?;
+        bytemuck::try_cast_slice(flat)
+            .map_err(|e| PyValueError::new_err(format!("cannot view the array as rows: {e}")))
+    }
+}
+
+/// View `obj` as rows of C floats: (N, C), or (C,) when `allow_single`.
+pub(crate) fn rows_view<'py, const C: usize>(
+    obj: &Bound<'py, PyAny>,
     what: &str,
     allow_single: bool,
-) -> PyResult<(Vec<[f32; C]>, bool)> {
+) -> PyResult<Rows<'py, C>> {
     let arr = f32_array(obj, what)?;
     let shape = arr.shape().to_vec();
     let single = allow_single && shape == [C];
@@ -44,13 +61,21 @@ pub(crate) fn rows<const C: usize>(
             "{what} must be {want}, got {shape:?}"
         )));
     }
-    let ro = arr.readonly();
-    let flat = ro.as_slice()?;
-    let v = flat
-        .chunks_exact(C)
-        .map(|c| std::array::from_fn(|k| c[k]))
-        .collect();
-    Ok((v, single))
+    Ok(Rows {
+        arr: arr.readonly(),
+        single,
+    })
+}
+
+/// Rows of a (N, C) array, or the single row of a (C,) one when `allow_single`; the bool says
+/// which it was. Copies (for small arguments such as poses).
+pub(crate) fn rows<const C: usize>(
+    obj: &Bound<'_, PyAny>,
+    what: &str,
+    allow_single: bool,
+) -> PyResult<(Vec<[f32; C]>, bool)> {
+    let v = rows_view::<C>(obj, what, allow_single)?;
+    Ok((v.get()?.to_vec(), v.single))
 }
 
 fn backend_of(name: &str) -> PyResult<Backend> {
@@ -214,8 +239,9 @@ impl PyWorld {
         backend: &str,
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
         let backend = backend_of(backend)?;
-        let (o, shared) = rows::<3>(origins, "origins", true)?;
-        let (d, _) = rows::<3>(directions, "directions", false)?;
+        let origins = rows_view::<3>(origins, "origins", true)?;
+        let directions = rows_view::<3>(directions, "directions", false)?;
+        let (o, shared, d) = (origins.get()?, origins.single, directions.get()?);
         if !shared && o.len() != d.len() {
             return Err(PyValueError::new_err(format!(
                 "origins must be (R, 3) with R = {} like directions, or (3,); got ({}, 3)",
@@ -248,9 +274,10 @@ impl PyWorld {
         backend: &str,
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
         let backend = backend_of(backend)?;
-        let (p, _) = rows::<3>(points, "points", true)?;
+        let points = rows_view::<3>(points, "points", true)?;
+        let p = points.get()?;
         let mut out = vec![0.0f32; p.len()];
-        py.detach(|| self.inner.distance(&p, backend, &mut out))
+        py.detach(|| self.inner.distance(p, backend, &mut out))
             .map_err(world_err)?;
         Ok(PyArray1::from_vec(py, out))
     }
@@ -263,9 +290,10 @@ impl PyWorld {
         points: &Bound<'py, PyAny>,
         radius: f32,
     ) -> PyResult<Bound<'py, PyArray1<bool>>> {
-        let (p, _) = rows::<3>(points, "points", true)?;
+        let points = rows_view::<3>(points, "points", true)?;
+        let p = points.get()?;
         let mut out = vec![false; p.len()];
-        py.detach(|| self.inner.collides(&p, radius, &mut out))
+        py.detach(|| self.inner.collides(p, radius, &mut out))
             .map_err(world_err)?;
         Ok(PyArray1::from_vec(py, out))
     }
