@@ -18,9 +18,8 @@ import platform
 import subprocess
 import time
 
-import numpy as np
-
 import asyncnav
+import numpy as np
 from asyncnav import Lidar, World
 
 SENSOR = np.array([20.0, 0.0, 1.5], np.float32)
@@ -84,9 +83,7 @@ def machine() -> str:
     try:
         model = next(
             line.split(":", 1)[1].strip()
-            for line in subprocess.run(["lscpu"], capture_output=True, text=True).stdout.split(
-                "\n"
-            )
+            for line in subprocess.run(["lscpu"], capture_output=True, text=True).stdout.split("\n")
             if line.startswith("Model name")
         )
     except (StopIteration, OSError):
@@ -111,11 +108,11 @@ def main() -> None:
     paths = {}
     for threads in (1, 2):
         asyncnav.set_num_threads(threads)
-        paths[f"asyncnav cast_rays, shared origin, {threads} thread"] = (
-            lambda: world.cast_rays(SENSOR, dirs, MAX_RANGE)
+        paths[f"asyncnav cast_rays, shared origin, {threads} thread"] = lambda: world.cast_rays(
+            SENSOR, dirs, MAX_RANGE
         )
-        paths[f"asyncnav cast_rays, any origin (R, 3), {threads} thread"] = (
-            lambda: world.cast_rays(origins, dirs, MAX_RANGE)
+        paths[f"asyncnav cast_rays, any origin (R, 3), {threads} thread"] = lambda: world.cast_rays(
+            origins, dirs, MAX_RANGE
         )
     figures = {}
     # Interleave the thread counts so that machine noise hits both alike.
@@ -132,6 +129,21 @@ def main() -> None:
             figures["asyncnav Lidar.scan_ranges (attitude + cast), 1 thread"] = median_seconds(
                 lambda: lidar.scan_ranges(world, SENSOR, ident, 0.0), args.repeats
             )
+            figures["asyncnav Lidar.scan_image (fused, rays in view only), 1 thread"] = (
+                median_seconds(lambda: lidar.scan_image(world, SENSOR, ident, 0.0), args.repeats)
+            )
+    # A batch of 16 envs (one frame each) shows the env-parallel path's scaling.
+    envs = 16
+    pos = np.repeat(SENSOR[None], envs, axis=0)
+    quat = np.repeat(ident[None], envs, axis=0)
+    for threads in (1, 2):
+        asyncnav.set_num_threads(threads)
+        figures[f"asyncnav Lidar.scan_ranges_batch, {envs} envs, {threads} thread"] = (
+            median_seconds(
+                lambda: lidar.scan_ranges_batch(world, pos, quat, 0.0), max(args.repeats // 8, 5)
+            )
+            / envs
+        )
     ours = world.cast_rays(SENSOR, dirs, MAX_RANGE)
 
     try:
@@ -157,6 +169,8 @@ def main() -> None:
         reference = None
 
     print()
+    print("(batch rows: per env and frame; scan_image casts only the rays the image sees, so its")
+    print(" M rays/s counts the frame's 20k rays per image)")
     print("| path | median ms / frame | M rays/s |")
     print("|---|---:|---:|")
     for name, sec in figures.items():
@@ -168,6 +182,9 @@ def main() -> None:
     any2 = figures["asyncnav cast_rays, any origin (R, 3), 2 thread"]
     print(f"shared origin, 2 threads / 1 thread: {one / two:.2f}x (target >= 1.8x)")
     print(f"any origin, 2 threads / 1 thread: {any1 / any2:.2f}x")
+    b1 = figures[f"asyncnav Lidar.scan_ranges_batch, {envs} envs, 1 thread"]
+    b2 = figures[f"asyncnav Lidar.scan_ranges_batch, {envs} envs, 2 thread"]
+    print(f"scan_ranges_batch ({envs} envs), 2 threads / 1 thread: {b1 / b2:.2f}x")
     print(
         f"shared origin, 1 thread: {n / one / 1e6:.1f} M rays/s (target >= 30); "
         f"any origin: {n / any1 / 1e6:.1f} M rays/s (target >= 15)"

@@ -254,10 +254,10 @@ impl PyWorld {
             let origins = if shared {
                 Origins::Shared(o[0])
             } else {
-                Origins::PerRay(&o)
+                Origins::PerRay(o)
             };
             self.inner
-                .cast_rays(origins, &d, max_range, backend, &mut out)
+                .cast_rays(origins, d, max_range, backend, &mut out)
         })
         .map_err(world_err)?;
         Ok(PyArray1::from_vec(py, out))

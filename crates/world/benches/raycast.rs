@@ -1,13 +1,13 @@
 //! Ray kernels on the reference scene: 160 prisms over 40 x 20 m (density 0.2, 10 m
-//! tall), the sensor at 1.5 m inside the forest, one 20k-ray frame over the Mid-360's field of
-//! view (elevation -7..52 deg), 20 m range. One worker thread, so figures are per core.
+//! tall), the sensor at 1.5 m inside the forest, one 20k-ray Mid-360-like frame, 20 m range.
+//! One worker thread, so figures are per core.
 
+use asyncnav_lidar::{Lidar, LidarConfig};
 use asyncnav_world::{Backend, ForestParams, Origins, World};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 
 const SENSOR: [f32; 3] = [20.0, 0.0, 1.5];
-const RAYS: usize = 20_000;
 
 fn scene() -> World {
     World::forest(&ForestParams {
@@ -22,26 +22,21 @@ fn scene() -> World {
     .expect("the reference forest")
 }
 
-/// 20k directions over 360 deg x -7..52 deg, spread by a golden-ratio sequence.
+/// The first 20k-ray frame of the Mid-360-like pattern, as the Python benchmark casts it.
 fn frame() -> Vec<[f32; 3]> {
-    let (lo, hi) = ((-7f32).to_radians(), 52f32.to_radians());
-    (0..RAYS)
-        .map(|k| {
-            let az = (k as f32 * 1.3f32.to_radians()) % std::f32::consts::TAU;
-            let el = lo + (hi - lo) * ((k as f32 * 0.618_034) % 1.0);
-            [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()]
-        })
-        .collect()
+    let lidar = Lidar::new(LidarConfig::default()).expect("the default sensor");
+    lidar.directions(0.0).expect("frame 0").to_vec()
 }
 
 fn bench(c: &mut Criterion) {
     asyncnav_core::set_num_threads(1).expect("one worker");
     let world = scene();
     let dirs = frame();
-    let origins = vec![SENSOR; RAYS];
-    let mut out = vec![0.0f32; RAYS];
+    let rays = dirs.len();
+    let origins = vec![SENSOR; rays];
+    let mut out = vec![0.0f32; rays];
     let mut g = c.benchmark_group("reference_frame_1_thread");
-    g.throughput(Throughput::Elements(RAYS as u64));
+    g.throughput(Throughput::Elements(rays as u64));
     g.bench_function("shared_origin_sector_index", |b| {
         b.iter(|| {
             world
@@ -54,6 +49,9 @@ fn bench(c: &mut Criterion) {
                 )
                 .expect("valid rays")
         })
+    });
+    g.bench_function("per_scan_index_build_only", |b| {
+        b.iter(|| black_box(world.sector_index(SENSOR, 20.0)))
     });
     g.bench_function("any_origin_grid_dda", |b| {
         b.iter(|| {
