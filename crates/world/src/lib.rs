@@ -3,7 +3,7 @@
 //!
 //! # Representation and kernels
 //!
-//! The prisms are held twice. [`parry_backend`] keeps them as parry3d cuboids in a `Compound`
+//! The prisms are held twice. The `parry_backend` module keeps them as parry3d cuboids in a `Compound`
 //! with its BVH: the general representation, the fallback ([`Backend::Parry`]) and the
 //! cross-check of the tests. The ray kernels exploit what the issue's worlds are, upright
 //! prisms over a plane, and are what [`Backend::Kernel`] (the default) runs:
@@ -15,10 +15,17 @@
 //!   prisms of each cell crossed with an exact slab test in the prism's yawed frame;
 //! * the ground is analytic.
 //!
-//! Why both: on the issue's reference scene (160 prisms, one 20k-ray Mid-360 frame) parry3d's
-//! BVH casts several times slower than the kernels (figures in BENCHMARKS.md, reproduced by
-//! `cargo bench -p asyncnav-world` and `benches/bench_raycast.py`), below the 30 M rays/s per
-//! core the issue asks for; the kernels meet it by knowing the shapes are upright.
+//! Why both: on the issue's reference scene (160 prisms, one 20k-ray Mid-360 frame, 20 m, one
+//! thread, `benches/bench_raycast.py`, 2-core shared Xeon) parry3d's BVH casts about 4-7 M
+//! rays/s, no faster than Open3D's Embree (6-8 M rays/s) and far below the issue's 30 M rays/s
+//! per core. The kernels know the shapes are upright prisms over a plane: the per-scan index
+//! casts 27-36 M rays/s including its build (about 25 us per frame), the grid walk 12-16 M
+//! rays/s from arbitrary origins. Figures and their spread in BENCHMARKS.md;
+//! `cargo bench -p asyncnav-world` and `cargo run --release -p asyncnav-world --example
+//! profile` reproduce the Rust side. A world of other shapes would go through parry3d only.
+//!
+//! Moving obstacles are few: the per-scan index includes them at the world's current time; the
+//! grid walk and the parry path test them one by one after the static prisms.
 //!
 //! # Conventions
 //!
