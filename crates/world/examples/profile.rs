@@ -39,7 +39,10 @@ fn main() {
     });
     let ix = w.sector_index(s, 20.0);
     let cast = wall(&mut || World::cast_unit_from_index(&ix, &dirs, 20.0, &mut out));
-    println!("per-scan index build {build:.2} ns/ray, shared-origin cast {cast:.2} ns/ray");
+    println!(
+        "per-scan index build {build:.2} ns/ray ({} entries), shared-origin cast {cast:.2} ns/ray",
+        ix.num_entries()
+    );
     // cast_rays runs on the pool: time it in wall-clock minimum instead.
     asyncnav_core::set_num_threads(1).expect("pool");
     let a = wall(&mut || {

@@ -198,6 +198,23 @@ impl PrismKernel {
     }
 }
 
+/// A prism with everything the per-scan index needs precomputed (no trigonometry per scan).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PrismGeometry {
+    pub k: PrismKernel,
+    /// World-frame xy corners of the footprint.
+    pub corners: [[f32; 2]; 4],
+}
+
+impl From<&Prism> for PrismGeometry {
+    fn from(p: &Prism) -> Self {
+        Self {
+            k: PrismKernel::from(p),
+            corners: p.footprint_corners(),
+        }
+    }
+}
+
 /// The slab test of a ray against the box [-h, h] in its own frame: the entry time clamped
 /// at 0, or +inf for a miss. A zero direction component gives +-inf slab times (IEEE); the
 /// NaN of an origin exactly on a slab plane with a parallel direction is dropped by `min`/`max`,

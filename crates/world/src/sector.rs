@@ -9,7 +9,7 @@
 //! Building costs O(prisms x buckets covered), microseconds for the forests, and is
 //! counted in every figure of BENCHMARKS.md.
 
-use crate::prism::{Prism, PrismKernel, fmax, fmin};
+use crate::prism::{PrismGeometry, fmax, fmin};
 
 /// Buckets over the diamond angle [0, 4). 1024 keeps a bucket near 0.35 deg on average, below
 /// the angle a 0.4 m prism subtends at 40 m, so most buckets hold only the prisms truly ahead.
@@ -61,27 +61,27 @@ fn bucket_of(a: f32) -> usize {
 
 impl SectorIndex {
     /// Index `prisms` as seen from `origin` for rays up to `max_range` metres.
-    pub fn new<'a>(
+    pub(crate) fn new<'a>(
         origin: [f32; 3],
-        prisms: impl IntoIterator<Item = &'a Prism>,
+        prisms: impl IntoIterator<Item = &'a PrismGeometry>,
         max_range: f32,
     ) -> Self {
         // (entry, first bucket, bucket count) of every prism within range.
         let mut kept: Vec<(Entry, usize, usize)> = Vec::new();
         let (mut z_min, mut z_max) = (f32::INFINITY, f32::NEG_INFINITY);
-        for p in prisms {
-            let k = PrismKernel::from(p);
+        for g in prisms {
+            let k = g.k;
             let near = k.footprint_distance(origin);
             if near > max_range {
                 continue;
             }
-            let (lo, hi) = p.z_span();
+            let (lo, hi) = (k.cz - k.hz, k.cz + k.hz);
             z_min = z_min.min(lo);
             z_max = z_max.max(hi);
             let (first, count) = if near <= INSIDE {
                 (0, BUCKETS)
             } else {
-                interval_buckets(origin, p)
+                interval_buckets(origin, &g.corners)
             };
             let entry = Entry {
                 local_origin: k.local_point(origin),
@@ -122,6 +122,11 @@ impl SectorIndex {
             z_min,
             z_max,
         }
+    }
+
+    /// Number of (bucket, prism) entries: the index's size, for diagnostics.
+    pub fn num_entries(&self) -> usize {
+        self.entries.len()
     }
 
     /// The origin the index was built for.
@@ -205,10 +210,8 @@ fn upright_slab(e: &Entry, d: [f32; 3], inv_z: f32) -> f32 {
 /// First bucket and number of buckets of the azimuth interval the footprint covers from
 /// `origin` (which lies outside it). The footprint is convex and misses the origin, so its
 /// corners lie within less than half a turn and the sign of a cross product orders them.
-fn interval_buckets(origin: [f32; 3], p: &Prism) -> (usize, usize) {
-    let corners = p
-        .footprint_corners()
-        .map(|c| [c[0] - origin[0], c[1] - origin[1]]);
+fn interval_buckets(origin: [f32; 3], corners: &[[f32; 2]; 4]) -> (usize, usize) {
+    let corners = corners.map(|c| [c[0] - origin[0], c[1] - origin[1]]);
     let cross = |a: [f32; 2], b: [f32; 2]| a[0] * b[1] - a[1] * b[0];
     let (mut lo, mut hi) = (corners[0], corners[0]);
     for &v in &corners[1..] {

@@ -6,7 +6,7 @@ use crate::error::WorldError;
 use crate::forest::{ForestParams, forest};
 use crate::grid::UniformGrid;
 use crate::parry_backend::{self, ParryPrisms};
-use crate::prism::{Prism, PrismKernel};
+use crate::prism::{Prism, PrismGeometry, PrismKernel};
 use crate::sector::SectorIndex;
 
 /// Rays per parallel task: large enough that a task costs far more than its scheduling.
@@ -52,6 +52,8 @@ pub enum Origins<'a> {
 #[derive(Debug, Clone)]
 pub struct World {
     statics: Vec<Prism>,
+    /// The static prisms with their trigonometry done, for the per-scan index.
+    static_geometry: Vec<PrismGeometry>,
     moving: Vec<MovingObstacle>,
     time: f64,
     grid: UniformGrid,
@@ -138,6 +140,7 @@ impl World {
         }
         Ok(Self {
             grid: UniformGrid::new(&prisms),
+            static_geometry: prisms.iter().map(PrismGeometry::from).collect(),
             parry: ParryPrisms::new(&prisms),
             statics: prisms,
             moving: Vec::new(),
@@ -215,8 +218,16 @@ impl World {
 
     /// The per-scan index of every prism as seen from `origin` at the current time.
     pub fn sector_index(&self, origin: [f32; 3], max_range: f32) -> SectorIndex {
-        let moving: Vec<Prism> = self.moving.iter().map(|m| m.at(self.time)).collect();
-        SectorIndex::new(origin, self.statics.iter().chain(&moving), max_range)
+        let moving: Vec<PrismGeometry> = self
+            .moving
+            .iter()
+            .map(|m| PrismGeometry::from(&m.at(self.time)))
+            .collect();
+        SectorIndex::new(
+            origin,
+            self.static_geometry.iter().chain(&moving),
+            max_range,
+        )
     }
 
     /// Ranges of unit rays from the index's origin: the kernel under the LiDAR. Serial, no
