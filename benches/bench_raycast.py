@@ -69,14 +69,25 @@ def box_triangles(boxes: np.ndarray, ground_half: float = 500.0):
     return np.concatenate(verts).astype(np.float32), np.concatenate(tris).astype(np.uint32)
 
 
-def median_seconds(fn, repeats: int) -> float:
-    fn()
-    samples = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+def round_robin(paths: dict, repeats: int) -> dict:
+    """Median wall and process-CPU seconds per call of every path, timed in turns (one call of
+    each path per round) so that a shared machine's changing load hits all paths alike. A path
+    is (threads, fn); the pool is resized outside the timing."""
+    wall = {name: [] for name in paths}
+    cpu = {name: [] for name in paths}
+    for threads, fn in paths.values():
+        asyncnav.set_num_threads(threads)
         fn()
-        samples.append(time.perf_counter() - t0)
-    return float(np.median(samples))
+    for _ in range(repeats):
+        for name, (threads, fn) in paths.items():
+            if asyncnav.get_num_threads() != threads:
+                asyncnav.set_num_threads(threads)
+            c0, t0 = time.process_time(), time.perf_counter()
+            fn()
+            t1, c1 = time.perf_counter(), time.process_time()
+            wall[name].append(t1 - t0)
+            cpu[name].append(c1 - c0)
+    return {name: (float(np.median(wall[name])), float(np.median(cpu[name]))) for name in paths}
 
 
 def machine() -> str:
@@ -105,47 +116,38 @@ def main() -> None:
     print(f"# machine: {machine()}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
     print(f"# scene: {len(boxes)} prisms, {n} rays, range {MAX_RANGE} m, sensor {SENSOR}")
 
-    paths = {}
-    for threads in (1, 2):
-        asyncnav.set_num_threads(threads)
-        paths[f"asyncnav cast_rays, shared origin, {threads} thread"] = lambda: world.cast_rays(
-            SENSOR, dirs, MAX_RANGE
-        )
-        paths[f"asyncnav cast_rays, any origin (R, 3), {threads} thread"] = lambda: world.cast_rays(
-            origins, dirs, MAX_RANGE
-        )
-    figures = {}
-    # Interleave the thread counts so that machine noise hits both alike.
-    for threads in (1, 2):
-        asyncnav.set_num_threads(threads)
-        for name, fn in paths.items():
-            if name.endswith(f"{threads} thread"):
-                figures[name] = median_seconds(fn, args.repeats)
-        if threads == 1:
-            figures["asyncnav cast_rays, parry3d BVH backend, 1 thread"] = median_seconds(
-                lambda: world.cast_rays(SENSOR, dirs, MAX_RANGE, backend="parry"),
-                max(args.repeats // 4, 5),
-            )
-            figures["asyncnav Lidar.scan_ranges (attitude + cast), 1 thread"] = median_seconds(
-                lambda: lidar.scan_ranges(world, SENSOR, ident, 0.0), args.repeats
-            )
-            figures["asyncnav Lidar.scan_image (fused, rays in view only), 1 thread"] = (
-                median_seconds(lambda: lidar.scan_image(world, SENSOR, ident, 0.0), args.repeats)
-            )
-    # A batch of 16 envs (one frame each) shows the env-parallel path's scaling.
     envs = 16
     pos = np.repeat(SENSOR[None], envs, axis=0)
     quat = np.repeat(ident[None], envs, axis=0)
+    paths = {}
     for threads in (1, 2):
-        asyncnav.set_num_threads(threads)
-        figures[f"asyncnav Lidar.scan_ranges_batch, {envs} envs, {threads} thread"] = (
-            median_seconds(
-                lambda: lidar.scan_ranges_batch(world, pos, quat, 0.0), max(args.repeats // 8, 5)
-            )
-            / envs
+        paths[f"asyncnav cast_rays, shared origin, {threads} thread"] = (
+            threads,
+            lambda: world.cast_rays(SENSOR, dirs, MAX_RANGE),
         )
-    ours = world.cast_rays(SENSOR, dirs, MAX_RANGE)
-
+        paths[f"asyncnav cast_rays, any origin (R, 3), {threads} thread"] = (
+            threads,
+            lambda: world.cast_rays(origins, dirs, MAX_RANGE),
+        )
+    paths["asyncnav cast_rays, parry3d BVH backend, 1 thread"] = (
+        1,
+        lambda: world.cast_rays(SENSOR, dirs, MAX_RANGE, backend="parry"),
+    )
+    paths["asyncnav Lidar.scan_ranges (attitude + cast), 1 thread"] = (
+        1,
+        lambda: lidar.scan_ranges(world, SENSOR, ident, 0.0),
+    )
+    paths["asyncnav Lidar.scan_image (fused, rays in view only), 1 thread"] = (
+        1,
+        lambda: lidar.scan_image(world, SENSOR, ident, 0.0),
+    )
+    # A batch of envs (one frame each) shows the env-parallel path; rows are per env.
+    batch = {}
+    for threads in (1, 2):
+        name = f"asyncnav Lidar.scan_ranges_batch, {envs} envs, {threads} thread"
+        paths[name] = (threads, lambda: lidar.scan_ranges_batch(world, pos, quat, 0.0))
+        batch[name] = envs
+    reference = None
     try:
         import open3d as o3d
 
@@ -154,47 +156,75 @@ def main() -> None:
         scene.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(tris))
         rays = o3d.core.Tensor(np.concatenate([origins, dirs], axis=1).astype(np.float32))
         for threads in (1, 2):
-            figures[f"Open3D RaycastingScene (Embree), {threads} thread"] = median_seconds(
-                lambda t=threads: scene.cast_rays(rays, nthreads=t), args.repeats
+            paths[f"Open3D RaycastingScene (Embree), {threads} thread"] = (
+                1,
+                lambda t=threads: scene.cast_rays(rays, nthreads=t),
             )
+        reference = "Open3D RaycastingScene (Embree), 1 thread"
+    except ImportError:
+        print("# open3d not importable: no Embree reference in this run")
+
+    figures = round_robin(paths, args.repeats)
+    for name, per in batch.items():
+        figures[name] = (figures[name][0] / per, figures[name][1] / per)
+
+    ours = world.cast_rays(SENSOR, dirs, MAX_RANGE)
+    if reference:
         t_hit = scene.cast_rays(rays, nthreads=1)["t_hit"].numpy()
         t_hit = np.where(t_hit < MAX_RANGE, t_hit, np.inf)
         both = np.isfinite(t_hit) & np.isfinite(ours)
         agree = (np.isinf(t_hit) == np.isinf(ours)).mean()
         err = np.abs(t_hit[both] - ours[both]).max() if both.any() else 0.0
         print(f"# agreement with Embree: hit/miss {agree:.5f}, max |dt| {err:.2e} m")
-        reference = "Open3D RaycastingScene (Embree), 1 thread"
-    except ImportError:
-        print("# open3d not importable: no Embree reference in this run")
-        reference = None
 
     print()
     print("(batch rows: per env and frame; scan_image casts only the rays the image sees, so its")
     print(" M rays/s counts the frame's 20k rays per image)")
-    print("| path | median ms / frame | M rays/s |")
-    print("|---|---:|---:|")
-    for name, sec in figures.items():
-        print(f"| {name} | {sec * 1e3:.3f} | {n / sec / 1e6:.1f} |")
+    print("| path | median wall ms / frame | M rays/s (wall) | M rays/s per CPU-second |")
+    print("|---|---:|---:|---:|")
+    for name, (sec, cpu) in figures.items():
+        per_cpu = f"{n / cpu / 1e6:.1f}" if cpu > 0 else "n/a"
+        print(f"| {name} | {sec * 1e3:.3f} | {n / sec / 1e6:.1f} | {per_cpu} |")
     print()
-    one = figures["asyncnav cast_rays, shared origin, 1 thread"]
-    two = figures["asyncnav cast_rays, shared origin, 2 thread"]
-    any1 = figures["asyncnav cast_rays, any origin (R, 3), 1 thread"]
-    any2 = figures["asyncnav cast_rays, any origin (R, 3), 2 thread"]
-    print(f"shared origin, 2 threads / 1 thread: {one / two:.2f}x (target >= 1.8x)")
-    print(f"any origin, 2 threads / 1 thread: {any1 / any2:.2f}x")
-    b1 = figures[f"asyncnav Lidar.scan_ranges_batch, {envs} envs, 1 thread"]
-    b2 = figures[f"asyncnav Lidar.scan_ranges_batch, {envs} envs, 2 thread"]
-    print(f"scan_ranges_batch ({envs} envs), 2 threads / 1 thread: {b1 / b2:.2f}x")
+
+    def wall(name):
+        return figures[name][0]
+
+    def cpu(name):
+        return figures[name][1]
+
+    one = "asyncnav cast_rays, shared origin, 1 thread"
+    two = "asyncnav cast_rays, shared origin, 2 thread"
+    any1 = "asyncnav cast_rays, any origin (R, 3), 1 thread"
+    any2 = "asyncnav cast_rays, any origin (R, 3), 2 thread"
+    b1 = f"asyncnav Lidar.scan_ranges_batch, {envs} envs, 1 thread"
+    b2 = f"asyncnav Lidar.scan_ranges_batch, {envs} envs, 2 thread"
+    print(f"shared origin, 2 threads / 1 thread (wall): {wall(one) / wall(two):.2f}x (>= 1.8x)")
+    print(f"any origin, 2 threads / 1 thread (wall): {wall(any1) / wall(any2):.2f}x")
+    print(f"scan_ranges_batch, 2 threads / 1 thread (wall): {wall(b1) / wall(b2):.2f}x")
     print(
-        f"shared origin, 1 thread: {n / one / 1e6:.1f} M rays/s (target >= 30); "
-        f"any origin: {n / any1 / 1e6:.1f} M rays/s (target >= 15)"
+        f"shared origin, 1 thread: {n / wall(one) / 1e6:.1f} M rays/s wall, "
+        f"{n / cpu(one) / 1e6:.1f} per CPU-second (target >= 30)"
+    )
+    print(
+        f"any origin, 1 thread: {n / wall(any1) / 1e6:.1f} M rays/s wall, "
+        f"{n / cpu(any1) / 1e6:.1f} per CPU-second (target >= 15)"
     )
     if reference:
-        emb = figures[reference]
-        print(f"shared origin vs Embree, 1 thread each: {emb / one:.2f}x (target >= 4x)")
-        print(f"any origin vs Embree, 1 thread each: {emb / any1:.2f}x")
-        emb2 = figures["Open3D RaycastingScene (Embree), 2 thread"]
-        print(f"Embree 2 threads / 1 thread: {emb / emb2:.2f}x")
+        emb = reference
+        emb2 = "Open3D RaycastingScene (Embree), 2 thread"
+        print(
+            f"shared origin vs Embree, 1 thread each: {wall(emb) / wall(one):.2f}x wall, "
+            f"{cpu(emb) / cpu(one):.2f}x CPU (target >= 4x)"
+        )
+        print(
+            f"any origin vs Embree, 1 thread each: {wall(emb) / wall(any1):.2f}x wall, "
+            f"{cpu(emb) / cpu(any1):.2f}x CPU"
+        )
+        print(
+            f"Embree 2 threads / 1 thread (wall, the machine's control): "
+            f"{wall(emb) / wall(emb2):.2f}x"
+        )
 
 
 if __name__ == "__main__":
