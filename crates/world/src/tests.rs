@@ -324,6 +324,14 @@ fn bad_queries_are_errors() {
     assert!(cast([0.0, 0.0, 1.0], [1.0, 0.0, 0.0], -1.0, &mut out).is_err());
     assert!(cast([0.0, 0.0, 1.0], [1.0, 0.0, 0.0], f32::NAN, &mut out).is_err());
     assert!(cast([0.0, 0.0, 1.0], [1.0, 0.0, 0.0], 10.0, &mut []).is_err());
+    assert!(cast([0.0, 0.0, 1.0], [f32::INFINITY, 0.0, 0.0], 10.0, &mut out).is_err());
+    // Huge and tiny directions are normalised, not refused.
+    let mut a = [0.0f32; 1];
+    cast([0.0, 0.0, 1.0], [0.0, 0.0, -1.0], 10.0, &mut a).unwrap();
+    for scale in [1e30f32, 1e-30, 1e-44] {
+        cast([0.0, 0.0, 1.0], [0.0, 0.0, -scale], 10.0, &mut out).unwrap();
+        assert_eq!(out, a, "scale {scale}");
+    }
     let bad = Prism {
         center: [0.0; 3],
         size: [0.0, 1.0, 1.0],

@@ -82,17 +82,30 @@ fn check_finite3(what: &str, k: usize, v: [f32; 3]) -> Result<(), WorldError> {
     }
 }
 
-/// The unit vector along `d`, or an error naming ray `k` for a zero or non-finite one.
+/// The unit vector along `d`, or `None` for a zero or non-finite one. Directions whose squared
+/// norm over- or underflows float32 (components beyond about 1e19 or below 1e-19) are scaled
+/// by their largest component first.
 #[inline(always)]
-fn unit(d: [f32; 3], k: usize) -> Result<[f32; 3], WorldError> {
+fn normalized(d: [f32; 3]) -> Option<[f32; 3]> {
     let n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-    if !(n2.is_finite() && n2 > 0.0 && d.iter().all(|x| x.is_finite())) {
-        return Err(WorldError::BadQuery(format!(
-            "directions must be finite and non-zero, directions[{k}] is {d:?}"
-        )));
+    if n2.is_finite() && n2 >= f32::MIN_POSITIVE {
+        let inv = 1.0 / n2.sqrt();
+        return Some([d[0] * inv, d[1] * inv, d[2] * inv]);
     }
-    let inv = 1.0 / n2.sqrt();
-    Ok(d.map(|x| x * inv))
+    let m = d[0].abs().max(d[1].abs()).max(d[2].abs());
+    if !(m.is_finite() && m > 0.0) || !d.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let s = [d[0] / m, d[1] / m, d[2] / m];
+    let inv = 1.0 / (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
+    Some([s[0] * inv, s[1] * inv, s[2] * inv])
+}
+
+/// The error naming ray `k` for a direction that [`normalized`] refuses.
+fn bad_direction(d: [f32; 3], k: usize) -> WorldError {
+    WorldError::BadQuery(format!(
+        "directions must be finite and non-zero, directions[{k}] is {d:?}"
+    ))
 }
 
 /// Cast every ray of a chunk with `cast(k, unit direction)`; false if a direction is zero or
@@ -105,22 +118,12 @@ fn cast_chunk(
 ) -> bool {
     let mut valid = true;
     for (k, (r, d)) in out.iter_mut().zip(dirs).enumerate() {
-        let n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-        if n2.is_finite() && n2 > 0.0 {
-            let n = 1.0 / n2.sqrt();
-            *r = cast(k, [d[0] * n, d[1] * n, d[2] * n]);
-        } else {
-            valid = false;
+        match normalized(*d) {
+            Some(u) => *r = cast(k, u),
+            None => valid = false,
         }
     }
     valid
-}
-
-/// Finite and non-zero, checked without a square root.
-#[inline(always)]
-fn is_valid_direction(d: &[f32; 3]) -> bool {
-    let n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-    n2.is_finite() && n2 > 0.0
 }
 
 fn check_range(max_range: f32) -> Result<(), WorldError> {
@@ -349,8 +352,8 @@ impl World {
                     check_finite3("origins", k, *o)?;
                 }
             }
-            if let Some(k) = directions.iter().position(|d| !is_valid_direction(d)) {
-                unit(directions[k], k)?;
+            if let Some(k) = directions.iter().position(|d| normalized(*d).is_none()) {
+                return Err(bad_direction(directions[k], k));
             }
         }
         Ok(())
