@@ -93,7 +93,7 @@ fn normalized(d: [f32; 3]) -> Option<[f32; 3]> {
         return Some([d[0] * inv, d[1] * inv, d[2] * inv]);
     }
     let m = d[0].abs().max(d[1].abs()).max(d[2].abs());
-    if !(m.is_finite() && m > 0.0) || !d.iter().all(|v| v.is_finite()) {
+    if !(m.is_finite() && m > 0.0 && d.iter().all(|v| v.is_finite())) {
         return None;
     }
     let s = [d[0] / m, d[1] / m, d[2] / m];
