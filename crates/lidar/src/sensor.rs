@@ -155,7 +155,9 @@ impl Lidar {
         }
         let j = (t * self.config.rate_hz + 1e-9).floor();
         if j.abs() > 9.0e15 {
-            return Err(LidarError::BadScan(format!("t = {t} s is too far from 0")));
+            return Err(LidarError::BadScan(format!(
+                "t = {t:e} s is too far from 0"
+            )));
         }
         Ok(j as i64)
     }
