@@ -178,6 +178,8 @@ def test_bad_arguments_raise_value_error(world):
         Lidar(rate_hz=0)
     with pytest.raises(ValueError, match="dropout"):
         Lidar(dropout=1.5)
+    with pytest.raises(ValueError, match="seed"):
+        Lidar(seed=2**64)
     with pytest.raises(ValueError, match="min_range"):
         Lidar(min_range=50.0)
     with pytest.raises(ValueError, match="mount"):

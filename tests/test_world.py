@@ -103,6 +103,8 @@ def test_forest_honours_count_sizes_keep_clear_and_seed():
         World.forest(keep_clear=[(10.0, 0.0, 100.0)])
     with pytest.raises(ValueError, match="density"):
         World.forest(density=-1)
+    with pytest.raises(ValueError, match="seed"):
+        World.forest(seed=-1)
 
 
 def test_from_boxes_round_trip_and_moving_obstacles():

@@ -7,7 +7,7 @@ use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-use crate::world::{PyWorld, rows};
+use crate::world::{PyWorld, rows, seed_of};
 
 /// Map a lidar error to the Python exception: every one is a bad argument.
 fn lidar_err(e: LidarError) -> PyErr {
@@ -114,7 +114,7 @@ impl PyLidar {
         range_noise_std: f32,
         dropout: f32,
         mount: Option<(Bound<'_, PyAny>, Bound<'_, PyAny>)>,
-        seed: u64,
+        seed: i128,
         azimuth: Triple,
         elevation: Triple,
         image_grid: Option<GridTuple>,
@@ -154,7 +154,7 @@ impl PyLidar {
                 dropout,
             },
             mount,
-            seed,
+            seed: seed_of(seed)?,
             image_grid,
         };
         Ok(Self {

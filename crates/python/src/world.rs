@@ -78,6 +78,12 @@ pub(crate) fn rows<const C: usize>(
     Ok((v.get()?.to_vec(), v.single))
 }
 
+/// A seed: any Python int in [0, 2^64).
+pub(crate) fn seed_of(seed: i128) -> PyResult<u64> {
+    u64::try_from(seed)
+        .map_err(|_| PyValueError::new_err(format!("seed must lie in [0, 2**64), got {seed}")))
+}
+
 fn backend_of(name: &str) -> PyResult<Backend> {
     match name {
         "kernel" => Ok(Backend::Kernel),
@@ -143,8 +149,9 @@ impl PyWorld {
         side: (f32, f32),
         height: (f32, f32),
         keep_clear: Vec<(f32, f32, f32)>,
-        seed: u64,
+        seed: i128,
     ) -> PyResult<Self> {
+        let seed = seed_of(seed)?;
         let params = ForestParams {
             length,
             width,
