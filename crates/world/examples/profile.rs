@@ -3,6 +3,7 @@
 use asyncnav_world::{Backend, ForestParams, Origins, World};
 
 fn main() {
+    let only_any = std::env::args().any(|a| a == "--any");
     let s = [20.0f32, 0.0, 1.5];
     let w = World::forest(&ForestParams {
         length: 40.0,
@@ -45,6 +46,20 @@ fn main() {
     );
     // cast_rays runs on the pool: time it in wall-clock minimum instead.
     asyncnav_core::set_num_threads(1).expect("pool");
+    if only_any {
+        let b = wall(&mut || {
+            w.cast_rays(
+                Origins::PerRay(&origins),
+                &dirs,
+                20.0,
+                Backend::Kernel,
+                &mut out,
+            )
+            .expect("rays")
+        });
+        println!("any-origin {b:.1} ns/ray");
+        return;
+    }
     let a = wall(&mut || {
         w.cast_rays(Origins::Shared(s), &dirs, 20.0, Backend::Kernel, &mut out)
             .expect("rays")
