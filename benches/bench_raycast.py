@@ -87,7 +87,10 @@ def round_robin(paths: dict, repeats: int) -> dict:
             t1, c1 = time.perf_counter(), time.process_time()
             wall[name].append(t1 - t0)
             cpu[name].append(c1 - c0)
-    return {name: (float(np.median(wall[name])), float(np.median(cpu[name]))) for name in paths}
+    return {
+        name: (float(np.median(wall[name])), float(np.median(cpu[name])), float(min(wall[name])))
+        for name in paths
+    }
 
 
 def machine() -> str:
@@ -166,7 +169,7 @@ def main() -> None:
 
     figures = round_robin(paths, args.repeats)
     for name, per in batch.items():
-        figures[name] = (figures[name][0] / per, figures[name][1] / per)
+        figures[name] = tuple(v / per for v in figures[name])
 
     ours = world.cast_rays(SENSOR, dirs, MAX_RANGE)
     if reference:
@@ -182,7 +185,7 @@ def main() -> None:
     print(" M rays/s counts the frame's 20k rays per image)")
     print("| path | median wall ms / frame | M rays/s (wall) | M rays/s per CPU-second |")
     print("|---|---:|---:|---:|")
-    for name, (sec, cpu) in figures.items():
+    for name, (sec, cpu, _) in figures.items():
         per_cpu = f"{n / cpu / 1e6:.1f}" if cpu > 0 else "n/a"
         print(f"| {name} | {sec * 1e3:.3f} | {n / sec / 1e6:.1f} | {per_cpu} |")
     print()
@@ -193,13 +196,19 @@ def main() -> None:
     def cpu(name):
         return figures[name][1]
 
+    def fastest(name):
+        return figures[name][2]
+
     one = "asyncnav cast_rays, shared origin, 1 thread"
     two = "asyncnav cast_rays, shared origin, 2 thread"
     any1 = "asyncnav cast_rays, any origin (R, 3), 1 thread"
     any2 = "asyncnav cast_rays, any origin (R, 3), 2 thread"
     b1 = f"asyncnav Lidar.scan_ranges_batch, {envs} envs, 1 thread"
     b2 = f"asyncnav Lidar.scan_ranges_batch, {envs} envs, 2 thread"
-    print(f"shared origin, 2 threads / 1 thread (wall): {wall(one) / wall(two):.2f}x (>= 1.8x)")
+    print(
+        f"shared origin, 2 threads / 1 thread (wall): {wall(one) / wall(two):.2f}x medians, "
+        f"{fastest(one) / fastest(two):.2f}x fastest calls (>= 1.8x)"
+    )
     print(f"any origin, 2 threads / 1 thread (wall): {wall(any1) / wall(any2):.2f}x")
     print(f"scan_ranges_batch, 2 threads / 1 thread (wall): {wall(b1) / wall(b2):.2f}x")
     print(
