@@ -4,7 +4,7 @@ use std::sync::OnceLock;
 
 use asyncnav_pillar::{PillarGrid, RayPillarizer};
 use asyncnav_world::World;
-use rayon::prelude::*;
+use asyncnav_world::par::chunked;
 
 use crate::error::LidarError;
 use crate::noise::{NoiseModel, frame_key};
@@ -236,24 +236,26 @@ impl Lidar {
         let frame = self.frame_index(t)?;
         let dirs = &self.frames[self.slot(frame)];
         let key = frame_key(self.config.seed, env, frame);
-        asyncnav_core::install(|| {
-            out.par_chunks_mut(RAYS_PER_TASK)
-                .zip(dirs.par_chunks(RAYS_PER_TASK))
-                .enumerate()
-                .for_each(|(task, (out, dirs))| {
-                    let first = task * RAYS_PER_TASK;
-                    self.cast(
-                        world,
-                        &sp,
-                        key,
-                        dirs,
-                        None,
-                        first,
-                        self.config.max_range,
-                        out,
-                    );
-                });
-        });
+        chunked(
+            out,
+            RAYS_PER_TASK,
+            dirs,
+            RAYS_PER_TASK,
+            |task, out, dirs| {
+                let first = task * RAYS_PER_TASK;
+                self.cast(
+                    world,
+                    &sp,
+                    key,
+                    dirs,
+                    None,
+                    first,
+                    self.config.max_range,
+                    out,
+                );
+                true
+            },
+        );
         Ok(())
     }
 
@@ -335,23 +337,22 @@ impl Lidar {
         if r == 0 {
             return Ok(());
         }
-        asyncnav_core::install(|| {
-            out.par_chunks_mut(r).enumerate().for_each(|(e, out)| {
-                let world = worlds[if worlds.len() == 1 { 0 } else { e }];
-                let frame = frames[if frames.len() == 1 { 0 } else { e }];
-                let key = frame_key(self.config.seed, e as u64, frame);
-                let dirs = &self.frames[self.slot(frame)];
-                self.cast(
-                    world,
-                    &sps[e],
-                    key,
-                    dirs,
-                    None,
-                    0,
-                    self.config.max_range,
-                    out,
-                );
-            });
+        chunked(out, r, &sps, 1, |e, out, sp| {
+            let world = worlds[if worlds.len() == 1 { 0 } else { e }];
+            let frame = frames[if frames.len() == 1 { 0 } else { e }];
+            let key = frame_key(self.config.seed, e as u64, frame);
+            let dirs = &self.frames[self.slot(frame)];
+            self.cast(
+                world,
+                &sp[0],
+                key,
+                dirs,
+                None,
+                0,
+                self.config.max_range,
+                out,
+            );
+            true
         });
         Ok(())
     }
@@ -482,14 +483,19 @@ impl Lidar {
         for &f in &frames {
             self.image_frame(self.slot(f))?;
         }
-        asyncnav_core::install(|| {
-            out.par_chunks_mut(n)
-                .enumerate()
-                .try_for_each_init(Vec::new, |ranges, (e, out)| {
-                    let world = worlds[if worlds.len() == 1 { 0 } else { e }];
-                    let frame = frames[if frames.len() == 1 { 0 } else { e }];
-                    self.image_one(world, &sps[e], e as u64, frame, ranges, out)
-                })
-        })
+        // Every frame is bound above, so a failure here is a broken invariant, reported as such.
+        let ok = chunked(out, n, &sps, 1, |e, out, sp| {
+            let world = worlds[if worlds.len() == 1 { 0 } else { e }];
+            let frame = frames[if frames.len() == 1 { 0 } else { e }];
+            self.image_one(world, &sp[0], e as u64, frame, &mut Vec::new(), out)
+                .is_ok()
+        });
+        if ok {
+            Ok(())
+        } else {
+            Err(LidarError::BadScan(
+                "an image of the batch could not be made".to_string(),
+            ))
+        }
     }
 }

@@ -35,6 +35,7 @@
 mod error;
 mod forest;
 mod grid;
+pub mod par;
 mod parry_backend;
 mod prism;
 mod sector;

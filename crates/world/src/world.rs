@@ -1,10 +1,9 @@
 //! The world: static prisms, moving prisms on a clock, the ground z = 0, and its queries.
 
-use rayon::prelude::*;
-
 use crate::error::WorldError;
 use crate::forest::{ForestParams, forest};
 use crate::grid::UniformGrid;
+use crate::par::chunked;
 use crate::parry_backend::{self, ParryPrisms};
 use crate::prism::{Prism, PrismGeometry, PrismKernel};
 use crate::sector::SectorIndex;
@@ -323,29 +322,29 @@ impl World {
         };
         // Directions and per-ray origins are checked inside the parallel loop (a separate
         // pass would be serial work); on a bad one the first offender is found afterwards.
-        let all_valid = asyncnav_core::install(|| {
-            out.par_chunks_mut(RAYS_PER_TASK)
-                .zip(directions.par_chunks(RAYS_PER_TASK))
-                .enumerate()
-                .map(|(task, (out, dirs))| {
-                    let first = task * RAYS_PER_TASK;
-                    match (&index, origins) {
-                        (Some(ix), _) => cast_chunk(out, dirs, |_, d| ix.cast(d, max_range)),
-                        (None, Origins::Shared(o)) => cast_chunk(out, dirs, |_, d| {
-                            self.cast_one(backend, &movk, &movp, o, d, max_range)
-                        }),
-                        (None, Origins::PerRay(os)) => {
-                            let os = &os[first..first + dirs.len()];
-                            let finite = os.iter().all(|o| o.iter().all(|v| v.is_finite()));
-                            finite
-                                && cast_chunk(out, dirs, |k, d| {
-                                    self.cast_one(backend, &movk, &movp, os[k], d, max_range)
-                                })
-                        }
+        let all_valid = chunked(
+            out,
+            RAYS_PER_TASK,
+            directions,
+            RAYS_PER_TASK,
+            |task, out, dirs| {
+                let first = task * RAYS_PER_TASK;
+                match (&index, origins) {
+                    (Some(ix), _) => cast_chunk(out, dirs, |_, d| ix.cast(d, max_range)),
+                    (None, Origins::Shared(o)) => cast_chunk(out, dirs, |_, d| {
+                        self.cast_one(backend, &movk, &movp, o, d, max_range)
+                    }),
+                    (None, Origins::PerRay(os)) => {
+                        let os = &os[first..first + dirs.len()];
+                        let finite = os.iter().all(|o| o.iter().all(|v| v.is_finite()));
+                        finite
+                            && cast_chunk(out, dirs, |k, d| {
+                                self.cast_one(backend, &movk, &movp, os[k], d, max_range)
+                            })
                     }
-                })
-                .reduce(|| true, |a, b| a && b)
-        });
+                }
+            },
+        );
         if !all_valid {
             if let Origins::PerRay(os) = origins {
                 for (k, o) in os.iter().enumerate() {
@@ -379,29 +378,26 @@ impl World {
         }
         let movp: Vec<Prism> = self.moving.iter().map(|m| m.at(self.time)).collect();
         let movk: Vec<PrismKernel> = movp.iter().map(PrismKernel::from).collect();
-        asyncnav_core::install(|| {
-            out.par_chunks_mut(RAYS_PER_TASK)
-                .zip(points.par_chunks(RAYS_PER_TASK))
-                .for_each(|(out, pts)| {
-                    for (r, p) in out.iter_mut().zip(pts) {
-                        let mut best = p[2].max(0.0);
-                        match backend {
-                            Backend::Kernel => {
-                                best = self.grid.distance(*p, best);
-                                for m in &movk {
-                                    best = best.min(m.distance(*p));
-                                }
-                            }
-                            Backend::Parry => {
-                                best = self.parry.distance(*p, best);
-                                for m in &movp {
-                                    best = best.min(parry_backend::distance_one(m, *p));
-                                }
-                            }
+        chunked(out, RAYS_PER_TASK, points, RAYS_PER_TASK, |_, out, pts| {
+            for (r, p) in out.iter_mut().zip(pts) {
+                let mut best = p[2].max(0.0);
+                match backend {
+                    Backend::Kernel => {
+                        best = self.grid.distance(*p, best);
+                        for m in &movk {
+                            best = best.min(m.distance(*p));
                         }
-                        *r = best;
                     }
-                });
+                    Backend::Parry => {
+                        best = self.parry.distance(*p, best);
+                        for m in &movp {
+                            best = best.min(parry_backend::distance_one(m, *p));
+                        }
+                    }
+                }
+                *r = best;
+            }
+            true
         });
         Ok(())
     }
