@@ -170,7 +170,8 @@ impl UniformGrid {
 
     /// Entry time of the unit ray into the nearest prism, if below `t_best`; else `t_best`.
     #[inline]
-    pub fn cast(&self, o: [f32; 3], d: [f32; 3], t_best: f32) -> f32 {
+    /// `inv` is (1/dx, 1/dy, 1/dz), which the caller has already computed for the ground.
+    pub fn cast(&self, o: [f32; 3], d: [f32; 3], inv: [f32; 3], t_best: f32) -> f32 {
         if self.nx == 0 {
             return t_best;
         }
@@ -183,9 +184,7 @@ impl UniformGrid {
         ];
         let mut t0 = 0.0f32;
         let mut t1 = t_best;
-        let mut inv = [0.0f32; 3];
         for k in 0..3 {
-            inv[k] = 1.0 / d[k];
             let a = (lo[k] - o[k]) * inv[k];
             let b = (hi[k] - o[k]) * inv[k];
             // NaN (origin on a face, parallel ray) is dropped by max/min: the slab is passed.

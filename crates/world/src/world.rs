@@ -256,16 +256,24 @@ impl World {
         d: [f32; 3],
         max_range: f32,
     ) -> f32 {
-        let mut best = ground_hit(o, d).min(max_range);
+        let mut best;
         match backend {
             Backend::Kernel => {
-                best = self.grid.cast(o, d, best);
+                let inv = [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]];
+                let ground = if o[2] <= 0.0 {
+                    0.0
+                } else if d[2] < 0.0 {
+                    -o[2] * inv[2]
+                } else {
+                    f32::INFINITY
+                };
+                best = self.grid.cast(o, d, inv, ground.min(max_range));
                 for m in moving {
                     best = best.min(m.hit(o, d));
                 }
             }
             Backend::Parry => {
-                best = self.parry.cast(o, d, best);
+                best = self.parry.cast(o, d, ground_hit(o, d).min(max_range));
                 for m in movp {
                     best = parry_backend::cast_one(m, o, d, best);
                 }
