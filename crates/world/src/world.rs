@@ -1,16 +1,15 @@
 //! The world: static prisms, moving prisms on a clock, the ground z = 0, and its queries.
 
-use rayon::prelude::*;
-
 use crate::error::WorldError;
 use crate::forest::{ForestParams, forest};
 use crate::grid::UniformGrid;
+use crate::par::chunked;
 use crate::parry_backend::{self, ParryPrisms};
-use crate::prism::{Prism, PrismKernel};
+use crate::prism::{Prism, PrismGeometry, PrismKernel};
 use crate::sector::SectorIndex;
 
 /// Rays per parallel task: large enough that a task costs far more than its scheduling.
-const RAYS_PER_TASK: usize = 4096;
+const RAYS_PER_TASK: usize = 1024;
 
 /// Which implementation answers a query. Both give the same answers up to float32 rounding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -52,6 +51,8 @@ pub enum Origins<'a> {
 #[derive(Debug, Clone)]
 pub struct World {
     statics: Vec<Prism>,
+    /// The static prisms with their trigonometry done, for the per-scan index.
+    static_geometry: Vec<PrismGeometry>,
     moving: Vec<MovingObstacle>,
     time: f64,
     grid: UniformGrid,
@@ -80,24 +81,48 @@ fn check_finite3(what: &str, k: usize, v: [f32; 3]) -> Result<(), WorldError> {
     }
 }
 
-/// The unit vector along `d`, or an error naming ray `k` for a zero or non-finite one.
+/// The unit vector along `d`, or `None` for a zero or non-finite one. Directions whose squared
+/// norm over- or underflows float32 (components beyond about 1e19 or below 1e-19) are scaled
+/// by their largest component first.
 #[inline(always)]
-fn unit(d: [f32; 3], k: usize) -> Result<[f32; 3], WorldError> {
+fn normalized(d: [f32; 3]) -> Option<[f32; 3]> {
     let n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-    if !(n2.is_finite() && n2 > 0.0 && d.iter().all(|x| x.is_finite())) {
-        return Err(WorldError::BadQuery(format!(
-            "directions must be finite and non-zero, directions[{k}] is {d:?}"
-        )));
+    if n2.is_finite() && n2 >= f32::MIN_POSITIVE {
+        let inv = 1.0 / n2.sqrt();
+        return Some([d[0] * inv, d[1] * inv, d[2] * inv]);
     }
-    let inv = 1.0 / n2.sqrt();
-    Ok(d.map(|x| x * inv))
+    let m = d[0].abs().max(d[1].abs()).max(d[2].abs());
+    if !(m.is_finite() && m > 0.0 && d.iter().all(|v| v.is_finite())) {
+        return None;
+    }
+    let s = [d[0] / m, d[1] / m, d[2] / m];
+    let inv = 1.0 / (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
+    Some([s[0] * inv, s[1] * inv, s[2] * inv])
 }
 
-/// Finite and non-zero, checked without a square root.
+/// The error naming ray `k` for a direction that [`normalized`] refuses.
+fn bad_direction(d: [f32; 3], k: usize) -> WorldError {
+    WorldError::BadQuery(format!(
+        "directions must be finite and non-zero, directions[{k}] is {d:?}"
+    ))
+}
+
+/// Cast every ray of a chunk with `cast(k, unit direction)`; false if a direction is zero or
+/// not finite (its slot is left as it was).
 #[inline(always)]
-fn is_valid_direction(d: &[f32; 3]) -> bool {
-    let n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-    n2.is_finite() && n2 > 0.0
+fn cast_chunk(
+    out: &mut [f32],
+    dirs: &[[f32; 3]],
+    mut cast: impl FnMut(usize, [f32; 3]) -> f32,
+) -> bool {
+    let mut valid = true;
+    for (k, (r, d)) in out.iter_mut().zip(dirs).enumerate() {
+        match normalized(*d) {
+            Some(u) => *r = cast(k, u),
+            None => valid = false,
+        }
+    }
+    valid
 }
 
 fn check_range(max_range: f32) -> Result<(), WorldError> {
@@ -117,6 +142,7 @@ impl World {
         }
         Ok(Self {
             grid: UniformGrid::new(&prisms),
+            static_geometry: prisms.iter().map(PrismGeometry::from).collect(),
             parry: ParryPrisms::new(&prisms),
             statics: prisms,
             moving: Vec::new(),
@@ -194,8 +220,16 @@ impl World {
 
     /// The per-scan index of every prism as seen from `origin` at the current time.
     pub fn sector_index(&self, origin: [f32; 3], max_range: f32) -> SectorIndex {
-        let moving: Vec<Prism> = self.moving.iter().map(|m| m.at(self.time)).collect();
-        SectorIndex::new(origin, self.statics.iter().chain(&moving), max_range)
+        let moving: Vec<PrismGeometry> = self
+            .moving
+            .iter()
+            .map(|m| PrismGeometry::from(&m.at(self.time)))
+            .collect();
+        SectorIndex::new(
+            origin,
+            self.static_geometry.iter().chain(&moving),
+            max_range,
+        )
     }
 
     /// Ranges of unit rays from the index's origin: the kernel under the LiDAR. Serial, no
@@ -222,16 +256,24 @@ impl World {
         d: [f32; 3],
         max_range: f32,
     ) -> f32 {
-        let mut best = ground_hit(o, d).min(max_range);
+        let mut best;
         match backend {
             Backend::Kernel => {
-                best = self.grid.cast(o, d, best);
+                let inv = [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]];
+                let ground = if o[2] <= 0.0 {
+                    0.0
+                } else if d[2] < 0.0 {
+                    -o[2] * inv[2]
+                } else {
+                    f32::INFINITY
+                };
+                best = self.grid.cast(o, d, inv, ground.min(max_range));
                 for m in moving {
                     best = best.min(m.hit(o, d));
                 }
             }
             Backend::Parry => {
-                best = self.parry.cast(o, d, best);
+                best = self.parry.cast(o, d, ground_hit(o, d).min(max_range));
                 for m in movp {
                     best = parry_backend::cast_one(m, o, d, best);
                 }
@@ -274,13 +316,7 @@ impl World {
                         got: os.len(),
                     });
                 }
-                for (k, o) in os.iter().enumerate() {
-                    check_finite3("origins", k, *o)?;
-                }
             }
-        }
-        if let Some(k) = directions.iter().position(|d| !is_valid_direction(d)) {
-            unit(directions[k], k)?;
         }
         let movk: Vec<PrismKernel> = self
             .moving
@@ -292,28 +328,41 @@ impl World {
             (Origins::Shared(o), Backend::Kernel) => Some(self.sector_index(o, max_range)),
             _ => None,
         };
-        asyncnav_core::install(|| {
-            out.par_chunks_mut(RAYS_PER_TASK)
-                .zip(directions.par_chunks(RAYS_PER_TASK))
-                .enumerate()
-                .for_each(|(task, (out, dirs))| {
-                    let first = task * RAYS_PER_TASK;
-                    for (k, (r, d)) in out.iter_mut().zip(dirs).enumerate() {
-                        // Checked above: every direction is finite and non-zero.
-                        let n = 1.0 / (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-                        let d = d.map(|x| x * n);
-                        *r = match (&index, origins) {
-                            (Some(ix), _) => ix.cast(d, max_range),
-                            (None, Origins::Shared(o)) => {
-                                self.cast_one(backend, &movk, &movp, o, d, max_range)
-                            }
-                            (None, Origins::PerRay(os)) => {
-                                self.cast_one(backend, &movk, &movp, os[first + k], d, max_range)
-                            }
-                        };
+        // Directions and per-ray origins are checked inside the parallel loop (a separate
+        // pass would be serial work); on a bad one the first offender is found afterwards.
+        let all_valid = chunked(
+            out,
+            RAYS_PER_TASK,
+            directions,
+            RAYS_PER_TASK,
+            |task, out, dirs| {
+                let first = task * RAYS_PER_TASK;
+                match (&index, origins) {
+                    (Some(ix), _) => cast_chunk(out, dirs, |_, d| ix.cast(d, max_range)),
+                    (None, Origins::Shared(o)) => cast_chunk(out, dirs, |_, d| {
+                        self.cast_one(backend, &movk, &movp, o, d, max_range)
+                    }),
+                    (None, Origins::PerRay(os)) => {
+                        let os = &os[first..first + dirs.len()];
+                        let finite = os.iter().all(|o| o.iter().all(|v| v.is_finite()));
+                        finite
+                            && cast_chunk(out, dirs, |k, d| {
+                                self.cast_one(backend, &movk, &movp, os[k], d, max_range)
+                            })
                     }
-                });
-        });
+                }
+            },
+        );
+        if !all_valid {
+            if let Origins::PerRay(os) = origins {
+                for (k, o) in os.iter().enumerate() {
+                    check_finite3("origins", k, *o)?;
+                }
+            }
+            if let Some(k) = directions.iter().position(|d| normalized(*d).is_none()) {
+                return Err(bad_direction(directions[k], k));
+            }
+        }
         Ok(())
     }
 
@@ -337,29 +386,26 @@ impl World {
         }
         let movp: Vec<Prism> = self.moving.iter().map(|m| m.at(self.time)).collect();
         let movk: Vec<PrismKernel> = movp.iter().map(PrismKernel::from).collect();
-        asyncnav_core::install(|| {
-            out.par_chunks_mut(RAYS_PER_TASK)
-                .zip(points.par_chunks(RAYS_PER_TASK))
-                .for_each(|(out, pts)| {
-                    for (r, p) in out.iter_mut().zip(pts) {
-                        let mut best = p[2].max(0.0);
-                        match backend {
-                            Backend::Kernel => {
-                                best = self.grid.distance(*p, best);
-                                for m in &movk {
-                                    best = best.min(m.distance(*p));
-                                }
-                            }
-                            Backend::Parry => {
-                                best = self.parry.distance(*p, best);
-                                for m in &movp {
-                                    best = best.min(parry_backend::distance_one(m, *p));
-                                }
-                            }
+        chunked(out, RAYS_PER_TASK, points, RAYS_PER_TASK, |_, out, pts| {
+            for (r, p) in out.iter_mut().zip(pts) {
+                let mut best = p[2].max(0.0);
+                match backend {
+                    Backend::Kernel => {
+                        best = self.grid.distance(*p, best);
+                        for m in &movk {
+                            best = best.min(m.distance(*p));
                         }
-                        *r = best;
                     }
-                });
+                    Backend::Parry => {
+                        best = self.parry.distance(*p, best);
+                        for m in &movp {
+                            best = best.min(parry_backend::distance_one(m, *p));
+                        }
+                    }
+                }
+                *r = best;
+            }
+            true
         });
         Ok(())
     }
