@@ -61,8 +61,10 @@ def main() -> None:
         one = measure(args.envs, args.steps, 1, lidar)
         print(f"| {lidar} | 1 | {one:,.0f} | {one:,.0f} | | {peak_rss_mib():.0f} |")
         two = measure(args.envs, args.steps, 2, lidar)
-        print(f"| {lidar} | 2 | {two:,.0f} | {two / 2:,.0f} | {two / one:.2f}x "
-              f"| {peak_rss_mib():.0f} |")
+        print(
+            f"| {lidar} | 2 | {two:,.0f} | {two / 2:,.0f} | {two / one:.2f}x "
+            f"| {peak_rss_mib():.0f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -27,6 +27,15 @@ impl EnvRng {
         }
     }
 
+    /// The stream of episode `episode` of env `env_index` under `seed`: a simulator that draws
+    /// each episode from its own stream gives every episode the same world whatever happened in
+    /// the episodes before it (how many random draws their length consumed).
+    pub fn for_episode(seed: u64, env_index: u64, episode: u64) -> Self {
+        let mut r = Self::for_env(seed, env_index);
+        r.state ^= mix(episode.wrapping_add(1).wrapping_mul(0xD1B5_4A32_D192_ED03));
+        r
+    }
+
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
         self.state = self.state.wrapping_add(GOLDEN);
@@ -93,6 +102,10 @@ mod tests {
         assert_eq!(a, b);
         assert_ne!(a, c);
         assert_ne!(a, d);
+        let e0 = EnvRng::for_episode(7, 3, 0).next_u64();
+        assert_eq!(e0, EnvRng::for_episode(7, 3, 0).next_u64());
+        assert_ne!(e0, EnvRng::for_episode(7, 3, 1).next_u64());
+        assert_ne!(e0, EnvRng::for_episode(7, 4, 0).next_u64());
     }
 
     #[test]

@@ -228,7 +228,10 @@ impl PyNavBatch {
             Array2::from_shape_vec((n, REWARD_TERMS), o.reward_terms.clone()).map_err(shape_err)?;
         d.set_item("reward_terms", terms.into_pyarray(py))?;
         d.set_item("outcome", Array1::from(o.outcome.clone()).into_pyarray(py))?;
-        d.set_item("new_frame", Array1::from(o.new_frame.clone()).into_pyarray(py))?;
+        d.set_item(
+            "new_frame",
+            Array1::from(o.new_frame.clone()).into_pyarray(py),
+        )?;
         for (k, v) in [
             ("path_length", &o.path_length),
             ("mean_speed", &o.mean_speed),

@@ -166,6 +166,7 @@ pub struct EpisodeSummary {
 /// One env's state.
 struct EnvSlot {
     index: usize,
+    /// The current episode's stream (see [`NavBatch::begin_episode`]).
     rng: EnvRng,
     episode: Episode,
     episode_number: u64,
@@ -297,7 +298,7 @@ fn sim_err(what: &str) -> impl Fn(String) -> SimError + '_ {
 }
 
 impl NavBatch {
-    /// Build and reset every env (episode 0 of env i draws from the stream (seed, i)).
+    /// Build and reset every env (episode k of env i draws from the stream (seed, i, k)).
     pub fn new(config: NavConfig) -> Result<Self, SimError> {
         config.validate()?;
         let lidar =
@@ -314,7 +315,7 @@ impl NavBatch {
         let slots = config.timing.slots();
         let mut envs = Vec::with_capacity(config.num_envs);
         for index in 0..config.num_envs {
-            let mut rng = EnvRng::for_env(config.seed, index as u64);
+            let mut rng = EnvRng::for_episode(config.seed, index as u64, 0);
             let episode = Episode::draw(&config.task, &mut rng)?;
             let schedule = PerceptionSchedule::new(config.timing, 0.0, &mut rng)?;
             envs.push(EnvSlot {
@@ -398,7 +399,6 @@ impl NavBatch {
         }
         for i in 0..self.envs.len() {
             if seed.is_some() {
-                self.envs[i].rng = EnvRng::for_env(self.config.seed, i as u64);
                 self.envs[i].episode_number = 0;
             }
             self.begin_episode(i)?;
@@ -415,11 +415,14 @@ impl NavBatch {
         Ok(())
     }
 
-    /// Draw env `i`'s next episode from its stream and put its vehicle at the start, at rest,
-    /// facing the goal.
+    /// Draw env `i`'s next episode and put its vehicle at the start, at rest, facing the goal.
+    /// Episode k of env i draws from the stream (seed, i, k) alone, so its world does not depend
+    /// on what any policy did in earlier episodes; the same stream then drives the episode's
+    /// perception timing.
     fn begin_episode(&mut self, i: usize) -> Result<(), SimError> {
         let cfg = &self.config;
         let env = &mut self.envs[i];
+        env.rng = EnvRng::for_episode(cfg.seed, i as u64, env.episode_number);
         env.episode = Episode::draw(&cfg.task, &mut env.rng)?;
         env.episode_number += 1;
         env.schedule = PerceptionSchedule::new(cfg.timing, 0.0, &mut env.rng)?;

@@ -1,0 +1,141 @@
+"""Training infrastructure: checkpoints, resume, evaluation, the CLI's policy loading."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from asyncnav.envs.nav import ForestNavVectorEnv
+from asyncnav.errors import CheckpointError
+from asyncnav.models import TEMPolicy
+from asyncnav.training.checkpoint import load_checkpoint, save_checkpoint
+from asyncnav.training.evaluate import evaluate
+from asyncnav.training.policy_io import export_policy, load_policy
+from asyncnav.training.trainer import TrainConfig, Trainer
+
+
+def tiny_config(tmp_path, **kw):
+    base = dict(
+        out_dir=str(tmp_path / "run"),
+        num_envs=4,
+        rollout_steps=8,
+        stage1_env_steps=64,
+        stage2_env_steps=64,
+        hidden_dims=(32,),
+        env=dict(density=0.1),
+        ppo=dict(minibatches=2, epochs=2),
+    )
+    base.update(kw)
+    return TrainConfig.from_dict(base)
+
+
+def test_checkpoints_round_trip_and_load_weights_only(tmp_path):
+    state = {"w": torch.arange(5.0), "nested": {"k": [1, 2.5, "s"]}, "rng": torch.get_rng_state()}
+    path = save_checkpoint(tmp_path / "c.pt", state)
+    back = load_checkpoint(path)
+    torch.testing.assert_close(back["w"], state["w"])
+    assert back["nested"] == state["nested"]
+    assert not (tmp_path / "c.pt.tmp").exists()
+
+
+def test_tampered_truncated_and_foreign_files_are_refused(tmp_path):
+    path = save_checkpoint(tmp_path / "c.pt", {"w": torch.ones(1000)})
+    raw = bytearray(path.read_bytes())
+    # Flip one byte inside the payload region (after the header), keeping the file a zip.
+    tampered = tmp_path / "t.pt"
+    i = raw.find(bytes(np.float32(1.0).tobytes()))
+    assert i > 0
+    raw[i] ^= 0x01
+    tampered.write_bytes(bytes(raw))
+    with pytest.raises(CheckpointError):
+        load_checkpoint(tampered)
+    truncated = tmp_path / "cut.pt"
+    truncated.write_bytes(path.read_bytes()[:-100])
+    with pytest.raises(CheckpointError):
+        load_checkpoint(truncated)
+    foreign = tmp_path / "f.pt"
+    torch.save({"w": torch.ones(3)}, foreign)
+    with pytest.raises(CheckpointError, match="asyncnav-checkpoint"):
+        load_checkpoint(foreign)
+    with pytest.raises(FileNotFoundError):
+        load_checkpoint(tmp_path / "missing.pt")
+
+
+def test_resume_continues_identically(tmp_path):
+    straight = Trainer(tiny_config(tmp_path / "a"), log=False)
+    straight.update_once()
+    straight.update_once()
+    first = Trainer(tiny_config(tmp_path / "b"), log=False)
+    first.update_once()
+    save_checkpoint(first.checkpoint_path, first.state())
+    resumed = Trainer(tiny_config(tmp_path / "b"), resume=True, log=False)
+    # The resumed run keeps the trained weights, optimiser state and counters...
+    for p, q in zip(first.policy.parameters(), resumed.policy.parameters(), strict=True):
+        torch.testing.assert_close(p, q)
+    assert resumed.updates == 1 and resumed.stage_steps == first.stage_steps
+    # ...and its next update is the one the uninterrupted run made from the same state, up to
+    # the worlds of the new rollout (which the resumed collector draws afresh).
+    resumed.update_once()
+    assert resumed.updates == straight.updates == 2
+    assert resumed.stage_steps == straight.stage_steps
+
+
+def test_the_curriculum_moves_from_ideal_to_async(tmp_path):
+    trainer = Trainer(tiny_config(tmp_path), log=False)
+    timings = []
+    while not trainer.done():
+        stats = trainer.update_once()
+        timings.append(int(stats["stage"]))
+    assert timings[0] == 0 and timings[-1] == 1
+    assert trainer.stage_steps == [64, 64]
+
+
+def test_bad_configs_raise(tmp_path):
+    with pytest.raises(ValueError, match="unknown training config keys"):
+        TrainConfig.from_dict({"numenvs": 3})
+    with pytest.raises(ValueError, match="num_envs"):
+        tiny_config(tmp_path, num_envs=0)
+    with pytest.raises(ValueError, match="clip"):
+        tiny_config(tmp_path, ppo={"clip": 2.0})
+
+
+def test_evaluation_reports_the_rates_and_exports_load(tmp_path):
+    trainer = Trainer(tiny_config(tmp_path), log=False)
+    trainer.run(progress=False)
+    out = export_policy(trainer.checkpoint_path, tmp_path / "policy.pt")
+    policy = load_policy(out)
+    assert isinstance(policy, TEMPolicy) and not policy.training
+    result = evaluate(policy, trials=6, num_envs=3, density=0.2, speed=2.5, seed=7)
+    assert result["trials"] == 6
+    rates = ("success_rate", "collision_rate", "limit_rate", "timeout_rate")
+    assert sum(result[k] for k in rates) == pytest.approx(1.0)
+    assert result["mean_speed"] >= 0
+    json.dumps(result)
+    with pytest.raises(FileNotFoundError, match="pretrained"):
+        load_policy("pretrained")
+
+
+def test_the_same_seed_gives_the_same_worlds_whatever_the_policy():
+    def second_worlds(actions):
+        """The world of each env's second episode (drawn at the step after its first ends)."""
+        venv = ForestNavVectorEnv(2, seed=0, v_des=3.0)
+        venv.reset(seed=99)
+        worlds = [None, None]
+        ended_last = np.zeros(2, bool)
+        for _ in range(5000):
+            _, _, te, tr, _ = venv.step(actions)
+            for i in np.flatnonzero(ended_last):
+                if worlds[i] is None:
+                    worlds[i] = venv.batch.boxes(i)
+            ended_last = te | tr
+            if all(w is not None for w in worlds):
+                return worlds
+        raise AssertionError("episodes did not end")
+
+    climb = np.tile([[0.0, 0.0, 1.0]], (2, 1)).astype(np.float32)
+    dash = np.tile([[1.0, 0.2, 0.0]], (2, 1)).astype(np.float32)
+    for a, b in zip(second_worlds(climb), second_worlds(dash), strict=True):
+        np.testing.assert_array_equal(a, b)
