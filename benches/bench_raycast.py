@@ -18,8 +18,9 @@ import platform
 import subprocess
 import time
 
-import asyncnav
 import numpy as np
+
+import asyncnav
 from asyncnav import Lidar, World
 
 SENSOR = np.array([20.0, 0.0, 1.5], np.float32)
