@@ -11,9 +11,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="asyncnav", description=__doc__)
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     commands = parser.add_subparsers(dest="command")
-    demo = commands.add_parser("demo", help="pillarize a generated LiDAR frame and time it")
+    demo = commands.add_parser(
+        "demo",
+        help="pillarize a generated LiDAR frame and time it, then fly one ForestNav episode",
+    )
     demo.add_argument("--rays", type=int, default=20_000, help="rays in the frame (default 20000)")
     demo.add_argument("--repeats", type=int, default=200, help="timing repeats (default 200)")
+    demo.add_argument("--out", default="asyncnav-demo", help="folder for flight.png / flight.gif")
     fly = commands.add_parser(
         "fly", help="fly one ForestNav episode with a scripted pilot; write flight.png/.gif"
     )
@@ -56,30 +60,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         from asyncnav.demo import main as demo_main
 
         demo_main(num_rays=args.rays, repeats=args.repeats)
-        return 0
+        print()
+        return _fly(seed=3, out=args.out, timing="async", speed=2.5, density=0.2)
     if args.command == "train":
         return _train(args)
     if args.command == "eval":
         return _eval(args)
     if args.command == "fly":
-        from asyncnav.flight_demo import fly as fly_episode
-
-        result = fly_episode(
-            seed=args.seed,
-            out_dir=args.out,
-            timing=args.timing,
-            v_des=args.speed,
-            density=args.density,
-        )
-        print(
-            " ".join(
-                f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in result.items()
-            )
-        )
-        print(f"wrote {args.out}/flight.png and {args.out}/flight.gif")
-        return 0
+        return _fly(args.seed, args.out, args.timing, args.speed, args.density)
     parser.print_help()
     return 2
+
+
+def _fly(seed: int, out: str, timing: str, speed: float, density: float) -> int:
+    from asyncnav.flight_demo import fly as fly_episode
+
+    print(f"flying one ForestNav episode ({timing} perception, {speed} m/s, scripted pilot)")
+    result = fly_episode(seed=seed, out_dir=out, timing=timing, v_des=speed, density=density)
+    print(
+        " ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in result.items())
+    )
+    print(f"wrote {out}/flight.png and {out}/flight.gif")
+    return 0
 
 
 def _train(args: argparse.Namespace) -> int:
