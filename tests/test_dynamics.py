@@ -6,12 +6,11 @@ numpy implementation of the same rigid-body equations written here (not derived 
 
 import math
 
+import asyncnav
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
-import asyncnav
 from asyncnav import QuadrotorBatch, QuadrotorParams
+from scipy.integrate import solve_ivp
 
 G = 9.81
 
@@ -142,9 +141,7 @@ def test_hover_holds_position():
         b.step(cmd)
     assert np.abs(b.position - pos).max() < 1e-3
     assert np.abs(b.velocity).max() < 1e-4
-    np.testing.assert_allclose(
-        np.angle(np.exp(1j * (yaw_of(b.quaternion) - yaws))), 0, atol=1e-4
-    )
+    np.testing.assert_allclose(np.angle(np.exp(1j * (yaw_of(b.quaternion) - yaws))), 0, atol=1e-4)
 
 
 @pytest.mark.parametrize("physics_dt", [0.01, 0.0025])
