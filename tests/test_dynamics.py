@@ -185,13 +185,13 @@ def test_torque_free_spin_conserves_angular_momentum(physics_dt, tol):
     assert np.abs(b.angular_velocity[1] - w0[1]).max() > 1.0
 
 
-def _open_loop_run(physics_dt, seconds=1.0):
+def _open_loop_run(physics_dt, seconds=1.0, integrator="rk4"):
     """Random rotor thrusts held 10 ms each, Rust vs solve_ivp (DOP853, rtol 1e-10)."""
     rng = np.random.default_rng(42)
     n = 6
     params = QuadrotorParams(drag_linear=(0.15, 0.12, 0.3), drag_quadratic=0.02)
     ref = ReferencePlant(params)
-    b = QuadrotorBatch(n, params=params, physics_dt=physics_dt)
+    b = QuadrotorBatch(n, params=params, physics_dt=physics_dt, integrator=integrator)
     pos = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
     b.reset(
         pos,
@@ -439,3 +439,32 @@ def test_bad_arguments_raise_value_error():
 
 def test_version_is_exported():
     assert isinstance(asyncnav.__version__, str)
+
+
+# --- the cheaper integrator ------------------------------------------------------------------
+
+
+def test_semi_implicit_euler_is_first_order_and_bounded():
+    coarse = _open_loop_run(0.01, integrator="semi_implicit_euler")
+    fine = _open_loop_run(0.005, integrator="semi_implicit_euler")
+    print(f"semi-implicit Euler, worst abs error over 1 s: {coarse} (h=10 ms), {fine} (h=5 ms)")
+    for name in coarse:
+        assert 1.7 < coarse[name] / fine[name] < 2.3, name
+    # 1 s of open-loop tumbling with random thrusts (the hardest case): measured 0.17 m.
+    assert coarse["position"] < 0.25
+
+
+def test_semi_implicit_euler_closed_loop_tracks_like_rk4():
+    traces = {}
+    for integrator in ("rk4", "semi_implicit_euler"):
+        b = QuadrotorBatch(1, integrator=integrator)
+        b.reset(np.zeros((1, 3)), np.zeros(1))
+        trace = []
+        for k in range(400):
+            cmd = np.array([[2.0, -1.0, 0.5]]) if k < 200 else np.array([[-1.0, 1.0, 0.0]])
+            b.step(cmd)
+            trace.append(b.velocity[0].copy())
+        traces[integrator] = np.array(trace)
+    diff = np.abs(traces["rk4"] - traces["semi_implicit_euler"]).max()
+    print(f"closed loop, RK4 vs semi-implicit Euler (h = 10 ms): max velocity difference {diff}")
+    assert diff < 0.05

@@ -9,7 +9,7 @@ use crate::controller::{CommandBlock, ControllerModel, control_block};
 use crate::error::DynamicsError;
 use crate::math::clamp;
 use crate::mixer::MixerGeometry;
-use crate::model::{PlantShared, integrate_block};
+use crate::model::{Integrator, PlantShared, integrate_block};
 use crate::params::QuadrotorParams;
 
 /// Blocks per rayon task (BLOCKS_PER_TASK * LANES envs).
@@ -67,6 +67,7 @@ struct StepContext {
     h: f32,
     substeps: usize,
     num_envs: usize,
+    integrator: Integrator,
 }
 
 /// What drives the rotors during one control step.
@@ -85,6 +86,9 @@ pub struct QuadrotorBatch {
     params: QuadrotorParams,
     physics_dt: f32,
     seed: u64,
+    integrator: Integrator,
+    /// The substep for which `PlantBlock::motor_lag_factor` holds (NaN: none yet).
+    lag_step: f32,
     state: Vec<StateBlock>,
     memory: Vec<ControlBlock>,
     plant: Vec<PlantBlock>,
@@ -183,6 +187,7 @@ impl QuadrotorBatch {
                 moment_coefficient: ZERO,
                 motor_time_constant: ZERO,
                 inv_motor_time_constant: ZERO,
+                motor_lag_factor: ZERO,
                 drag_linear: [ZERO; 3],
                 drag_quadratic: ZERO,
             };
@@ -210,6 +215,8 @@ impl QuadrotorBatch {
             params,
             physics_dt,
             seed,
+            integrator: Integrator::default(),
+            lag_step: f32::NAN,
             state: vec![StateBlock::zeroed(); blocks],
             memory: vec![ControlBlock::zeroed(); blocks],
             plant,
@@ -245,6 +252,16 @@ impl QuadrotorBatch {
     /// The seed of the per-env randomisation.
     pub fn seed(&self) -> u64 {
         self.seed
+    }
+
+    /// The integrator of each physics substep.
+    pub fn integrator(&self) -> Integrator {
+        self.integrator
+    }
+
+    /// Choose the integrator of each physics substep (default RK4).
+    pub fn set_integrator(&mut self, integrator: Integrator) {
+        self.integrator = integrator;
     }
 
     /// Substeps per control step of `dt` seconds: max(1, round(dt / physics_dt)); each is dt / n.
@@ -374,11 +391,20 @@ impl QuadrotorBatch {
             h: dt / substeps as f32,
             substeps,
             num_envs: self.num_envs,
+            integrator: self.integrator,
         })
     }
 
     fn advance(&mut self, drive: Drive<'_>, dt: f32) -> Result<(), DynamicsError> {
         let ctx = self.context(dt)?;
+        if ctx.integrator == Integrator::SemiImplicitEuler && ctx.h != self.lag_step {
+            for p in &mut self.plant {
+                for l in 0..LANES {
+                    p.motor_lag_factor[l] = -(-ctx.h * p.inv_motor_time_constant[l]).exp_m1();
+                }
+            }
+            self.lag_step = ctx.h;
+        }
         let (state, memory, plant, gains) =
             (&mut self.state, &mut self.memory, &self.plant, &self.gains);
         if asyncnav_core::num_threads() == 1 {
@@ -444,6 +470,15 @@ impl QuadrotorBatch {
 #[inline(always)]
 fn gather<const C: usize>(data: &[f32], b: usize, num_envs: usize) -> [Lane; C] {
     let mut out = [ZERO; C];
+    if let Some(rows) = data.get(b * LANES * C..(b + 1) * LANES * C) {
+        // A full block: one bounds check, constant offsets.
+        for l in 0..LANES {
+            for (k, o) in out.iter_mut().enumerate() {
+                o[l] = rows[l * C + k];
+            }
+        }
+        return out;
+    }
     for l in 0..LANES {
         let env = b * LANES + l;
         if env < num_envs {
@@ -494,7 +529,15 @@ fn task_body(
                 }
             }
         }
-        integrate_block(s, p, &ctx.shared, &rotor_cmd, ctx.h, ctx.substeps);
+        integrate_block(
+            s,
+            p,
+            &ctx.shared,
+            &rotor_cmd,
+            ctx.h,
+            ctx.substeps,
+            ctx.integrator,
+        );
     }
 }
 

@@ -53,6 +53,8 @@ pub(crate) struct PlantBlock {
     pub moment_coefficient: Lane,
     pub motor_time_constant: Lane,
     pub inv_motor_time_constant: Lane,
+    /// 1 - exp(-h / tau_m) for the substep h of the last semi-implicit step (exact motor lag).
+    pub motor_lag_factor: Lane,
     pub drag_linear: [Lane; 3],
     pub drag_quadratic: Lane,
 }
@@ -130,7 +132,12 @@ impl EnvDraw {
             thrust_coefficient: scale(&mut rng, params.thrust_coefficient, r.motor_constants),
             moment_coefficient: scale(&mut rng, params.moment_coefficient, r.motor_constants),
             motor_time_constant: scale(&mut rng, params.motor_time_constant, r.motor_time_constant),
-            drag_linear: scale3(&mut rng, params.drag_linear, r.drag),
+            // One factor for the three axes keeps the drag's shape (and isotropic drag
+            // isotropic, which the step exploits).
+            drag_linear: {
+                let f = scale(&mut rng, 1.0, r.drag);
+                params.drag_linear.map(|d| d * f)
+            },
             drag_quadratic: scale(&mut rng, params.drag_quadratic, r.drag),
             velocity_gain: scale3(&mut rng, c.velocity_gain, r.gains),
             integral_gain: scale3(&mut rng, c.integral_gain, r.gains),

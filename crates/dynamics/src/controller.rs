@@ -95,13 +95,13 @@ pub(crate) fn control_block(
 
     // 1. Commanded acceleration with drag compensation, under the vertical and tilt limits.
     let integral = memory.integral.map(F);
-    let vb = mul_t(&r, v);
-    let drag_b = [
-        vb[0] * model.drag_linear[0],
-        vb[1] * model.drag_linear[1],
-        vb[2] * model.drag_linear[2],
-    ];
-    let drag_w = mul(&r, drag_b);
+    let d = model.drag_linear;
+    let drag_w = if d[0] == d[1] && d[0] == d[2] {
+        [v[0] * d[0], v[1] * d[0], v[2] * d[0]]
+    } else {
+        let vb = mul_t(&r, v);
+        mul(&r, [vb[0] * d[0], vb[1] * d[1], vb[2] * d[2]])
+    };
     let cq = if model.drag_quadratic != 0.0 {
         dot(v, v).sqrt() * model.drag_quadratic
     } else {
@@ -199,11 +199,14 @@ pub(crate) fn control_block(
 
     // Turn the desired heading by the yaw-rate input (rotation by y = rate dt; the truncated
     // series' error is ~ y^5 / 120).
-    let ang = yaw_rate * dt;
-    let ang2 = ang * ang;
-    let cos_a = 1.0 - ang2 * 0.5 + ang2 * ang2 * (1.0 / 24.0);
-    let sin_a = ang * (1.0 - ang2 * (1.0 / 6.0));
-    let (nx, ny) = (cos_a * hx - sin_a * hy, sin_a * hx + cos_a * hy);
-    let inv_h = 1.0 / (nx * nx + ny * ny).sqrt();
-    memory.heading = [(nx * inv_h).0, (ny * inv_h).0];
+    // Skipped (exactly: a zero rotation) when no lane turns.
+    if cmd.yaw_rate.iter().any(|&r| r != 0.0) {
+        let ang = yaw_rate * dt;
+        let ang2 = ang * ang;
+        let cos_a = 1.0 - ang2 * 0.5 + ang2 * ang2 * (1.0 / 24.0);
+        let sin_a = ang * (1.0 - ang2 * (1.0 / 6.0));
+        let (nx, ny) = (cos_a * hx - sin_a * hy, sin_a * hx + cos_a * hy);
+        let inv_h = 1.0 / (nx * nx + ny * ny).sqrt();
+        memory.heading = [(nx * inv_h).0, (ny * inv_h).0];
+    }
 }

@@ -26,6 +26,7 @@ mod simd;
 pub use batch::{MAX_SUBSTEPS, QuadrotorBatch, ResetState, StateField};
 pub use blocks::{LANES, SampledParam};
 pub use error::DynamicsError;
+pub use model::Integrator;
 pub use params::{ControllerParams, QuadrotorParams, Randomization};
 pub use rng::EnvRng;
 

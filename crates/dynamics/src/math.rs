@@ -59,6 +59,17 @@ pub(crate) fn rotation<T: Real>(q: [T; 4]) -> M3<T> {
     ]
 }
 
+/// The third column of [`rotation`]: the body z axis in the world frame.
+#[inline(always)]
+pub(crate) fn body_z<T: Real>(q: [T; 4]) -> V3<T> {
+    let [w, x, y, z] = q;
+    [
+        (x * z + w * y) * 2.0,
+        (y * z - w * x) * 2.0,
+        ((x * x + y * y) * 2.0).one_minus(),
+    ]
+}
+
 /// R v.
 #[inline(always)]
 pub(crate) fn mul<T: Real>(r: &M3<T>, v: V3<T>) -> V3<T> {

@@ -13,18 +13,33 @@
 //! O_i' = (O_cmd,i - O_i) / tau_m
 //! ```
 //!
-//! The rotor speed command is held over the control step (zero-order hold). Each substep is one
-//! classical RK4 step followed by renormalising q (RK4 does not keep |q| = 1 exactly). Rotor
-//! inertia, gyroscopic rotor torques and ground contact are not modelled.
+//! The rotor speed command is held over the control step (zero-order hold). Two integrators
+//! ([`Integrator`]); after every substep q is renormalised:
+//! - `Rk4` (default): one classical RK4 step per substep, fourth order.
+//! - `SemiImplicitEuler`: v and w step first with the forces at the start of the substep, then p
+//!   and q step with the new v and w (symplectic Euler, first order); the linear motor lag is
+//!   stepped exactly, O <- O + (1 - exp(-h / tau_m)) (O_cmd - O). About 3x cheaper per substep.
+//!
+//! Rotor inertia, gyroscopic rotor torques and ground contact are not modelled.
 
 use crate::blocks::{Lane, PlantBlock, StateBlock};
-use crate::math::{cross, mul, mul_t, rotation};
+use crate::math::{body_z, cross, mul, mul_t, rotation};
 use crate::simd::F;
 
 /// Length of the per-lane state vector x.
 pub(crate) const STATE_DIM: usize = 17;
 /// The state of every lane of a block.
 type X = [F; STATE_DIM];
+
+/// How each physics substep is integrated (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Integrator {
+    /// Classical fourth-order Runge-Kutta.
+    #[default]
+    Rk4,
+    /// Semi-implicit (symplectic) Euler with an exact motor lag.
+    SemiImplicitEuler,
+}
 
 /// Values every lane shares: geometry and gravity.
 #[derive(Debug, Clone, Copy)]
@@ -46,6 +61,8 @@ struct Plant {
     drag: [F; 3],
     cq: F,
     has_quadratic: bool,
+    /// Every lane's linear drag is the same on the three axes.
+    isotropic: bool,
     gravity: f32,
 }
 
@@ -63,6 +80,9 @@ fn plant_of(b: &PlantBlock, s: &PlantShared) -> Plant {
         drag: b.drag_linear.map(F),
         cq: F(b.drag_quadratic),
         has_quadratic: b.drag_quadratic.iter().any(|&c| c != 0.0),
+        isotropic: (0..crate::blocks::LANES).all(|l| {
+            b.drag_linear[0][l] == b.drag_linear[1][l] && b.drag_linear[0][l] == b.drag_linear[2][l]
+        }),
         gravity: s.gravity,
     }
 }
@@ -70,7 +90,6 @@ fn plant_of(b: &PlantBlock, s: &PlantShared) -> Plant {
 /// dx/dt for every lane under the rotor speed command `cmd` (rad/s).
 #[inline(always)]
 fn derivative(x: &X, p: &Plant, cmd: &[F; 4]) -> X {
-    let r = rotation([x[6], x[7], x[8], x[9]]);
     let o2 = [x[13] * x[13], x[14] * x[14], x[15] * x[15], x[16] * x[16]];
     let thrust = p.kf * (o2[0] + o2[1] + o2[2] + o2[3]);
     let tau = [
@@ -79,13 +98,25 @@ fn derivative(x: &X, p: &Plant, cmd: &[F; 4]) -> X {
         p.km * (o2[0] - o2[1] + o2[2] - o2[3]),
     ];
     let v = [x[3], x[4], x[5]];
-    let vb = mul_t(&r, v);
-    let fb = [
-        -(p.drag[0] * vb[0]),
-        -(p.drag[1] * vb[1]),
-        thrust - p.drag[2] * vb[2],
-    ];
-    let fw = mul(&r, fb);
+    let q = [x[6], x[7], x[8], x[9]];
+    let fw = if p.isotropic {
+        // R (T e3 - d R^T v) = T b3 - d v: only the body z axis is needed.
+        let b3 = body_z(q);
+        [
+            b3[0] * thrust - p.drag[0] * v[0],
+            b3[1] * thrust - p.drag[0] * v[1],
+            b3[2] * thrust - p.drag[0] * v[2],
+        ]
+    } else {
+        let r = rotation(q);
+        let vb = mul_t(&r, v);
+        let fb = [
+            -(p.drag[0] * vb[0]),
+            -(p.drag[1] * vb[1]),
+            thrust - p.drag[2] * vb[2],
+        ];
+        mul(&r, fb)
+    };
     // |v| costs a square root per stage; skipped (exactly) when no lane has quadratic drag.
     let cqs = if p.has_quadratic {
         p.cq * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
@@ -180,8 +211,42 @@ fn store(s: &mut StateBlock, x: &X) {
     }
 }
 
-/// Advance every lane of a block by `substeps` RK4 steps of `h` seconds under the held rotor
-/// speed command `cmd` (rad/s).
+/// One semi-implicit Euler step of length `h` (`lag` = 1 - exp(-h / tau_m) per lane), then
+/// |q| = 1.
+#[inline(always)]
+fn semi_implicit(x: &X, p: &Plant, cmd: &[F; 4], lag: F, h: f32) -> X {
+    let k = derivative(x, p, cmd);
+    let mut out = *x;
+    for i in 3..6 {
+        out[i] += k[i] * h;
+    }
+    for i in 10..13 {
+        out[i] += k[i] * h;
+    }
+    for i in 0..3 {
+        out[i] += out[3 + i] * h;
+    }
+    let (qw, qx, qy, qz) = (x[6], x[7], x[8], x[9]);
+    let (wx, wy, wz) = (out[10], out[11], out[12]);
+    let hh = 0.5 * h;
+    out[6] = qw - (qx * wx + qy * wy + qz * wz) * hh;
+    out[7] = qx + (qw * wx + qy * wz - qz * wy) * hh;
+    out[8] = qy + (qw * wy + qz * wx - qx * wz) * hh;
+    out[9] = qz + (qw * wz + qx * wy - qy * wx) * hh;
+    let n2 = out[6] * out[6] + out[7] * out[7] + out[8] * out[8] + out[9] * out[9];
+    let inv = 1.0 / n2.sqrt();
+    for v in &mut out[6..10] {
+        *v = *v * inv;
+    }
+    for i in 0..4 {
+        out[13 + i] += (cmd[i] - x[13 + i]) * lag;
+    }
+    out
+}
+
+/// Advance every lane of a block by `substeps` steps of `h` seconds under the held rotor
+/// speed command `cmd` (rad/s), with `integrator`. The semi-implicit path reads
+/// `plant.motor_lag_factor`, which must have been computed for `h`.
 #[inline(always)]
 pub(crate) fn integrate_block(
     state: &mut StateBlock,
@@ -190,12 +255,23 @@ pub(crate) fn integrate_block(
     cmd: &[Lane; 4],
     h: f32,
     substeps: usize,
+    integrator: Integrator,
 ) {
     let p = plant_of(plant, shared);
     let c = cmd.map(F);
     let mut x = load(state);
-    for _ in 0..substeps {
-        x = rk4(&x, &p, &c, h);
+    match integrator {
+        Integrator::Rk4 => {
+            for _ in 0..substeps {
+                x = rk4(&x, &p, &c, h);
+            }
+        }
+        Integrator::SemiImplicitEuler => {
+            let lag = F(plant.motor_lag_factor);
+            for _ in 0..substeps {
+                x = semi_implicit(&x, &p, &c, lag, h);
+            }
+        }
     }
     store(state, &x);
 }

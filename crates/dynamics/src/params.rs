@@ -53,8 +53,8 @@ impl Default for ControllerParams {
 
 /// Per-env domain randomisation: each entry is a relative half-width `r`, and every randomised
 /// quantity of env `i` is `nominal * (1 + r * u)` with `u` uniform in [-1, 1) drawn from the env's
-/// own stream (seed, i). Every element of a vector quantity (inertia axes, drag axes, gains) is
-/// drawn independently. All zero (the default) means off: every env flies the nominal vehicle.
+/// own stream (seed, i). Every element of a vector quantity (inertia axes, gains) is drawn
+/// independently, except the linear drag, whose three axes share one factor. All zero (the default) means off: every env flies the nominal vehicle.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Randomization {
     /// Mass.
@@ -65,7 +65,7 @@ pub struct Randomization {
     pub motor_constants: f32,
     /// Motor time constant.
     pub motor_time_constant: f32,
-    /// Linear drag per body axis and the quadratic drag coefficient.
+    /// Linear drag (one factor for the three body axes) and, independently, the quadratic drag.
     pub drag: f32,
     /// Every controller gain (velocity, integral, attitude, rate; per axis).
     pub gains: f32,

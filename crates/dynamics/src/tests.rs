@@ -221,10 +221,16 @@ fn bad_arguments_are_errors() {
 #[ignore]
 fn timing() {
     asyncnav_core::set_num_threads(1).unwrap();
-    for substeps in [1usize, 2, 4] {
+    for (substeps, integrator) in [1usize, 2, 4].into_iter().flat_map(|s| {
+        [
+            (s, crate::Integrator::Rk4),
+            (s, crate::Integrator::SemiImplicitEuler),
+        ]
+    }) {
         let mut b =
             QuadrotorBatch::new(4096, QuadrotorParams::default(), 0.01 / substeps as f32, 0)
                 .unwrap();
+        b.set_integrator(integrator);
         let cmd: Vec<f32> = (0..4096 * 3).map(|i| (i % 7) as f32 * 0.1).collect();
         let mut best = f64::MAX;
         for _ in 0..200 {

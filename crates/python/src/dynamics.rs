@@ -5,8 +5,8 @@
 //! the GIL released.
 
 use asyncnav_dynamics::{
-    ControllerParams, DynamicsError, QuadrotorBatch as CoreBatch, QuadrotorParams as CoreParams,
-    Randomization, ResetState, SampledParam, StateField,
+    ControllerParams, DynamicsError, Integrator, QuadrotorBatch as CoreBatch,
+    QuadrotorParams as CoreParams, Randomization, ResetState, SampledParam, StateField,
 };
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
@@ -389,7 +389,7 @@ impl PyQuadrotorParams {
 /// One ``step`` is one control step: the controller runs once, then the rigid body (rotor
 /// thrust and drag torque ~ rotor speed^2, first-order motor lag, linear and quadratic drag,
 /// gravity) is integrated by max(1, round(dt / physics_dt)) RK4 substeps with the quaternion
-/// renormalised after each. Velocity commands are in the vehicle's heading frame: x forward
+/// renormalised after each (or semi-implicit Euler substeps). Velocity commands are in the vehicle's heading frame: x forward
 /// (the body x axis projected on the ground), y left, z up, i.e. the world frame rotated by the
 /// current yaw only. Yaw is held unless a yaw rate is given. All state arrays are float32 copies:
 /// ``position`` (N, 3) m world, ``velocity`` (N, 3) m/s world, ``quaternion`` (N, 4) (w, x, y, z)
@@ -417,21 +417,35 @@ impl PyQuadrotorBatch {
 impl PyQuadrotorBatch {
     /// num_envs vehicles (>= 1) from ``params`` (default ``QuadrotorParams()``), physics
     /// substeps of about ``physics_dt`` s, per-env randomisation seeded by (``seed``, env index).
+    /// ``integrator`` is ``"rk4"`` (classical RK4 per substep) or ``"semi_implicit_euler"``
+    /// (symplectic Euler with an exact motor lag; first order, about 3x cheaper per substep).
     /// All start at the origin, level, yaw 0, rotors at hover speed.
     #[new]
-    #[pyo3(signature = (num_envs, *, params = None, physics_dt = 0.01, seed = 0))]
+    #[pyo3(signature = (num_envs, *, params = None, physics_dt = 0.01, seed = 0,
+                        integrator = "rk4"))]
     fn new(
         num_envs: usize,
         params: Option<PyRef<'_, PyQuadrotorParams>>,
         physics_dt: f32,
         seed: u64,
+        integrator: &str,
     ) -> PyResult<Self> {
+        let integrator = match integrator {
+            "rk4" => Integrator::Rk4,
+            "semi_implicit_euler" => Integrator::SemiImplicitEuler,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "integrator must be \"rk4\" or \"semi_implicit_euler\", got {other:?}"
+                )));
+            }
+        };
         let params = match params {
             Some(p) => p.clone(),
             None => PyQuadrotorParams::from_core(&CoreParams::default()),
         };
         let core = params.to_core()?;
-        let inner = CoreBatch::new(num_envs, core, physics_dt, seed).map_err(to_py)?;
+        let mut inner = CoreBatch::new(num_envs, core, physics_dt, seed).map_err(to_py)?;
+        inner.set_integrator(integrator);
         Ok(Self { inner, params })
     }
 
@@ -541,6 +555,14 @@ impl PyQuadrotorBatch {
     fn seed(&self) -> u64 {
         self.inner.seed()
     }
+    /// ``"rk4"`` or ``"semi_implicit_euler"``.
+    #[getter]
+    fn integrator(&self) -> &'static str {
+        match self.inner.integrator() {
+            Integrator::Rk4 => "rk4",
+            Integrator::SemiImplicitEuler => "semi_implicit_euler",
+        }
+    }
     /// A copy of the parameters the batch was built from.
     #[getter]
     fn params(&self) -> PyQuadrotorParams {
@@ -573,10 +595,11 @@ impl PyQuadrotorBatch {
 
     fn __repr__(&self) -> String {
         format!(
-            "QuadrotorBatch(num_envs={}, physics_dt={}, seed={})",
+            "QuadrotorBatch(num_envs={}, physics_dt={}, seed={}, integrator={:?})",
             self.inner.num_envs(),
             self.inner.physics_dt(),
-            self.inner.seed()
+            self.inner.seed(),
+            self.integrator()
         )
     }
 }
