@@ -59,6 +59,15 @@ pub struct ResetState<'a> {
     pub rotor_thrusts: Option<&'a [f32]>,
 }
 
+/// How a step with more than one worker thread shares the blocks out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Schedule {
+    /// One contiguous share per thread, the calling thread taking the first (default).
+    Split,
+    /// Rayon parallel iterator over tasks of 128 envs inside `asyncnav_core::install`.
+    Pool,
+}
+
 /// Per-call values every block reads.
 struct StepContext {
     shared: PlantShared,
@@ -87,6 +96,7 @@ pub struct QuadrotorBatch {
     physics_dt: f32,
     seed: u64,
     integrator: Integrator,
+    schedule: Schedule,
     /// The substep for which `PlantBlock::motor_lag_factor` holds (NaN: none yet).
     lag_step: f32,
     state: Vec<StateBlock>,
@@ -216,6 +226,7 @@ impl QuadrotorBatch {
             physics_dt,
             seed,
             integrator: Integrator::default(),
+            schedule: Schedule::Split,
             lag_step: f32::NAN,
             state: vec![StateBlock::zeroed(); blocks],
             memory: vec![ControlBlock::zeroed(); blocks],
@@ -262,6 +273,11 @@ impl QuadrotorBatch {
     /// Choose the integrator of each physics substep (default RK4).
     pub fn set_integrator(&mut self, integrator: Integrator) {
         self.integrator = integrator;
+    }
+
+    /// Choose how multi-threaded steps share the blocks out (for benchmarks).
+    pub fn set_schedule(&mut self, schedule: Schedule) {
+        self.schedule = schedule;
     }
 
     /// Substeps per control step of `dt` seconds: max(1, round(dt / physics_dt)); each is dt / n.
@@ -407,24 +423,49 @@ impl QuadrotorBatch {
         }
         let (state, memory, plant, gains) =
             (&mut self.state, &mut self.memory, &self.plant, &self.gains);
-        if asyncnav_core::num_threads() == 1 {
+        let threads = asyncnav_core::num_threads();
+        if threads == 1 {
             // One worker: run on the calling thread and save the hand-off to the pool and back
             // (two thread wake-ups, measured at about a quarter of a 4096-env step here).
             run_task(state, memory, plant, gains, 0, drive, &ctx);
             return Ok(());
         }
-        asyncnav_core::install(|| {
-            state
-                .par_chunks_mut(BLOCKS_PER_TASK)
-                .zip(memory.par_chunks_mut(BLOCKS_PER_TASK))
-                .zip(plant.par_chunks(BLOCKS_PER_TASK))
-                .zip(gains.par_chunks(BLOCKS_PER_TASK))
-                .enumerate()
-                .for_each(|(task, (((s, m), p), g))| {
-                    let first = task * BLOCKS_PER_TASK;
-                    run_task(s, m, p, g, first, drive, &ctx);
+        match self.schedule {
+            Schedule::Split => {
+                // One contiguous share per thread: the caller runs the first share itself while
+                // the pool runs the others, so a step wakes threads - 1 workers and no one waits
+                // for a hand-back.
+                let per = state.len().div_ceil(threads);
+                asyncnav_core::pool().in_place_scope(|scope| {
+                    let mut shares = state
+                        .chunks_mut(per)
+                        .zip(memory.chunks_mut(per))
+                        .zip(plant.chunks(per))
+                        .zip(gains.chunks(per))
+                        .enumerate();
+                    let first = shares.next();
+                    for (i, (((s, m), p), g)) in shares {
+                        let ctx = &ctx;
+                        scope.spawn(move |_| run_task(s, m, p, g, i * per, drive, ctx));
+                    }
+                    if let Some((_, (((s, m), p), g))) = first {
+                        run_task(s, m, p, g, 0, drive, &ctx);
+                    }
                 });
-        });
+            }
+            Schedule::Pool => asyncnav_core::install(|| {
+                state
+                    .par_chunks_mut(BLOCKS_PER_TASK)
+                    .zip(memory.par_chunks_mut(BLOCKS_PER_TASK))
+                    .zip(plant.par_chunks(BLOCKS_PER_TASK))
+                    .zip(gains.par_chunks(BLOCKS_PER_TASK))
+                    .enumerate()
+                    .for_each(|(task, (((s, m), p), g))| {
+                        let first = task * BLOCKS_PER_TASK;
+                        run_task(s, m, p, g, first, drive, &ctx);
+                    });
+            }),
+        }
         Ok(())
     }
 

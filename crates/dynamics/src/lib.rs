@@ -23,7 +23,7 @@ mod params;
 mod rng;
 mod simd;
 
-pub use batch::{MAX_SUBSTEPS, QuadrotorBatch, ResetState, StateField};
+pub use batch::{MAX_SUBSTEPS, QuadrotorBatch, ResetState, Schedule, StateField};
 pub use blocks::{LANES, SampledParam};
 pub use error::DynamicsError;
 pub use model::Integrator;

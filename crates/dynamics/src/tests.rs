@@ -256,3 +256,32 @@ fn timing() {
         println!("  open loop: {:.2} ns/env-step", best * 1e9 / 4096.0);
     }
 }
+
+/// `cargo test --release -p asyncnav-dynamics -- --ignored --nocapture threads`: one thread vs
+/// two, both schedules, RK4 one substep, 4096 envs; minimum over repeats.
+#[test]
+#[ignore]
+fn timing_threads() {
+    let cmd: Vec<f32> = (0..4096 * 3).map(|i| (i % 7) as f32 * 0.1).collect();
+    for (threads, schedule) in [
+        (1, crate::Schedule::Split),
+        (2, crate::Schedule::Split),
+        (2, crate::Schedule::Pool),
+    ] {
+        asyncnav_core::set_num_threads(threads).unwrap();
+        let mut b = QuadrotorBatch::new(4096, QuadrotorParams::default(), 0.01, 0).unwrap();
+        b.set_schedule(schedule);
+        let mut best = f64::MAX;
+        for _ in 0..300 {
+            let t = std::time::Instant::now();
+            for _ in 0..10 {
+                b.step(&cmd, None, 0.01).unwrap();
+            }
+            best = best.min(t.elapsed().as_secs_f64() / 10.0);
+        }
+        println!(
+            "threads {threads} {schedule:?}: {:.2} ns/env-step",
+            best * 1e9 / 4096.0
+        );
+    }
+}
