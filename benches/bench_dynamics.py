@@ -230,7 +230,7 @@ def time_per_env_step(step, n, repeats, inner):
         for k in range(inner):
             step(cmds[(r + k) % 4])
         times.append((time.perf_counter() - t0) / inner)
-    return float(np.median(times)) / n * 1e9
+    return [float(np.median(times)) / n * 1e9, float(np.min(times)) / n * 1e9]
 
 
 def measure_asyncnav(n, repeats):
@@ -294,27 +294,28 @@ def main():
         ref = NumpyQuadrotors(n, asyncnav.QuadrotorParams(), physics_dt=0.01 / substeps)
         numpy_ns[substeps] = time_per_env_step(ref.step, n, max(5, args.repeats // 3), 3)
 
-    print(f"machine: {lscpu_model()}, nproc {os.cpu_count()}; {n} envs; medians, ns per env-step")
-    print(f"{'config':<28}{'numpy':>10}{'1 thread':>11}{'2 threads':>11}{'np/1t':>8}{'2t gain':>9}")
-    for key in results[1]:
-        integrator, substeps = key.split("/")
-        s = int(substeps)
-        one, two = results[1][key], results[2][key]
-        np_ns = numpy_ns[s] if integrator == "rk4" else float("nan")
+    print(f"machine: {lscpu_model()}, nproc {os.cpu_count()}; {n} envs; ns per env-step")
+    print(f"asyncnav.QuadrotorBatch.step vs numpy (RK4 reference), {args.repeats} repeats")
+    for stat, col in (("median", 0), ("best", 1)):
+        print(f"\n{stat}:")
         print(
-            f"{integrator + ', substeps ' + substeps:<28}{np_ns:>10.1f}{one:>11.2f}{two:>11.2f}"
-            f"{np_ns / one:>8.1f}{one / two:>9.2f}"
+            f"{'config':<32}{'numpy':>9}{'1 thread':>10}{'2 threads':>11}"
+            f"{'numpy/1t':>10}{'1t/2t':>7}"
         )
-    base = results[1]["rk4/1"]
-    print(
-        "rk4 cost vs substeps (1 thread, relative to 1): "
-        + ", ".join(f"{s}: {results[1][f'rk4/{s}'] / base:.2f}" for s in (1, 2, 4))
-    )
-    base = results[1]["semi_implicit_euler/1"]
-    print(
-        "semi-implicit cost vs substeps (1 thread, relative to 1): "
-        + ", ".join(f"{s}: {results[1][f'semi_implicit_euler/{s}'] / base:.2f}" for s in (1, 2, 4))
-    )
+        for key in results[1]:
+            integrator, substeps = key.split("/")
+            one, two = results[1][key][col], results[2][key][col]
+            np_ns = numpy_ns[int(substeps)][col]
+            print(
+                f"{integrator + ', substeps ' + substeps:<32}{np_ns:>9.1f}{one:>10.2f}"
+                f"{two:>11.2f}{np_ns / one:>10.1f}{one / two:>7.2f}"
+            )
+        for integrator in ("rk4", "semi_implicit_euler"):
+            base = results[1][f"{integrator}/1"][col]
+            rel = ", ".join(
+                f"{s}: {results[1][f'{integrator}/{s}'][col] / base:.2f}" for s in (1, 2, 4)
+            )
+            print(f"{integrator} cost vs substeps, 1 thread, relative to 1 substep: {rel}")
 
 
 if __name__ == "__main__":
