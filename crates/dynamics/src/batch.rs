@@ -600,8 +600,26 @@ unsafe fn task_body_avx2(
     task_body(state, memory, plant, gains, first_block, drive, ctx);
 }
 
-/// Run one rayon task's blocks with AVX2 when the CPU has it (an AVX-512 build of the same code
-/// measured 2x slower here: LLVM turned the lane loads into gathers). Results are bit-identical
+/// `task_body` compiled for AVX-512F (one 16-lane block per instruction).
+///
+/// # Safety
+/// The CPU must support AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn task_body_avx512(
+    state: &mut [StateBlock],
+    memory: &mut [ControlBlock],
+    plant: &[PlantBlock],
+    gains: &[GainBlock],
+    first_block: usize,
+    drive: Drive<'_>,
+    ctx: &StepContext,
+) {
+    task_body(state, memory, plant, gains, first_block, drive, ctx);
+}
+
+/// Run one rayon task's blocks with the widest SIMD the CPU has (AVX-512F, else AVX2, else the
+/// baseline build). Results are bit-identical
 /// across paths: no fused multiply-add is used, and sqrt and division are exact in IEEE 754.
 fn run_task(
     state: &mut [StateBlock],
@@ -612,6 +630,12 @@ fn run_task(
     drive: Drive<'_>,
     ctx: &StepContext,
 ) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: AVX-512F support was just detected at run time.
+        unsafe { task_body_avx512(state, memory, plant, gains, first_block, drive, ctx) };
+        return;
+    }
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: AVX2 support was just detected at run time.

@@ -8,8 +8,8 @@
 use crate::params::QuadrotorParams;
 use crate::rng::EnvRng;
 
-/// Envs per block: one 256-bit register of f32.
-pub const LANES: usize = 8;
+/// Envs per block: one AVX-512 register of f32 (two AVX2 registers).
+pub const LANES: usize = 16;
 
 /// One f32 per lane.
 pub(crate) type Lane = [f32; LANES];
@@ -19,7 +19,7 @@ pub(crate) const ZERO: Lane = [0.0; LANES];
 /// The rigid body and its rotors, per lane. World frame for position/velocity, body frame for the
 /// angular velocity, (w, x, y, z) world-from-body for the attitude.
 #[derive(Debug, Clone, Copy)]
-#[repr(C, align(32))]
+#[repr(C, align(64))]
 pub(crate) struct StateBlock {
     pub position: [Lane; 3],
     pub velocity: [Lane; 3],
@@ -31,7 +31,7 @@ pub(crate) struct StateBlock {
 
 /// The controller's memory, per lane.
 #[derive(Debug, Clone, Copy)]
-#[repr(C, align(32))]
+#[repr(C, align(64))]
 pub(crate) struct ControlBlock {
     /// Integral term as an acceleration (k_i times the integrated velocity error), m/s^2, world.
     pub integral: [Lane; 3],
@@ -43,7 +43,7 @@ pub(crate) struct ControlBlock {
 
 /// The true (possibly randomised) plant of each lane, with the reciprocals the step needs.
 #[derive(Debug, Clone, Copy)]
-#[repr(C, align(32))]
+#[repr(C, align(64))]
 pub(crate) struct PlantBlock {
     pub mass: Lane,
     pub inv_mass: Lane,
@@ -61,7 +61,7 @@ pub(crate) struct PlantBlock {
 
 /// The controller gains of each lane (possibly randomised).
 #[derive(Debug, Clone, Copy)]
-#[repr(C, align(32))]
+#[repr(C, align(64))]
 pub(crate) struct GainBlock {
     pub velocity: [Lane; 3],
     pub integral: [Lane; 3],

@@ -31,6 +31,15 @@ pub(crate) const STATE_DIM: usize = 17;
 /// The state of every lane of a block.
 type X = [F; STATE_DIM];
 
+/// `$body` for each listed state index, written out: a `for` loop over the state index would
+/// invite LLVM to vectorise across the index (with gathers of stride one lane vector) instead of
+/// across the lanes.
+macro_rules! unrolled {
+    ($i:ident in [$($n:literal),*] $body:block) => {
+        $( { let $i = $n; $body } )*
+    };
+}
+
 /// How each physics substep is integrated (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Integrator {
@@ -160,10 +169,21 @@ fn derivative(x: &X, p: &Plant, cmd: &[F; 4]) -> X {
 #[inline(always)]
 fn axpy(x: &X, h: f32, k: &X) -> X {
     let mut out = *x;
-    for i in 0..STATE_DIM {
+    unrolled!(i in [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16] {
         out[i] += k[i] * h;
-    }
+    });
     out
+}
+
+/// |q| = 1 for the quaternion at x[6..10].
+#[inline(always)]
+fn normalize_quaternion(x: &mut X) {
+    let n2 = x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9];
+    let inv = 1.0 / n2.sqrt();
+    x[6] = x[6] * inv;
+    x[7] = x[7] * inv;
+    x[8] = x[8] * inv;
+    x[9] = x[9] * inv;
 }
 
 /// One classical RK4 step of length `h`, then |q| = 1.
@@ -175,14 +195,10 @@ fn rk4(x: &X, p: &Plant, cmd: &[F; 4], h: f32) -> X {
     let k4 = derivative(&axpy(x, h, &k3), p, cmd);
     let h6 = h / 6.0;
     let mut out = *x;
-    for i in 0..STATE_DIM {
+    unrolled!(i in [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16] {
         out[i] += (k1[i] + (k2[i] + k3[i]) * 2.0 + k4[i]) * h6;
-    }
-    let n2 = out[6] * out[6] + out[7] * out[7] + out[8] * out[8] + out[9] * out[9];
-    let inv = 1.0 / n2.sqrt();
-    for v in &mut out[6..10] {
-        *v = *v * inv;
-    }
+    });
+    normalize_quaternion(&mut out);
     out
 }
 
@@ -217,15 +233,12 @@ fn store(s: &mut StateBlock, x: &X) {
 fn semi_implicit(x: &X, p: &Plant, cmd: &[F; 4], lag: F, h: f32) -> X {
     let k = derivative(x, p, cmd);
     let mut out = *x;
-    for i in 3..6 {
+    unrolled!(i in [3, 4, 5, 10, 11, 12] {
         out[i] += k[i] * h;
-    }
-    for i in 10..13 {
-        out[i] += k[i] * h;
-    }
-    for i in 0..3 {
+    });
+    unrolled!(i in [0, 1, 2] {
         out[i] += out[3 + i] * h;
-    }
+    });
     let (qw, qx, qy, qz) = (x[6], x[7], x[8], x[9]);
     let (wx, wy, wz) = (out[10], out[11], out[12]);
     let hh = 0.5 * h;
@@ -233,14 +246,10 @@ fn semi_implicit(x: &X, p: &Plant, cmd: &[F; 4], lag: F, h: f32) -> X {
     out[7] = qx + (qw * wx + qy * wz - qz * wy) * hh;
     out[8] = qy + (qw * wy + qz * wx - qx * wz) * hh;
     out[9] = qz + (qw * wz + qx * wy - qy * wx) * hh;
-    let n2 = out[6] * out[6] + out[7] * out[7] + out[8] * out[8] + out[9] * out[9];
-    let inv = 1.0 / n2.sqrt();
-    for v in &mut out[6..10] {
-        *v = *v * inv;
-    }
-    for i in 0..4 {
+    normalize_quaternion(&mut out);
+    unrolled!(i in [0, 1, 2, 3] {
         out[13 + i] += (cmd[i] - x[13 + i]) * lag;
-    }
+    });
     out
 }
 
