@@ -618,6 +618,11 @@ unsafe fn task_body_avx512(
     task_body(state, memory, plant, gains, first_block, drive, ctx);
 }
 
+/// Tests set this to run the baseline build and compare it with the dispatched one.
+#[cfg(test)]
+pub(crate) static FORCE_BASELINE: std::sync::atomic::AtomicBool =
+    std::sync::atomic::AtomicBool::new(false);
+
 /// Run one rayon task's blocks with the widest SIMD the CPU has (AVX-512F, else AVX2, else the
 /// baseline build). Results are bit-identical
 /// across paths: no fused multiply-add is used, and sqrt and division are exact in IEEE 754.
@@ -630,6 +635,11 @@ fn run_task(
     drive: Drive<'_>,
     ctx: &StepContext,
 ) {
+    #[cfg(test)]
+    if FORCE_BASELINE.load(std::sync::atomic::Ordering::Relaxed) {
+        task_body(state, memory, plant, gains, first_block, drive, ctx);
+        return;
+    }
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx512f") {
         // SAFETY: AVX-512F support was just detected at run time.

@@ -215,6 +215,43 @@ fn bad_arguments_are_errors() {
     assert!(QuadrotorBatch::new(1, QuadrotorParams::default(), f32::NAN, 0).is_err());
 }
 
+#[test]
+fn simd_builds_are_bit_identical_to_the_baseline() {
+    use std::sync::atomic::Ordering;
+    let params = QuadrotorParams {
+        randomization: Randomization::default_ranges(),
+        drag_quadratic: 0.01,
+        ..Default::default()
+    };
+    let mut a = QuadrotorBatch::new(37, params, 0.005, 9).unwrap();
+    let mut b = a.clone();
+    let cmd: Vec<f32> = (0..37 * 3)
+        .map(|i| ((i * 13 % 17) as f32 - 8.0) * 0.3)
+        .collect();
+    let yaw: Vec<f32> = (0..37).map(|i| (i % 5) as f32 * 0.2 - 0.4).collect();
+    for _ in 0..200 {
+        a.step(&cmd, Some(&yaw), 0.01).unwrap();
+    }
+    crate::batch::FORCE_BASELINE.store(true, Ordering::Relaxed);
+    for _ in 0..200 {
+        b.step(&cmd, Some(&yaw), 0.01).unwrap();
+    }
+    crate::batch::FORCE_BASELINE.store(false, Ordering::Relaxed);
+    for f in [
+        StateField::Position,
+        StateField::Velocity,
+        StateField::Quaternion,
+        StateField::AngularVelocity,
+        StateField::RotorSpeed,
+    ] {
+        let (x, y) = (state(&a, f), state(&b, f));
+        assert!(
+            x.iter().zip(&y).all(|(p, q)| p.to_bits() == q.to_bits()),
+            "{f:?} differs between the SIMD and the baseline build"
+        );
+    }
+}
+
 /// Quick timing while developing: `cargo test --release -p asyncnav-dynamics -- --ignored
 /// --nocapture timing`. Prints the minimum over repeats, ns per env-step (4096 envs, 1 thread).
 #[test]
