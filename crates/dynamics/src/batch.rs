@@ -64,7 +64,8 @@ pub struct ResetState<'a> {
 pub enum Schedule {
     /// One contiguous share per thread, the calling thread taking the first (default).
     Split,
-    /// Rayon parallel iterator over tasks of 128 envs inside `asyncnav_core::install`.
+    /// Rayon parallel iterator over tasks of `BLOCKS_PER_TASK` blocks inside
+    /// `asyncnav_core::install`.
     Pool,
 }
 
