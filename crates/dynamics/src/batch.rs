@@ -126,6 +126,19 @@ fn check_len(
 }
 
 fn check_finite(what: &'static str, data: &[f32]) -> Result<(), DynamicsError> {
+    // x - x is 0 for a finite x and NaN for NaN and +-inf; sixteen independent accumulators let
+    // this vectorise (an early-exit search does not). The search below runs only on failure.
+    let mut acc = [0.0f32; 16];
+    let mut chunks = data.chunks_exact(16);
+    for c in &mut chunks {
+        for i in 0..16 {
+            acc[i] += c[i] - c[i];
+        }
+    }
+    let tail_ok = chunks.remainder().iter().all(|v| v.is_finite());
+    if tail_ok && acc.iter().all(|&a| a == 0.0) {
+        return Ok(());
+    }
     match data.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
         Some(index) => Err(DynamicsError::NonFinite {
