@@ -3,13 +3,14 @@
 use rayon::prelude::*;
 
 use crate::blocks::{
-    ControlBlock, EnvDraw, GainBlock, LANES, Lane, PlantBlock, SampledParam, StateBlock, ZERO,
+    ControlBlock, EnvDraw, GainBlock, LANES, PlantBlock, SampledParam, StateBlock, ZERO,
 };
-use crate::controller::{CommandBlock, ControllerModel, control_block};
+use crate::controller::ControllerModel;
 use crate::error::DynamicsError;
+use crate::kernel::{Drive, StepContext, run_task};
 use crate::math::clamp;
 use crate::mixer::MixerGeometry;
-use crate::model::{Integrator, PlantShared, integrate_block};
+use crate::model::{Integrator, PlantShared};
 use crate::params::QuadrotorParams;
 
 /// Blocks per rayon task (BLOCKS_PER_TASK * LANES envs).
@@ -69,26 +70,6 @@ pub enum Schedule {
     Pool,
 }
 
-/// Per-call values every block reads.
-struct StepContext {
-    shared: PlantShared,
-    model: ControllerModel,
-    dt: f32,
-    h: f32,
-    substeps: usize,
-    num_envs: usize,
-    integrator: Integrator,
-}
-
-/// What drives the rotors during one control step.
-#[derive(Clone, Copy)]
-enum Drive<'a> {
-    /// (N, 3) heading-frame velocity commands and optional (N,) yaw rates.
-    Velocity(&'a [f32], Option<&'a [f32]>),
-    /// (N, 4) rotor thrust commands, N.
-    Rotors(&'a [f32]),
-}
-
 /// The vehicles of `num_envs` envs in structure-of-arrays blocks, with their controllers.
 #[derive(Debug, Clone)]
 pub struct QuadrotorBatch {
@@ -126,13 +107,13 @@ fn check_len(
 }
 
 fn check_finite(what: &'static str, data: &[f32]) -> Result<(), DynamicsError> {
-    // x - x is 0 for a finite x and NaN for NaN and +-inf; sixteen independent accumulators let
+    // x * 0 is (+-)0 for a finite x and NaN for NaN and +-inf; sixteen independent accumulators let
     // this vectorise (an early-exit search does not). The search below runs only on failure.
     let mut acc = [0.0f32; 16];
     let mut chunks = data.chunks_exact(16);
     for c in &mut chunks {
         for i in 0..16 {
-            acc[i] += c[i] - c[i];
+            acc[i] += c[i] * 0.0;
         }
     }
     let tail_ok = chunks.remainder().iter().all(|v| v.is_finite());
@@ -519,152 +500,4 @@ impl QuadrotorBatch {
         }
         Ok(())
     }
-}
-
-/// Gather lane commands of block `b` from a row-major (N, cols) slice; padding lanes get 0.
-#[inline(always)]
-fn gather<const C: usize>(data: &[f32], b: usize, num_envs: usize) -> [Lane; C] {
-    let mut out = [ZERO; C];
-    if let Some(rows) = data.get(b * LANES * C..(b + 1) * LANES * C) {
-        // A full block: one bounds check, constant offsets.
-        for l in 0..LANES {
-            for (k, o) in out.iter_mut().enumerate() {
-                o[l] = rows[l * C + k];
-            }
-        }
-        return out;
-    }
-    for l in 0..LANES {
-        let env = b * LANES + l;
-        if env < num_envs {
-            for (k, o) in out.iter_mut().enumerate() {
-                o[l] = data[env * C + k];
-            }
-        }
-    }
-    out
-}
-
-#[inline(always)]
-fn task_body(
-    state: &mut [StateBlock],
-    memory: &mut [ControlBlock],
-    plant: &[PlantBlock],
-    gains: &[GainBlock],
-    first_block: usize,
-    drive: Drive<'_>,
-    ctx: &StepContext,
-) {
-    for (i, (((s, m), p), g)) in state
-        .iter_mut()
-        .zip(memory.iter_mut())
-        .zip(plant)
-        .zip(gains)
-        .enumerate()
-    {
-        let b = first_block + i;
-        let mut rotor_cmd = [ZERO; 4];
-        match drive {
-            Drive::Velocity(v, yaw) => {
-                let cmd = CommandBlock {
-                    velocity: gather::<3>(v, b, ctx.num_envs),
-                    yaw_rate: yaw.map_or(ZERO, |y| gather::<1>(y, b, ctx.num_envs)[0]),
-                };
-                control_block(s, m, g, &ctx.model, &cmd, ctx.dt, &mut rotor_cmd);
-            }
-            Drive::Rotors(t) => {
-                let thrust = gather::<4>(t, b, ctx.num_envs);
-                let max = ctx.model.mixer.max_thrust;
-                for l in 0..LANES {
-                    for i in 0..4 {
-                        rotor_cmd[i][l] = (clamp(thrust[i][l], 0.0, max)
-                            * ctx.model.inv_thrust_coefficient)
-                            .sqrt();
-                    }
-                }
-            }
-        }
-        integrate_block(
-            s,
-            p,
-            &ctx.shared,
-            &rotor_cmd,
-            ctx.h,
-            ctx.substeps,
-            ctx.integrator,
-        );
-    }
-}
-
-/// `task_body` compiled for AVX2 (8 f32 lanes per instruction).
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn task_body_avx2(
-    state: &mut [StateBlock],
-    memory: &mut [ControlBlock],
-    plant: &[PlantBlock],
-    gains: &[GainBlock],
-    first_block: usize,
-    drive: Drive<'_>,
-    ctx: &StepContext,
-) {
-    task_body(state, memory, plant, gains, first_block, drive, ctx);
-}
-
-/// `task_body` compiled for AVX-512F (one 16-lane block per instruction).
-///
-/// # Safety
-/// The CPU must support AVX-512F.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn task_body_avx512(
-    state: &mut [StateBlock],
-    memory: &mut [ControlBlock],
-    plant: &[PlantBlock],
-    gains: &[GainBlock],
-    first_block: usize,
-    drive: Drive<'_>,
-    ctx: &StepContext,
-) {
-    task_body(state, memory, plant, gains, first_block, drive, ctx);
-}
-
-/// Tests set this to run the baseline build and compare it with the dispatched one.
-#[cfg(test)]
-pub(crate) static FORCE_BASELINE: std::sync::atomic::AtomicBool =
-    std::sync::atomic::AtomicBool::new(false);
-
-/// Run one rayon task's blocks with the widest SIMD the CPU has (AVX-512F, else AVX2, else the
-/// baseline build). Results are bit-identical
-/// across paths: no fused multiply-add is used, and sqrt and division are exact in IEEE 754.
-fn run_task(
-    state: &mut [StateBlock],
-    memory: &mut [ControlBlock],
-    plant: &[PlantBlock],
-    gains: &[GainBlock],
-    first_block: usize,
-    drive: Drive<'_>,
-    ctx: &StepContext,
-) {
-    #[cfg(test)]
-    if FORCE_BASELINE.load(std::sync::atomic::Ordering::Relaxed) {
-        task_body(state, memory, plant, gains, first_block, drive, ctx);
-        return;
-    }
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        // SAFETY: AVX-512F support was just detected at run time.
-        unsafe { task_body_avx512(state, memory, plant, gains, first_block, drive, ctx) };
-        return;
-    }
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: AVX2 support was just detected at run time.
-        unsafe { task_body_avx2(state, memory, plant, gains, first_block, drive, ctx) };
-        return;
-    }
-    task_body(state, memory, plant, gains, first_block, drive, ctx);
 }

@@ -16,6 +16,7 @@ mod batch;
 mod blocks;
 pub mod controller;
 mod error;
+mod kernel;
 mod math;
 mod mixer;
 pub mod model;

@@ -232,11 +232,11 @@ fn simd_builds_are_bit_identical_to_the_baseline() {
     for _ in 0..200 {
         a.step(&cmd, Some(&yaw), 0.01).unwrap();
     }
-    crate::batch::FORCE_BASELINE.store(true, Ordering::Relaxed);
+    crate::kernel::FORCE_BASELINE.store(true, Ordering::Relaxed);
     for _ in 0..200 {
         b.step(&cmd, Some(&yaw), 0.01).unwrap();
     }
-    crate::batch::FORCE_BASELINE.store(false, Ordering::Relaxed);
+    crate::kernel::FORCE_BASELINE.store(false, Ordering::Relaxed);
     for f in [
         StateField::Position,
         StateField::Velocity,

@@ -1,0 +1,174 @@
+//! The per-task kernel: commands to lanes, controller, integration, and the SIMD dispatch.
+
+use crate::blocks::{ControlBlock, GainBlock, LANES, Lane, PlantBlock, StateBlock, ZERO};
+use crate::controller::{CommandBlock, ControllerModel, control_block};
+use crate::math::clamp;
+use crate::model::{Integrator, PlantShared, integrate_block};
+
+/// Per-call values every block reads.
+pub(crate) struct StepContext {
+    pub shared: PlantShared,
+    pub model: ControllerModel,
+    pub dt: f32,
+    pub h: f32,
+    pub substeps: usize,
+    pub num_envs: usize,
+    pub integrator: Integrator,
+}
+
+/// What drives the rotors during one control step.
+#[derive(Clone, Copy)]
+pub(crate) enum Drive<'a> {
+    /// (N, 3) heading-frame velocity commands and optional (N,) yaw rates.
+    Velocity(&'a [f32], Option<&'a [f32]>),
+    /// (N, 4) rotor thrust commands, N.
+    Rotors(&'a [f32]),
+}
+
+/// Gather lane commands of block `b` from a row-major (N, cols) slice; padding lanes get 0.
+#[inline(always)]
+fn gather<const C: usize>(data: &[f32], b: usize, num_envs: usize) -> [Lane; C] {
+    let mut out = [ZERO; C];
+    if let Some(rows) = data.get(b * LANES * C..(b + 1) * LANES * C) {
+        // A full block: one bounds check, constant offsets.
+        for l in 0..LANES {
+            for (k, o) in out.iter_mut().enumerate() {
+                o[l] = rows[l * C + k];
+            }
+        }
+        return out;
+    }
+    for l in 0..LANES {
+        let env = b * LANES + l;
+        if env < num_envs {
+            for (k, o) in out.iter_mut().enumerate() {
+                o[l] = data[env * C + k];
+            }
+        }
+    }
+    out
+}
+
+#[inline(always)]
+fn task_body(
+    state: &mut [StateBlock],
+    memory: &mut [ControlBlock],
+    plant: &[PlantBlock],
+    gains: &[GainBlock],
+    first_block: usize,
+    drive: Drive<'_>,
+    ctx: &StepContext,
+) {
+    for (i, (((s, m), p), g)) in state
+        .iter_mut()
+        .zip(memory.iter_mut())
+        .zip(plant)
+        .zip(gains)
+        .enumerate()
+    {
+        let b = first_block + i;
+        let mut rotor_cmd = [ZERO; 4];
+        match drive {
+            Drive::Velocity(v, yaw) => {
+                let cmd = CommandBlock {
+                    velocity: gather::<3>(v, b, ctx.num_envs),
+                    yaw_rate: yaw.map_or(ZERO, |y| gather::<1>(y, b, ctx.num_envs)[0]),
+                };
+                control_block(s, m, g, &ctx.model, &cmd, ctx.dt, &mut rotor_cmd);
+            }
+            Drive::Rotors(t) => {
+                let thrust = gather::<4>(t, b, ctx.num_envs);
+                let max = ctx.model.mixer.max_thrust;
+                for l in 0..LANES {
+                    for i in 0..4 {
+                        rotor_cmd[i][l] = (clamp(thrust[i][l], 0.0, max)
+                            * ctx.model.inv_thrust_coefficient)
+                            .sqrt();
+                    }
+                }
+            }
+        }
+        integrate_block(
+            s,
+            p,
+            &ctx.shared,
+            &rotor_cmd,
+            ctx.h,
+            ctx.substeps,
+            ctx.integrator,
+        );
+    }
+}
+
+/// `task_body` compiled for AVX2 (8 f32 lanes per instruction).
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn task_body_avx2(
+    state: &mut [StateBlock],
+    memory: &mut [ControlBlock],
+    plant: &[PlantBlock],
+    gains: &[GainBlock],
+    first_block: usize,
+    drive: Drive<'_>,
+    ctx: &StepContext,
+) {
+    task_body(state, memory, plant, gains, first_block, drive, ctx);
+}
+
+/// `task_body` compiled for AVX-512F (one 16-lane block per instruction).
+///
+/// # Safety
+/// The CPU must support AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn task_body_avx512(
+    state: &mut [StateBlock],
+    memory: &mut [ControlBlock],
+    plant: &[PlantBlock],
+    gains: &[GainBlock],
+    first_block: usize,
+    drive: Drive<'_>,
+    ctx: &StepContext,
+) {
+    task_body(state, memory, plant, gains, first_block, drive, ctx);
+}
+
+/// Tests set this to run the baseline build and compare it with the dispatched one.
+#[cfg(test)]
+pub(crate) static FORCE_BASELINE: std::sync::atomic::AtomicBool =
+    std::sync::atomic::AtomicBool::new(false);
+
+/// Run one rayon task's blocks with the widest SIMD the CPU has (AVX-512F, else AVX2, else the
+/// baseline build). Results are bit-identical
+/// across paths: no fused multiply-add is used, and sqrt and division are exact in IEEE 754.
+pub(crate) fn run_task(
+    state: &mut [StateBlock],
+    memory: &mut [ControlBlock],
+    plant: &[PlantBlock],
+    gains: &[GainBlock],
+    first_block: usize,
+    drive: Drive<'_>,
+    ctx: &StepContext,
+) {
+    #[cfg(test)]
+    if FORCE_BASELINE.load(std::sync::atomic::Ordering::Relaxed) {
+        task_body(state, memory, plant, gains, first_block, drive, ctx);
+        return;
+    }
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: AVX-512F support was just detected at run time.
+        unsafe { task_body_avx512(state, memory, plant, gains, first_block, drive, ctx) };
+        return;
+    }
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 support was just detected at run time.
+        unsafe { task_body_avx2(state, memory, plant, gains, first_block, drive, ctx) };
+        return;
+    }
+    task_body(state, memory, plant, gains, first_block, drive, ctx);
+}
