@@ -107,8 +107,8 @@ fn check_len(
 }
 
 fn check_finite(what: &'static str, data: &[f32]) -> Result<(), DynamicsError> {
-    // x * 0 is (+-)0 for a finite x and NaN for NaN and +-inf; sixteen independent accumulators let
-    // this vectorise (an early-exit search does not). The search below runs only on failure.
+    // x * 0 is (+-)0 for a finite x and NaN for NaN and +-inf; sixteen independent accumulators
+    // let this vectorise (an early-exit search does not). The search below runs only on failure.
     let mut acc = [0.0f32; 16];
     let mut chunks = data.chunks_exact(16);
     for c in &mut chunks {

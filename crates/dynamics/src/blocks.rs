@@ -1,7 +1,7 @@
 //! Structure-of-arrays storage in blocks of [`LANES`] envs ("AoSoA").
 //!
-//! Every quantity of a block is a `[f32; LANES]` lane array, so the kernels' loops over the lanes of
-//! a block compile to SIMD code, and blocks are independent units that rayon hands to workers.
+//! Every quantity of a block is a `[f32; LANES]` lane array, so the kernels' operations over the
+//! lanes of a block compile to SIMD code, and blocks are independent units handed to workers.
 //! A batch whose size is not a multiple of `LANES` pads its last block with inert envs (nominal
 //! vehicle hovering at the origin, zero commands) whose results are never read.
 

@@ -54,7 +54,8 @@ impl Default for ControllerParams {
 /// Per-env domain randomisation: each entry is a relative half-width `r`, and every randomised
 /// quantity of env `i` is `nominal * (1 + r * u)` with `u` uniform in [-1, 1) drawn from the env's
 /// own stream (seed, i). Every element of a vector quantity (inertia axes, gains) is drawn
-/// independently, except the linear drag, whose three axes share one factor. All zero (the default) means off: every env flies the nominal vehicle.
+/// independently, except the linear drag, whose three axes share one factor. All zero (the
+/// default) means off: every env flies the nominal vehicle.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Randomization {
     /// Mass.

@@ -388,14 +388,14 @@ impl PyQuadrotorParams {
 ///
 /// One ``step`` is one control step: the controller runs once, then the rigid body (rotor
 /// thrust and drag torque ~ rotor speed^2, first-order motor lag, linear and quadratic drag,
-/// gravity) is integrated by max(1, round(dt / physics_dt)) RK4 substeps with the quaternion
-/// renormalised after each (or semi-implicit Euler substeps). Velocity commands are in the vehicle's heading frame: x forward
-/// (the body x axis projected on the ground), y left, z up, i.e. the world frame rotated by the
-/// current yaw only. Yaw is held unless a yaw rate is given. All state arrays are float32 copies:
-/// ``position`` (N, 3) m world, ``velocity`` (N, 3) m/s world, ``quaternion`` (N, 4) (w, x, y, z)
-/// world-from-body, ``angular_velocity`` (N, 3) rad/s body, ``rotor_thrust`` (N, 4) N,
-/// ``rotor_speed`` (N, 4) rad/s. Array arguments of the wrong shape or with NaN/inf raise
-/// ValueError. The GIL is released while stepping.
+/// gravity) is integrated by max(1, round(dt / physics_dt)) substeps (RK4, or semi-implicit
+/// Euler), the quaternion renormalised after each. Velocity commands are in the vehicle's
+/// heading frame: x forward (the body x axis projected on the ground), y left, z up, i.e. the
+/// world frame rotated by the current yaw only. Yaw is held unless a yaw rate is given. All state
+/// arrays are float32 copies: ``position`` (N, 3) m world, ``velocity`` (N, 3) m/s world,
+/// ``quaternion`` (N, 4) (w, x, y, z) world-from-body, ``angular_velocity`` (N, 3) rad/s body,
+/// ``rotor_thrust`` (N, 4) N, ``rotor_speed`` (N, 4) rad/s. Array arguments of the wrong shape or
+/// with NaN/inf raise ValueError. The GIL is released while stepping.
 #[pyclass(name = "QuadrotorBatch", module = "asyncnav")]
 pub struct PyQuadrotorBatch {
     inner: CoreBatch,
