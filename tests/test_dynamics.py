@@ -330,6 +330,7 @@ def test_saturation_respects_tilt_and_rotor_limits():
         max_tilt = max(max_tilt, tilt_of(b.quaternion).max())
         t = b.rotor_thrust
         assert t.min() >= 0.0 and t.max() <= params.max_rotor_thrust * (1 + 1e-5)
+        np.testing.assert_allclose(np.linalg.norm(b.quaternion, axis=1), 1.0, atol=1e-6)
     # The commanded tilt is limited to max_tilt; the attitude loop overshoots it a little.
     assert max_tilt < params.max_tilt + np.radians(3), np.degrees(max_tilt)
     assert max_tilt > params.max_tilt - np.radians(3)
