@@ -11,6 +11,8 @@ from asyncnav import _core
 from asyncnav._core import (
     Lidar,
     PillarGrid,
+    QuadrotorBatch,
+    QuadrotorParams,
     RayPillarizer,
     World,
     get_num_threads,
@@ -45,6 +47,8 @@ _register_environments()
 __all__ = [
     "Lidar",
     "PillarGrid",
+    "QuadrotorBatch",
+    "QuadrotorParams",
     "RayPillarizer",
     "World",
     "__version__",

@@ -3,13 +3,14 @@
 use rayon::prelude::*;
 
 use crate::blocks::{
-    ControlBlock, EnvDraw, GainBlock, LANES, Lane, PlantBlock, SampledParam, StateBlock, ZERO,
+    ControlBlock, EnvDraw, GainBlock, LANES, PlantBlock, SampledParam, StateBlock, ZERO,
 };
-use crate::controller::{CommandBlock, ControllerModel, control_block};
+use crate::controller::ControllerModel;
 use crate::error::DynamicsError;
+use crate::kernel::{Drive, StepContext, run_task};
 use crate::math::clamp;
 use crate::mixer::MixerGeometry;
-use crate::model::{PlantShared, integrate_block};
+use crate::model::{Integrator, PlantShared};
 use crate::params::QuadrotorParams;
 
 /// Blocks per rayon task (BLOCKS_PER_TASK * LANES envs).
@@ -59,23 +60,14 @@ pub struct ResetState<'a> {
     pub rotor_thrusts: Option<&'a [f32]>,
 }
 
-/// Per-call values every block reads.
-struct StepContext {
-    shared: PlantShared,
-    model: ControllerModel,
-    dt: f32,
-    h: f32,
-    substeps: usize,
-    num_envs: usize,
-}
-
-/// What drives the rotors during one control step.
-#[derive(Clone, Copy)]
-enum Drive<'a> {
-    /// (N, 3) heading-frame velocity commands and optional (N,) yaw rates.
-    Velocity(&'a [f32], Option<&'a [f32]>),
-    /// (N, 4) rotor thrust commands, N.
-    Rotors(&'a [f32]),
+/// How a step with more than one worker thread shares the blocks out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Schedule {
+    /// One contiguous share per thread, the calling thread taking the first (default).
+    Split,
+    /// Rayon parallel iterator over tasks of `BLOCKS_PER_TASK` blocks inside
+    /// `asyncnav_core::install`.
+    Pool,
 }
 
 /// The vehicles of `num_envs` envs in structure-of-arrays blocks, with their controllers.
@@ -85,6 +77,10 @@ pub struct QuadrotorBatch {
     params: QuadrotorParams,
     physics_dt: f32,
     seed: u64,
+    integrator: Integrator,
+    schedule: Schedule,
+    /// The substep for which `PlantBlock::motor_lag_factor` holds (NaN: none yet).
+    lag_step: f32,
     state: Vec<StateBlock>,
     memory: Vec<ControlBlock>,
     plant: Vec<PlantBlock>,
@@ -111,6 +107,19 @@ fn check_len(
 }
 
 fn check_finite(what: &'static str, data: &[f32]) -> Result<(), DynamicsError> {
+    // x * 0 is (+-)0 for a finite x and NaN for NaN and +-inf; sixteen independent accumulators
+    // let this vectorise (an early-exit search does not). The search below runs only on failure.
+    let mut acc = [0.0f32; 16];
+    let mut chunks = data.chunks_exact(16);
+    for c in &mut chunks {
+        for i in 0..16 {
+            acc[i] += c[i] * 0.0;
+        }
+    }
+    let tail_ok = chunks.remainder().iter().all(|v| v.is_finite());
+    if tail_ok && acc.iter().all(|&a| a == 0.0) {
+        return Ok(());
+    }
     match data.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
         Some(index) => Err(DynamicsError::NonFinite {
@@ -183,6 +192,7 @@ impl QuadrotorBatch {
                 moment_coefficient: ZERO,
                 motor_time_constant: ZERO,
                 inv_motor_time_constant: ZERO,
+                motor_lag_factor: ZERO,
                 drag_linear: [ZERO; 3],
                 drag_quadratic: ZERO,
             };
@@ -210,6 +220,9 @@ impl QuadrotorBatch {
             params,
             physics_dt,
             seed,
+            integrator: Integrator::default(),
+            schedule: Schedule::Split,
+            lag_step: f32::NAN,
             state: vec![StateBlock::zeroed(); blocks],
             memory: vec![ControlBlock::zeroed(); blocks],
             plant,
@@ -245,6 +258,21 @@ impl QuadrotorBatch {
     /// The seed of the per-env randomisation.
     pub fn seed(&self) -> u64 {
         self.seed
+    }
+
+    /// The integrator of each physics substep.
+    pub fn integrator(&self) -> Integrator {
+        self.integrator
+    }
+
+    /// Choose the integrator of each physics substep (default RK4).
+    pub fn set_integrator(&mut self, integrator: Integrator) {
+        self.integrator = integrator;
+    }
+
+    /// Choose how multi-threaded steps share the blocks out (for benchmarks).
+    pub fn set_schedule(&mut self, schedule: Schedule) {
+        self.schedule = schedule;
     }
 
     /// Substeps per control step of `dt` seconds: max(1, round(dt / physics_dt)); each is dt / n.
@@ -416,31 +444,65 @@ impl QuadrotorBatch {
             h: dt / substeps as f32,
             substeps,
             num_envs: self.num_envs,
+            integrator: self.integrator,
         })
     }
 
     fn advance(&mut self, drive: Drive<'_>, dt: f32) -> Result<(), DynamicsError> {
         let ctx = self.context(dt)?;
+        if ctx.integrator == Integrator::SemiImplicitEuler && ctx.h != self.lag_step {
+            for p in &mut self.plant {
+                for l in 0..LANES {
+                    p.motor_lag_factor[l] = -(-ctx.h * p.inv_motor_time_constant[l]).exp_m1();
+                }
+            }
+            self.lag_step = ctx.h;
+        }
         let (state, memory, plant, gains) =
             (&mut self.state, &mut self.memory, &self.plant, &self.gains);
-        if asyncnav_core::num_threads() == 1 {
+        let threads = asyncnav_core::num_threads();
+        if threads == 1 {
             // One worker: run on the calling thread and save the hand-off to the pool and back
             // (two thread wake-ups, measured at about a quarter of a 4096-env step here).
             run_task(state, memory, plant, gains, 0, drive, &ctx);
             return Ok(());
         }
-        asyncnav_core::install(|| {
-            state
-                .par_chunks_mut(BLOCKS_PER_TASK)
-                .zip(memory.par_chunks_mut(BLOCKS_PER_TASK))
-                .zip(plant.par_chunks(BLOCKS_PER_TASK))
-                .zip(gains.par_chunks(BLOCKS_PER_TASK))
-                .enumerate()
-                .for_each(|(task, (((s, m), p), g))| {
-                    let first = task * BLOCKS_PER_TASK;
-                    run_task(s, m, p, g, first, drive, &ctx);
+        match self.schedule {
+            Schedule::Split => {
+                // One contiguous share per thread: the caller runs the first share itself while
+                // the pool runs the others, so a step wakes threads - 1 workers and no one waits
+                // for a hand-back.
+                let per = state.len().div_ceil(threads);
+                asyncnav_core::pool().in_place_scope(|scope| {
+                    let mut shares = state
+                        .chunks_mut(per)
+                        .zip(memory.chunks_mut(per))
+                        .zip(plant.chunks(per))
+                        .zip(gains.chunks(per))
+                        .enumerate();
+                    let first = shares.next();
+                    for (i, (((s, m), p), g)) in shares {
+                        let ctx = &ctx;
+                        scope.spawn(move |_| run_task(s, m, p, g, i * per, drive, ctx));
+                    }
+                    if let Some((_, (((s, m), p), g))) = first {
+                        run_task(s, m, p, g, 0, drive, &ctx);
+                    }
                 });
-        });
+            }
+            Schedule::Pool => asyncnav_core::install(|| {
+                state
+                    .par_chunks_mut(BLOCKS_PER_TASK)
+                    .zip(memory.par_chunks_mut(BLOCKS_PER_TASK))
+                    .zip(plant.par_chunks(BLOCKS_PER_TASK))
+                    .zip(gains.par_chunks(BLOCKS_PER_TASK))
+                    .enumerate()
+                    .for_each(|(task, (((s, m), p), g))| {
+                        let first = task * BLOCKS_PER_TASK;
+                        run_task(s, m, p, g, first, drive, &ctx);
+                    });
+            }),
+        }
         Ok(())
     }
 
@@ -480,101 +542,4 @@ impl QuadrotorBatch {
         }
         Ok(())
     }
-}
-
-/// Gather lane commands of block `b` from a row-major (N, cols) slice; padding lanes get 0.
-#[inline(always)]
-fn gather<const C: usize>(data: &[f32], b: usize, num_envs: usize) -> [Lane; C] {
-    let mut out = [ZERO; C];
-    for l in 0..LANES {
-        let env = b * LANES + l;
-        if env < num_envs {
-            for (k, o) in out.iter_mut().enumerate() {
-                o[l] = data[env * C + k];
-            }
-        }
-    }
-    out
-}
-
-#[inline(always)]
-fn task_body(
-    state: &mut [StateBlock],
-    memory: &mut [ControlBlock],
-    plant: &[PlantBlock],
-    gains: &[GainBlock],
-    first_block: usize,
-    drive: Drive<'_>,
-    ctx: &StepContext,
-) {
-    for (i, (((s, m), p), g)) in state
-        .iter_mut()
-        .zip(memory.iter_mut())
-        .zip(plant)
-        .zip(gains)
-        .enumerate()
-    {
-        let b = first_block + i;
-        let mut rotor_cmd = [ZERO; 4];
-        match drive {
-            Drive::Velocity(v, yaw) => {
-                let cmd = CommandBlock {
-                    velocity: gather::<3>(v, b, ctx.num_envs),
-                    yaw_rate: yaw.map_or(ZERO, |y| gather::<1>(y, b, ctx.num_envs)[0]),
-                };
-                control_block(s, m, g, &ctx.model, &cmd, ctx.dt, &mut rotor_cmd);
-            }
-            Drive::Rotors(t) => {
-                let thrust = gather::<4>(t, b, ctx.num_envs);
-                let max = ctx.model.mixer.max_thrust;
-                for l in 0..LANES {
-                    for i in 0..4 {
-                        rotor_cmd[i][l] = (clamp(thrust[i][l], 0.0, max)
-                            * ctx.model.inv_thrust_coefficient)
-                            .sqrt();
-                    }
-                }
-            }
-        }
-        integrate_block(s, p, &ctx.shared, &rotor_cmd, ctx.h, ctx.substeps);
-    }
-}
-
-/// `task_body` compiled for AVX2 (8 f32 lanes per instruction).
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn task_body_avx2(
-    state: &mut [StateBlock],
-    memory: &mut [ControlBlock],
-    plant: &[PlantBlock],
-    gains: &[GainBlock],
-    first_block: usize,
-    drive: Drive<'_>,
-    ctx: &StepContext,
-) {
-    task_body(state, memory, plant, gains, first_block, drive, ctx);
-}
-
-/// Run one rayon task's blocks with AVX2 when the CPU has it (an AVX-512 build of the same code
-/// measured 2x slower here: LLVM turned the lane loads into gathers). Results are bit-identical
-/// across paths: no fused multiply-add is used, and sqrt and division are exact in IEEE 754.
-fn run_task(
-    state: &mut [StateBlock],
-    memory: &mut [ControlBlock],
-    plant: &[PlantBlock],
-    gains: &[GainBlock],
-    first_block: usize,
-    drive: Drive<'_>,
-    ctx: &StepContext,
-) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: AVX2 support was just detected at run time.
-        unsafe { task_body_avx2(state, memory, plant, gains, first_block, drive, ctx) };
-        return;
-    }
-    task_body(state, memory, plant, gains, first_block, drive, ctx);
 }

@@ -1,15 +1,15 @@
 //! Structure-of-arrays storage in blocks of [`LANES`] envs ("AoSoA").
 //!
-//! Every quantity of a block is a `[f32; LANES]` lane array, so the kernels' loops over the lanes of
-//! a block compile to SIMD code, and blocks are independent units that rayon hands to workers.
+//! Every quantity of a block is a `[f32; LANES]` lane array, so the kernels' operations over the
+//! lanes of a block compile to SIMD code, and blocks are independent units handed to workers.
 //! A batch whose size is not a multiple of `LANES` pads its last block with inert envs (nominal
 //! vehicle hovering at the origin, zero commands) whose results are never read.
 
 use crate::params::QuadrotorParams;
 use crate::rng::EnvRng;
 
-/// Envs per block: one 256-bit register of f32.
-pub const LANES: usize = 8;
+/// Envs per block: one AVX-512 register of f32 (two AVX2 registers).
+pub const LANES: usize = 16;
 
 /// One f32 per lane.
 pub(crate) type Lane = [f32; LANES];
@@ -19,7 +19,7 @@ pub(crate) const ZERO: Lane = [0.0; LANES];
 /// The rigid body and its rotors, per lane. World frame for position/velocity, body frame for the
 /// angular velocity, (w, x, y, z) world-from-body for the attitude.
 #[derive(Debug, Clone, Copy)]
-#[repr(C, align(32))]
+#[repr(C, align(64))]
 pub(crate) struct StateBlock {
     pub position: [Lane; 3],
     pub velocity: [Lane; 3],
@@ -31,7 +31,7 @@ pub(crate) struct StateBlock {
 
 /// The controller's memory, per lane.
 #[derive(Debug, Clone, Copy)]
-#[repr(C, align(32))]
+#[repr(C, align(64))]
 pub(crate) struct ControlBlock {
     /// Integral term as an acceleration (k_i times the integrated velocity error), m/s^2, world.
     pub integral: [Lane; 3],
@@ -43,7 +43,7 @@ pub(crate) struct ControlBlock {
 
 /// The true (possibly randomised) plant of each lane, with the reciprocals the step needs.
 #[derive(Debug, Clone, Copy)]
-#[repr(C, align(32))]
+#[repr(C, align(64))]
 pub(crate) struct PlantBlock {
     pub mass: Lane,
     pub inv_mass: Lane,
@@ -53,13 +53,15 @@ pub(crate) struct PlantBlock {
     pub moment_coefficient: Lane,
     pub motor_time_constant: Lane,
     pub inv_motor_time_constant: Lane,
+    /// 1 - exp(-h / tau_m) for the substep h of the last semi-implicit step (exact motor lag).
+    pub motor_lag_factor: Lane,
     pub drag_linear: [Lane; 3],
     pub drag_quadratic: Lane,
 }
 
 /// The controller gains of each lane (possibly randomised).
 #[derive(Debug, Clone, Copy)]
-#[repr(C, align(32))]
+#[repr(C, align(64))]
 pub(crate) struct GainBlock {
     pub velocity: [Lane; 3],
     pub integral: [Lane; 3],
@@ -130,7 +132,12 @@ impl EnvDraw {
             thrust_coefficient: scale(&mut rng, params.thrust_coefficient, r.motor_constants),
             moment_coefficient: scale(&mut rng, params.moment_coefficient, r.motor_constants),
             motor_time_constant: scale(&mut rng, params.motor_time_constant, r.motor_time_constant),
-            drag_linear: scale3(&mut rng, params.drag_linear, r.drag),
+            // One factor for the three axes keeps the drag's shape (and isotropic drag
+            // isotropic, which the step exploits).
+            drag_linear: {
+                let f = scale(&mut rng, 1.0, r.drag);
+                params.drag_linear.map(|d| d * f)
+            },
             drag_quadratic: scale(&mut rng, params.drag_quadratic, r.drag),
             velocity_gain: scale3(&mut rng, c.velocity_gain, r.gains),
             integral_gain: scale3(&mut rng, c.integral_gain, r.gains),

@@ -16,6 +16,7 @@ mod batch;
 mod blocks;
 pub mod controller;
 mod error;
+mod kernel;
 mod math;
 mod mixer;
 pub mod model;
@@ -23,9 +24,10 @@ mod params;
 mod rng;
 mod simd;
 
-pub use batch::{MAX_SUBSTEPS, QuadrotorBatch, ResetState, StateField};
+pub use batch::{MAX_SUBSTEPS, QuadrotorBatch, ResetState, Schedule, StateField};
 pub use blocks::{LANES, SampledParam};
 pub use error::DynamicsError;
+pub use model::Integrator;
 pub use params::{ControllerParams, QuadrotorParams, Randomization};
 pub use rng::EnvRng;
 

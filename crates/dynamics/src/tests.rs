@@ -215,16 +215,59 @@ fn bad_arguments_are_errors() {
     assert!(QuadrotorBatch::new(1, QuadrotorParams::default(), f32::NAN, 0).is_err());
 }
 
+#[test]
+fn simd_builds_are_bit_identical_to_the_baseline() {
+    use std::sync::atomic::Ordering;
+    let params = QuadrotorParams {
+        randomization: Randomization::default_ranges(),
+        drag_quadratic: 0.01,
+        ..Default::default()
+    };
+    let mut a = QuadrotorBatch::new(37, params, 0.005, 9).unwrap();
+    let mut b = a.clone();
+    let cmd: Vec<f32> = (0..37 * 3)
+        .map(|i| ((i * 13 % 17) as f32 - 8.0) * 0.3)
+        .collect();
+    let yaw: Vec<f32> = (0..37).map(|i| (i % 5) as f32 * 0.2 - 0.4).collect();
+    for _ in 0..200 {
+        a.step(&cmd, Some(&yaw), 0.01).unwrap();
+    }
+    crate::kernel::FORCE_BASELINE.store(true, Ordering::Relaxed);
+    for _ in 0..200 {
+        b.step(&cmd, Some(&yaw), 0.01).unwrap();
+    }
+    crate::kernel::FORCE_BASELINE.store(false, Ordering::Relaxed);
+    for f in [
+        StateField::Position,
+        StateField::Velocity,
+        StateField::Quaternion,
+        StateField::AngularVelocity,
+        StateField::RotorSpeed,
+    ] {
+        let (x, y) = (state(&a, f), state(&b, f));
+        assert!(
+            x.iter().zip(&y).all(|(p, q)| p.to_bits() == q.to_bits()),
+            "{f:?} differs between the SIMD and the baseline build"
+        );
+    }
+}
+
 /// Quick timing while developing: `cargo test --release -p asyncnav-dynamics -- --ignored
 /// --nocapture timing`. Prints the minimum over repeats, ns per env-step (4096 envs, 1 thread).
 #[test]
 #[ignore]
 fn timing() {
     asyncnav_core::set_num_threads(1).unwrap();
-    for substeps in [1usize, 2, 4] {
+    for (substeps, integrator) in [1usize, 2, 4].into_iter().flat_map(|s| {
+        [
+            (s, crate::Integrator::Rk4),
+            (s, crate::Integrator::SemiImplicitEuler),
+        ]
+    }) {
         let mut b =
             QuadrotorBatch::new(4096, QuadrotorParams::default(), 0.01 / substeps as f32, 0)
                 .unwrap();
+        b.set_integrator(integrator);
         let cmd: Vec<f32> = (0..4096 * 3).map(|i| (i % 7) as f32 * 0.1).collect();
         let mut best = f64::MAX;
         for _ in 0..200 {
@@ -248,5 +291,34 @@ fn timing() {
             best = best.min(t.elapsed().as_secs_f64() / 10.0);
         }
         println!("  open loop: {:.2} ns/env-step", best * 1e9 / 4096.0);
+    }
+}
+
+/// `cargo test --release -p asyncnav-dynamics -- --ignored --nocapture threads`: one thread vs
+/// two, both schedules, RK4 one substep, 4096 envs; minimum over repeats.
+#[test]
+#[ignore]
+fn timing_threads() {
+    let cmd: Vec<f32> = (0..4096 * 3).map(|i| (i % 7) as f32 * 0.1).collect();
+    for (threads, schedule) in [
+        (1, crate::Schedule::Split),
+        (2, crate::Schedule::Split),
+        (2, crate::Schedule::Pool),
+    ] {
+        asyncnav_core::set_num_threads(threads).unwrap();
+        let mut b = QuadrotorBatch::new(4096, QuadrotorParams::default(), 0.01, 0).unwrap();
+        b.set_schedule(schedule);
+        let mut best = f64::MAX;
+        for _ in 0..300 {
+            let t = std::time::Instant::now();
+            for _ in 0..10 {
+                b.step(&cmd, None, 0.01).unwrap();
+            }
+            best = best.min(t.elapsed().as_secs_f64() / 10.0);
+        }
+        println!(
+            "threads {threads} {schedule:?}: {:.2} ns/env-step",
+            best * 1e9 / 4096.0
+        );
     }
 }

@@ -7,6 +7,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 mod convert;
+mod dynamics;
 mod lidar;
 mod pillar;
 mod sim;
@@ -31,6 +32,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(set_num_threads, m)?)?;
     m.add_function(wrap_pyfunction!(get_num_threads, m)?)?;
     pillar::register(m)?;
+    dynamics::register(m)?;
     world::register(m)?;
     lidar::register(m)?;
     sim::register(m)?;
