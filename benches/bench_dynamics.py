@@ -19,8 +19,9 @@ import subprocess
 import sys
 import time
 
-import asyncnav
 import numpy as np
+
+import asyncnav
 
 F32 = np.float32
 

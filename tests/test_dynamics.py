@@ -6,11 +6,12 @@ numpy implementation of the same rigid-body equations written here (not derived 
 
 import math
 
-import asyncnav
 import numpy as np
 import pytest
-from asyncnav import QuadrotorBatch, QuadrotorParams
 from scipy.integrate import solve_ivp
+
+import asyncnav
+from asyncnav import QuadrotorBatch, QuadrotorParams
 
 G = 9.81
 

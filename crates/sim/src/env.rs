@@ -305,7 +305,7 @@ impl NavBatch {
             Lidar::new(config.lidar.clone()).map_err(|e| sim_err("lidar")(e.to_string()))?;
         let quads = QuadrotorBatch::new(
             config.num_envs,
-            config.vehicle.clone(),
+            config.vehicle,
             config.physics_dt,
             config.seed,
         )
@@ -522,13 +522,10 @@ impl NavBatch {
         let dt = self.config.timing.control_dt();
         for (i, env) in self.envs.iter_mut().enumerate() {
             let a: [f32; 3] = [0, 1, 2].map(|k| actions[3 * i + k].clamp(-1.0, 1.0));
-            for k in 0..3 {
+            let command = &mut self.commands[3 * i..3 * i + 3];
+            for ((c, a), v_max) in command.iter_mut().zip(a).zip(self.config.v_max) {
                 // An env about to be reset hovers; its state is overwritten after the ticks.
-                self.commands[3 * i + k] = if env.needs_reset {
-                    0.0
-                } else {
-                    a[k] * self.config.v_max[k]
-                };
+                *c = if env.needs_reset { 0.0 } else { a * v_max };
             }
             env.step_reward = 0.0;
             env.step_terms = RewardTerms::default();
@@ -550,10 +547,8 @@ impl NavBatch {
         }
         // Autoreset (NEXT_STEP): the envs that ended in the previous step start over now.
         let resetting: Vec<bool> = self.envs.iter().map(|e| e.needs_reset).collect();
-        for i in 0..n {
-            if resetting[i] {
-                self.begin_episode(i)?;
-            }
+        for (i, _) in resetting.iter().enumerate().filter(|(_, r)| **r) {
+            self.begin_episode(i)?;
         }
         if resetting.iter().any(|&r| r) {
             self.vehicles.read(&self.quads)?;
