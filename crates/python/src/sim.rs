@@ -16,6 +16,20 @@ use pyo3::types::PyDict;
 
 use crate::convert::as_f32_rows;
 
+/// (image, state, aoi) arrays of an observation.
+type Observation<'py> = (
+    Bound<'py, PyArray4<f32>>,
+    Bound<'py, PyArray2<f32>>,
+    Bound<'py, PyArray2<f32>>,
+);
+/// (reward, terminated, truncated) arrays of a step.
+type Transition<'py> = (
+    Bound<'py, PyArray1<f32>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<bool>>,
+);
+type Point = (f32, f32, f32);
+
 fn to_py(e: SimError) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
@@ -180,14 +194,7 @@ impl PyNavBatch {
 
     /// (image (N, 1, n_phi, n_theta), state (N, 17), aoi (N, 1)) of the last reset or step,
     /// new float32 arrays.
-    fn observation<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> PyResult<(
-        Bound<'py, PyArray4<f32>>,
-        Bound<'py, PyArray2<f32>>,
-        Bound<'py, PyArray2<f32>>,
-    )> {
+    fn observation<'py>(&self, py: Python<'py>) -> PyResult<Observation<'py>> {
         let o = self.inner.outputs();
         let n = self.inner.num_envs();
         let (h, w) = self.inner.image_shape();
@@ -202,14 +209,7 @@ impl PyNavBatch {
     }
 
     /// (reward (N,) float32, terminated (N,) bool, truncated (N,) bool) of the last step.
-    fn transition<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> (
-        Bound<'py, PyArray1<f32>>,
-        Bound<'py, PyArray1<bool>>,
-        Bound<'py, PyArray1<bool>>,
-    ) {
+    fn transition<'py>(&self, py: Python<'py>) -> Transition<'py> {
         let o = self.inner.outputs();
         (
             self.copy1(py, &o.reward),
@@ -262,7 +262,7 @@ impl PyNavBatch {
     }
 
     /// (start (3,), goal (3,)) of env `env`'s current episode, world frame, m.
-    fn start_goal(&self, env: usize) -> PyResult<((f32, f32, f32), (f32, f32, f32))> {
+    fn start_goal(&self, env: usize) -> PyResult<(Point, Point)> {
         let (s, g) = self.inner.start_goal(env).ok_or_else(|| {
             PyValueError::new_err(format!(
                 "env must be < {}, got {env}",
