@@ -42,6 +42,12 @@ impl EnvRng {
         mix(self.state)
     }
 
+    /// Uniform in [-1, 1) with 24 bits of resolution (the dynamics' randomisation draws).
+    pub fn symmetric(&mut self) -> f32 {
+        let u = (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32;
+        2.0 * u - 1.0
+    }
+
     /// Uniform in [0, 1) with 53 bits of resolution.
     pub fn unit(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
@@ -121,6 +127,9 @@ mod tests {
         let gm = g.iter().sum::<f64>() / n as f64;
         let gv = g.iter().map(|x| (x - gm).powi(2)).sum::<f64>() / n as f64;
         assert!(gm.abs() < 0.01 && (gv - 1.0).abs() < 0.02);
+        let s: Vec<f32> = (0..n).map(|_| r.symmetric()).collect();
+        assert!(s.iter().all(|&d| (-1.0..1.0).contains(&d)));
+        assert!((s.iter().sum::<f32>() / n as f32).abs() < 0.01);
         let hits = (0..n).filter(|_| r.bernoulli(0.25)).count() as f64 / n as f64;
         assert!((hits - 0.25).abs() < 0.005);
         let mut counts = [0usize; 7];

@@ -6,7 +6,7 @@
 //! vehicle hovering at the origin, zero commands) whose results are never read.
 
 use crate::params::QuadrotorParams;
-use crate::rng::EnvRng;
+use asyncnav_core::EnvRng;
 
 /// Envs per block: one AVX-512 register of f32 (two AVX2 registers).
 pub const LANES: usize = 16;

@@ -21,7 +21,6 @@ mod math;
 mod mixer;
 pub mod model;
 mod params;
-mod rng;
 mod simd;
 
 pub use batch::{MAX_SUBSTEPS, QuadrotorBatch, ResetState, Schedule, StateField};
@@ -29,7 +28,7 @@ pub use blocks::{LANES, SampledParam};
 pub use error::DynamicsError;
 pub use model::Integrator;
 pub use params::{ControllerParams, QuadrotorParams, Randomization};
-pub use rng::EnvRng;
+pub use asyncnav_core::EnvRng;
 
 #[cfg(test)]
 mod tests;
