@@ -23,12 +23,12 @@ pub mod model;
 mod params;
 mod simd;
 
+pub use asyncnav_core::EnvRng;
 pub use batch::{MAX_SUBSTEPS, QuadrotorBatch, ResetState, Schedule, StateField};
 pub use blocks::{LANES, SampledParam};
 pub use error::DynamicsError;
 pub use model::Integrator;
 pub use params::{ControllerParams, QuadrotorParams, Randomization};
-pub use asyncnav_core::EnvRng;
 
 #[cfg(test)]
 mod tests;
