@@ -595,27 +595,20 @@ impl NavBatch {
     fn write_outputs(&mut self, terminated: &[bool], truncated: &[bool]) {
         let pix = self.lidar.image_len();
         let o = &mut self.outputs;
+        let (envs, vehicles) = (&self.envs, &self.vehicles);
+        // The images and states are most of the bytes: copied in parallel.
+        asyncnav_core::install(|| {
+            o.image
+                .par_chunks_mut(pix)
+                .zip(o.state.par_chunks_mut(STATE_DIM))
+                .zip(envs.par_iter())
+                .for_each(|((image, s), env)| {
+                    let slot = env.schedule.latest_slot();
+                    image.copy_from_slice(&env.images[slot * pix..(slot + 1) * pix]);
+                    write_state(env, vehicles, s);
+                })
+        });
         for (i, env) in self.envs.iter().enumerate() {
-            let (p, q, v, w) = self.vehicles.pose(i);
-            let slot = env.schedule.latest_slot();
-            o.image[i * pix..(i + 1) * pix]
-                .copy_from_slice(&env.images[slot * pix..(slot + 1) * pix]);
-            let m = Pose {
-                position: p,
-                quaternion: q,
-            }
-            .rotation()
-            .unwrap_or([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
-            let g = env.episode.goal;
-            let p_rel = rotate_back(&m, [g[0] - p[0], g[1] - p[1], g[2] - p[2]]);
-            let v_body = rotate_back(&m, v);
-            let s = &mut o.state[i * STATE_DIM..(i + 1) * STATE_DIM];
-            s[0..3].copy_from_slice(&p_rel);
-            s[3..7].copy_from_slice(&q);
-            s[7..10].copy_from_slice(&v_body);
-            s[10..13].copy_from_slice(&w);
-            s[13..16].copy_from_slice(&env.a_prev);
-            s[16] = env.episode.v_des;
             o.aoi[i] = env.schedule.aoi(env.t) as f32;
             o.new_frame[i] = env.new_frame;
             o.reward[i] = env.step_reward;
@@ -641,9 +634,30 @@ impl NavBatch {
             o.duration[i] = summary.duration;
             o.episode_return[i] = summary.episode_return;
             o.v_des[i] = env.episode.v_des;
+            let (p, _, _, _) = self.vehicles.pose(i);
             o.position[3 * i..3 * i + 3].copy_from_slice(&p);
         }
     }
+}
+
+/// The observation's state vector of `env` (see [`STATE_DIM`]) into `s`.
+fn write_state(env: &EnvSlot, vehicles: &VehicleState, s: &mut [f32]) {
+    let (p, q, v, w) = vehicles.pose(env.index);
+    let m = Pose {
+        position: p,
+        quaternion: q,
+    }
+    .rotation()
+    .unwrap_or([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
+    let g = env.episode.goal;
+    let p_rel = rotate_back(&m, [g[0] - p[0], g[1] - p[1], g[2] - p[2]]);
+    let v_body = rotate_back(&m, v);
+    s[0..3].copy_from_slice(&p_rel);
+    s[3..7].copy_from_slice(&q);
+    s[7..10].copy_from_slice(&v_body);
+    s[10..13].copy_from_slice(&w);
+    s[13..16].copy_from_slice(&env.a_prev);
+    s[16] = env.episode.v_des;
 }
 
 /// One tick of one env (see [`NavBatch::tick_all`]).
