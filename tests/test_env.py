@@ -211,3 +211,16 @@ def test_bad_configuration_raises():
         ForestNavVectorEnv(1, lidar="velodyne")
     with pytest.raises(ValueError, match="num_envs"):
         ForestNavVectorEnv(0)
+
+
+def test_the_scan_drawn_lands_on_the_prisms():
+    from asyncnav.envs.nav import scan_points_world
+
+    venv = ForestNavVectorEnv(1, seed=6, density=0.4)
+    obs, info = venv.reset(seed=6)
+    pts = scan_points_world(obs["image"][0, 0], info["position"][0], obs["state"][0, 3:7])
+    assert len(pts) > 10
+    world = asyncnav.World.from_boxes(venv.batch.boxes(0))
+    # Pixel centres are up to half a pixel (2.5 deg) off the ray that hit: within 0.45 m at 10 m.
+    assert np.median(world.distance(pts.astype(np.float32))) < 0.1
+    assert np.all(world.distance(pts.astype(np.float32)) < 0.5)

@@ -72,15 +72,45 @@ class _Trace:
         self.points.append(position.copy())
 
 
-def _render(batch: Any, trace: _Trace, env: int = 0) -> np.ndarray:
+def _quaternion_matrix(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = np.asarray(q, np.float64) / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def scan_points_world(
+    image: np.ndarray, position: np.ndarray, quaternion: np.ndarray, r_max: float = 10.0
+) -> np.ndarray:
+    """World points (K, 3) of the returns of a pseudo-image (n_phi, n_theta) of the paper's
+    default grid, each at its pixel's centre direction: what the policy's image shows."""
+    n_phi, n_theta = image.shape
+    theta = -np.pi / 2 + (np.arange(n_theta) + 0.5) * (np.pi / n_theta)
+    phi = np.radians(35.0) + (np.arange(n_phi) + 0.5) * (np.pi / 36)
+    th, ph = np.meshgrid(theta, phi)
+    d = np.stack([np.sin(ph) * np.cos(th), np.sin(ph) * np.sin(th), np.cos(ph)], -1)
+    hit = image < r_max
+    body = d[hit] * image[hit][:, None]
+    return body @ _quaternion_matrix(quaternion).T + np.asarray(position)
+
+
+def _render(batch: Any, trace: _Trace, obs: dict[str, np.ndarray] | None, env: int = 0):
     start, goal = batch.start_goal(env)
     position = trace.points[-1] if trace.points else np.asarray(start)
+    scan = None
+    if obs is not None:
+        scan = scan_points_world(obs["image"][env, 0], position, obs["state"][env, 3:7])
     return render_topdown(
         boxes=batch.boxes(env),
         bounds=(-2.0, goal[0] + 2.0, -7.0, 7.0),
         position=position,
         trajectory=np.asarray(trace.points) if trace.points else None,
         goal=goal,
+        scan=scan,
     )
 
 
@@ -110,9 +140,11 @@ class ForestNavVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self._batch.control_dt)}
         self._trace = _Trace()
+        self._last_obs: dict[str, np.ndarray] | None = None
 
     def _observation(self) -> dict[str, np.ndarray]:
         image, state, aoi = self._batch.observation()
+        self._last_obs = {"image": image, "state": state}
         return {"image": image, "state": state, "aoi": aoi}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -134,7 +166,7 @@ class ForestNavVectorEnv(VectorEnv):
 
     def render(self):
         if self.render_mode == "rgb_array":
-            return _render(self._batch, self._trace)
+            return _render(self._batch, self._trace, self._last_obs)
         return None
 
     @property

@@ -104,7 +104,7 @@ def render_topdown(
     if trajectory is not None and len(trajectory):
         canvas.polyline(np.asarray(trajectory)[:, :2], TRAJECTORY)
     if scan is not None and len(scan):
-        canvas.points(np.asarray(scan)[:, :2], SCAN)
+        canvas.points(np.asarray(scan)[:, :2], SCAN, radius_px=1)
     if position is not None:
         canvas.disc(position[:2], vehicle_radius, VEHICLE)
         nose = np.asarray(position[:2]) + 2 * vehicle_radius * np.array([np.cos(yaw), np.sin(yaw)])
