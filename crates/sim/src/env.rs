@@ -256,7 +256,7 @@ struct VehicleState {
 impl VehicleState {
     fn read(&mut self, quads: &QuadrotorBatch) -> Result<(), SimError> {
         let n = quads.num_envs();
-        let dyn_err = |e: asyncnav_dynamics::DynamicsError| SimError::InvalidConfig(e.to_string());
+        let dyn_err = |e: asyncnav_dynamics::DynamicsError| SimError::component("vehicle", e);
         for (field, buf, cols) in [
             (StateField::Position, &mut self.position, 3),
             (StateField::Velocity, &mut self.velocity, 3),
@@ -293,23 +293,19 @@ pub struct NavBatch {
     outputs: Outputs,
 }
 
-fn sim_err(what: &str) -> impl Fn(String) -> SimError + '_ {
-    move |e| SimError::InvalidConfig(format!("{what}: {e}"))
-}
-
 impl NavBatch {
     /// Build and reset every env (episode k of env i draws from the stream (seed, i, k)).
     pub fn new(config: NavConfig) -> Result<Self, SimError> {
         config.validate()?;
         let lidar =
-            Lidar::new(config.lidar.clone()).map_err(|e| sim_err("lidar")(e.to_string()))?;
+            Lidar::new(config.lidar.clone()).map_err(|e| SimError::component("lidar", e))?;
         let quads = QuadrotorBatch::new(
             config.num_envs,
             config.vehicle,
             config.physics_dt,
             config.seed,
         )
-        .map_err(|e| sim_err("vehicle")(e.to_string()))?;
+        .map_err(|e| SimError::component("vehicle", e))?;
         let beams = config.safety_beams();
         let pix = lidar.image_len();
         let slots = config.timing.slots();
@@ -435,12 +431,12 @@ impl NavBatch {
         env.episode
             .world
             .set_time(0.0)
-            .map_err(|e| sim_err("world")(e.to_string()))?;
+            .map_err(|e| SimError::component("world", e))?;
         let (s, g) = (env.episode.start, env.episode.goal);
         let yaw = (g[1] - s[1]).atan2(g[0] - s[0]);
         self.quads
             .reset_env(i, s, yaw)
-            .map_err(|e| sim_err("vehicle")(e.to_string()))
+            .map_err(|e| SimError::component("vehicle", e))
     }
 
     /// Render the first frame of every env whose episode has just begun (t = 0).
@@ -466,7 +462,7 @@ impl NavBatch {
                             key,
                             &mut env.images[slot * pix..(slot + 1) * pix],
                         )
-                        .map_err(|e| sim_err("lidar")(e.to_string()))
+                        .map_err(|e| SimError::component("lidar", e))
                 })
         })
     }
@@ -538,7 +534,7 @@ impl NavBatch {
         for _ in 0..ticks {
             self.quads
                 .step(&self.commands, None, dt as f32)
-                .map_err(|e| sim_err("vehicle")(e.to_string()))?;
+                .map_err(|e| SimError::component("vehicle", e))?;
             self.vehicles.read(&self.quads)?;
             self.tick_all(dt);
         }
@@ -674,7 +670,7 @@ fn tick_env(
     env.episode
         .world
         .set_time(env.t)
-        .map_err(|e| sim_err("world")(e.to_string()))?;
+        .map_err(|e| SimError::component("world", e))?;
     let (p, q, v, _) = vehicles.pose(env.index);
     let pose = Pose {
         position: p,
@@ -682,7 +678,7 @@ fn tick_env(
     };
     let m = pose
         .rotation()
-        .map_err(|e| sim_err("vehicle state")(e.to_string()))?;
+        .map_err(|e| SimError::component("vehicle state", e))?;
     let tick = env.schedule.tick(env.t, &mut env.rng);
     env.new_frame |= tick.new_frame;
     if let Some(slot) = tick.capture_slot {
@@ -695,14 +691,14 @@ fn tick_env(
                 key,
                 &mut env.images[slot * pix..(slot + 1) * pix],
             )
-            .map_err(|e| sim_err("lidar")(e.to_string()))?;
+            .map_err(|e| SimError::component("lidar", e))?;
     }
     let task = &cfg.task;
     let world = &env.episode.world;
     let mut hit = [false];
     world
         .collides(&[p], task.vehicle_radius, &mut hit)
-        .map_err(|e| sim_err("world")(e.to_string()))?;
+        .map_err(|e| SimError::component("world", e))?;
     let outcome = if hit[0] {
         Outcome::Collision
     } else if env.episode.out_of_limits(task, p) {
@@ -726,7 +722,7 @@ fn tick_env(
             Backend::Kernel,
             &mut env.beam_ranges,
         )
-        .map_err(|e| sim_err("world")(e.to_string()))?;
+        .map_err(|e| SimError::component("world", e))?;
     let safety = reward::static_safety(&mut env.beam_ranges, &cfg.reward);
     let g = env.episode.goal;
     let to_goal = [g[0] - p[0], g[1] - p[1], g[2] - p[2]];

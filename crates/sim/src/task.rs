@@ -163,8 +163,7 @@ impl Episode {
             ],
             seed: rng.next_u64(),
         };
-        let world =
-            World::forest(&params).map_err(|e| SimError::InvalidConfig(format!("forest: {e}")))?;
+        let world = World::forest(&params).map_err(|e| SimError::component("forest", e))?;
         let path = f64::from(cfg.path_length);
         let time_limit = f64::from(cfg.time_limit_factor) * path / f64::from(v_des)
             + f64::from(cfg.time_limit_slack);
