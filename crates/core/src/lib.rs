@@ -90,6 +90,26 @@ pub fn install<R: Send>(f: impl FnOnce() -> R + Send) -> R {
     pool().install(f)
 }
 
+/// A copy of `src` made by the worker pool in parallel: for the multi-megabyte observation
+/// buffers a batch hands to Python every step, where one thread's memcpy is the serial rest.
+pub fn parallel_copy<T: Copy + Default + Send + Sync>(src: &[T]) -> Vec<T> {
+    use rayon::prelude::*;
+    const CHUNK: usize = 1 << 16;
+    // A zeroed allocation of this size is fresh pages from the OS: the copy touches them first,
+    // in parallel, so the zeroing costs nothing serial.
+    let mut out = vec![T::default(); src.len()];
+    if src.len() < 4 * CHUNK || num_threads() <= 1 {
+        out.copy_from_slice(src);
+        return out;
+    }
+    install(|| {
+        out.par_chunks_mut(CHUNK)
+            .zip(src.par_chunks(CHUNK))
+            .for_each(|(o, s)| o.copy_from_slice(s))
+    });
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -105,6 +125,14 @@ mod tests {
         assert_eq!(install(rayon::current_num_threads), 1);
         let sum: u64 = install(|| (0..1000u64).into_par_iter().sum());
         assert_eq!(sum, 499_500);
+    }
+
+    #[test]
+    fn parallel_copy_is_a_copy() {
+        for n in [0usize, 5, 1 << 18, (1 << 18) + 7] {
+            let src: Vec<u32> = (0..n as u32).collect();
+            assert_eq!(parallel_copy(&src), src);
+        }
     }
 
     #[test]

@@ -198,7 +198,8 @@ impl PyNavBatch {
         let o = self.inner.outputs();
         let n = self.inner.num_envs();
         let (h, w) = self.inner.image_shape();
-        let image = Array4::from_shape_vec((n, 1, h, w), o.image.clone()).map_err(shape_err)?;
+        let image = py.detach(|| asyncnav_core::parallel_copy(&o.image));
+        let image = Array4::from_shape_vec((n, 1, h, w), image).map_err(shape_err)?;
         let state = Array2::from_shape_vec((n, STATE_DIM), o.state.clone()).map_err(shape_err)?;
         let aoi = Array2::from_shape_vec((n, 1), o.aoi.clone()).map_err(shape_err)?;
         Ok((
