@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Sequence
 
 
@@ -62,10 +63,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         demo_main(num_rays=args.rays, repeats=args.repeats)
         print()
         return _fly(seed=3, out=args.out, timing="async", speed=2.5, density=0.2)
-    if args.command == "train":
-        return _train(args)
-    if args.command == "eval":
-        return _eval(args)
+    if args.command in ("train", "eval"):
+        from asyncnav.errors import AsyncnavError
+
+        try:
+            return _train(args) if args.command == "train" else _eval(args)
+        except (FileNotFoundError, AsyncnavError, ValueError) as e:
+            print(f"asyncnav {args.command}: {e}", file=sys.stderr)
+            return 2
     if args.command == "fly":
         return _fly(args.seed, args.out, args.timing, args.speed, args.density)
     parser.print_help()

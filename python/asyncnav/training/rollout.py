@@ -8,6 +8,7 @@ the PPO update (``RolloutBatch``) runs the CNN on frames, not on steps.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,8 +56,6 @@ class RolloutCollector:
     def collect(
         self, steps: int, value_norm: RunningMeanStd, gamma: float, lam: float
     ) -> tuple[RolloutBatch, EpisodeLog]:
-        import time
-
         n = self.n
         frames: list[torch.Tensor] = []
         frame_index = np.zeros((steps, n), np.int64)
