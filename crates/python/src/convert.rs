@@ -1,7 +1,10 @@
 //! Turning Python objects into the float32 buffers the kernels read, with errors that name the
 //! expected shape. The fast path borrows a C-contiguous float32 array without a copy.
 
-use numpy::{PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{
+    PyArray2, PyArrayDyn, PyArrayMethods, PyReadonlyArray2, PyReadonlyArrayDyn,
+    PyUntypedArrayMethods,
+};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -89,4 +92,33 @@ pub fn as_f32_vector<'py>(
     let np = obj.py().import("numpy")?;
     let contiguous = np.call_method("ascontiguousarray", (arr,), Some(&kwargs))?;
     Ok(contiguous.cast_into::<numpy::PyArray1<f32>>()?.readonly())
+}
+
+/// `obj` as a readonly C-contiguous float32 array of exactly `shape`, copying only when it is not
+/// one already. Wrong shapes raise ValueError naming both shapes, non-numeric dtypes TypeError.
+pub fn as_f32_shaped<'py>(
+    obj: &Bound<'py, PyAny>,
+    what: &str,
+    shape: &[usize],
+) -> PyResult<PyReadonlyArrayDyn<'py, f32>> {
+    if let Ok(arr) = obj.cast::<PyArrayDyn<f32>>()
+        && arr.is_c_contiguous()
+        && arr.shape() == shape
+    {
+        return Ok(arr.readonly());
+    }
+    let arr = as_numeric_array(obj, what)?;
+    let got: Vec<usize> = arr.getattr("shape")?.extract()?;
+    if got != shape {
+        return Err(PyValueError::new_err(format!(
+            "{what} must be {}, got {}",
+            shape_str(shape),
+            shape_str(&got)
+        )));
+    }
+    let kwargs = PyDict::new(obj.py());
+    kwargs.set_item("dtype", "float32")?;
+    let np = obj.py().import("numpy")?;
+    let c = np.call_method("ascontiguousarray", (arr,), Some(&kwargs))?;
+    Ok(c.cast_into::<PyArrayDyn<f32>>()?.readonly())
 }

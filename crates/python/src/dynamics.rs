@@ -8,66 +8,16 @@ use asyncnav_dynamics::{
     ControllerParams, DynamicsError, Integrator, QuadrotorBatch as CoreBatch,
     QuadrotorParams as CoreParams, Randomization, ResetState, SampledParam, StateField,
 };
-use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
-use pyo3::exceptions::{PyTypeError, PyValueError};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArrayDyn};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+
+use crate::convert::as_f32_shaped;
 
 /// Every dynamics error is a bad argument.
 fn to_py(e: DynamicsError) -> PyErr {
     PyValueError::new_err(e.to_string())
-}
-
-fn shape_str(shape: &[usize]) -> String {
-    match shape {
-        [n] => format!("({n},)"),
-        _ => format!(
-            "({})",
-            shape
-                .iter()
-                .map(|d| d.to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        ),
-    }
-}
-
-/// `obj` as a readonly C-contiguous float32 array of exactly `shape`, copying only when it is not
-/// one already. Wrong shapes raise ValueError, non-numeric dtypes TypeError.
-fn as_f32<'py>(
-    obj: &Bound<'py, PyAny>,
-    what: &str,
-    shape: &[usize],
-) -> PyResult<PyReadonlyArrayDyn<'py, f32>> {
-    if let Ok(arr) = obj.cast::<PyArrayDyn<f32>>()
-        && arr.is_c_contiguous()
-        && arr.shape() == shape
-    {
-        return Ok(arr.readonly());
-    }
-    let py = obj.py();
-    let np = py.import("numpy")?;
-    let arr = np.call_method1("asarray", (obj,))?;
-    let dtype = arr.getattr("dtype")?;
-    let kind: String = dtype.getattr("kind")?.extract()?;
-    if !matches!(kind.as_str(), "b" | "i" | "u" | "f") {
-        return Err(PyTypeError::new_err(format!(
-            "{what} must be a numeric array, got dtype {}",
-            dtype.str()?
-        )));
-    }
-    let got: Vec<usize> = arr.getattr("shape")?.extract()?;
-    if got != shape {
-        return Err(PyValueError::new_err(format!(
-            "{what} must be {}, got {}",
-            shape_str(shape),
-            shape_str(&got)
-        )));
-    }
-    let kwargs = PyDict::new(py);
-    kwargs.set_item("dtype", "float32")?;
-    let c = np.call_method("ascontiguousarray", (arr,), Some(&kwargs))?;
-    Ok(c.cast_into::<PyArrayDyn<f32>>()?.readonly())
 }
 
 fn slice<'a>(a: &'a PyReadonlyArrayDyn<'_, f32>) -> PyResult<&'a [f32]> {
@@ -465,16 +415,16 @@ impl PyQuadrotorBatch {
         rotor_thrusts: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
         let n = self.inner.num_envs();
-        let p = as_f32(positions, "positions", &[n, 3])?;
-        let y = as_f32(yaws, "yaws", &[n])?;
+        let p = as_f32_shaped(positions, "positions", &[n, 3])?;
+        let y = as_f32_shaped(yaws, "yaws", &[n])?;
         let v = velocities
-            .map(|a| as_f32(a, "velocities", &[n, 3]))
+            .map(|a| as_f32_shaped(a, "velocities", &[n, 3]))
             .transpose()?;
         let w = angular_velocities
-            .map(|a| as_f32(a, "angular_velocities", &[n, 3]))
+            .map(|a| as_f32_shaped(a, "angular_velocities", &[n, 3]))
             .transpose()?;
         let t = rotor_thrusts
-            .map(|a| as_f32(a, "rotor_thrusts", &[n, 4]))
+            .map(|a| as_f32_shaped(a, "rotor_thrusts", &[n, 4]))
             .transpose()?;
         let init = ResetState {
             positions: slice(&p)?,
@@ -498,8 +448,10 @@ impl PyQuadrotorBatch {
         yaw_rate: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
         let n = self.inner.num_envs();
-        let cmd = as_f32(velocity_cmd, "velocity_cmd", &[n, 3])?;
-        let yaw = yaw_rate.map(|a| as_f32(a, "yaw_rate", &[n])).transpose()?;
+        let cmd = as_f32_shaped(velocity_cmd, "velocity_cmd", &[n, 3])?;
+        let yaw = yaw_rate
+            .map(|a| as_f32_shaped(a, "yaw_rate", &[n]))
+            .transpose()?;
         let cmd = slice(&cmd)?;
         let yaw = yaw.as_ref().map(slice).transpose()?;
         let inner = &mut self.inner;
@@ -511,7 +463,7 @@ impl PyQuadrotorBatch {
     #[pyo3(signature = (thrusts, dt = 0.01))]
     fn step_rotors(&mut self, py: Python<'_>, thrusts: &Bound<'_, PyAny>, dt: f32) -> PyResult<()> {
         let n = self.inner.num_envs();
-        let t = as_f32(thrusts, "thrusts", &[n, 4])?;
+        let t = as_f32_shaped(thrusts, "thrusts", &[n, 4])?;
         let t = slice(&t)?;
         let inner = &mut self.inner;
         py.detach(|| inner.step_rotors(t, dt)).map_err(to_py)
