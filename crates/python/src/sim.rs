@@ -69,7 +69,7 @@ impl PyNavBatch {
         latency = (0.005, 0.030), drop_prob = 0.0, path_length = 20.0, width = 10.0,
         density = 0.2, side = (0.4, 0.6), height = (3.0, 6.0), v_des = (1.0, 4.0),
         lidar = "grid", range_noise_std = 0.0, dropout = 0.0, physics_dt = 0.005,
-        v_max = (5.0, 5.0, 2.0), goal_radius = 1.0, vehicle_radius = 0.3,
+        v_max = (5.0, 5.0, 2.0), goal_radius = 1.0, vehicle_radius = 0.3, lateral = 2.0,
         randomize_vehicle = false,
     ))]
     #[allow(clippy::too_many_arguments)]
@@ -94,6 +94,7 @@ impl PyNavBatch {
         v_max: (f32, f32, f32),
         goal_radius: f32,
         vehicle_radius: f32,
+        lateral: f32,
         randomize_vehicle: bool,
         py: Python<'_>,
     ) -> PyResult<Self> {
@@ -112,7 +113,7 @@ impl PyNavBatch {
         let t = &mut cfg.task;
         (t.path_length, t.width, t.density, t.side, t.height, t.v_des) =
             (path_length, width, density, side, height, v_des);
-        (t.goal_radius, t.vehicle_radius) = (goal_radius, vehicle_radius);
+        (t.goal_radius, t.vehicle_radius, t.lateral) = (goal_radius, vehicle_radius, lateral);
         t.clear_radius = t.clear_radius.max(vehicle_radius);
         let grid = cfg.lidar.image_grid;
         cfg.lidar = LidarConfig {

@@ -121,7 +121,8 @@ class ForestNavVectorEnv(VectorEnv):
     ``timing`` ("ideal" | "async" | "sync"), ``perception_hz``, ``control_hz``, ``latency``
     (min, max) s, ``drop_prob``, ``density``, ``path_length``, ``width``, ``side``, ``height``,
     ``v_des`` (lo, hi) m/s or a fixed float, ``lidar`` ("grid" | "mid360"), ``range_noise_std``,
-    ``dropout``, ``physics_dt``, ``randomize_vehicle``, ``seed``.
+    ``dropout``, ``physics_dt``, ``v_max``, ``goal_radius``, ``vehicle_radius``, ``lateral``
+    (start and goal y drawn in [-lateral, lateral] m), ``randomize_vehicle``, ``seed``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
