@@ -139,3 +139,12 @@ def test_the_same_seed_gives_the_same_worlds_whatever_the_policy():
     dash = np.tile([[1.0, 0.2, 0.0]], (2, 1)).astype(np.float32)
     for a, b in zip(second_worlds(climb), second_worlds(dash), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_configs_load_from_json_and_toml(tmp_path):
+    (tmp_path / "c.json").write_text('{"num_envs": 3, "hidden_dims": [16, 16]}')
+    (tmp_path / "c.toml").write_text("num_envs = 5\nrollout_steps = 4\n[ppo]\nclip = 0.2\n")
+    j = TrainConfig.from_file(tmp_path / "c.json")
+    t = TrainConfig.from_file(tmp_path / "c.toml")
+    assert (j.num_envs, j.hidden_dims) == (3, (16, 16))
+    assert (t.num_envs, t.rollout_steps, t.ppo) == (5, 4, {"clip": 0.2})

@@ -65,8 +65,10 @@ class TrainConfig:
         path = Path(path)
         text = path.read_text()
         if path.suffix == ".toml":
-            import tomllib
-
+            try:
+                import tomllib
+            except ImportError as e:  # Python 3.10
+                raise ValueError(f"{path}: TOML configs need Python >= 3.11; use JSON") from e
             return cls.from_dict(tomllib.loads(text))
         return cls.from_dict(json.loads(text))
 
