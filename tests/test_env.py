@@ -224,3 +224,19 @@ def test_the_scan_drawn_lands_on_the_prisms():
     # Pixel centres are up to half a pixel (2.5 deg) off the ray that hit: within 0.45 m at 10 m.
     assert np.median(world.distance(pts.astype(np.float32))) < 0.1
     assert np.all(world.distance(pts.astype(np.float32)) < 0.5)
+
+
+def test_reward_weights_and_terminal_rewards_are_configurable():
+    venv = ForestNavVectorEnv(
+        4, seed=0, reward_weights=(2.0, 0.5, 1.0, 1.0), terminal_rewards=(5.0, -50.0, -1.0)
+    )
+    venv.reset(seed=0)
+    for _ in range(300):
+        obs, r, te, tr, info = venv.step(forward(4, 0.9))
+        terms = info["reward_terms"]
+        expected = terms @ np.array([2.0, 0.5, 1.0, 1.0, 1.0], np.float32)
+        np.testing.assert_allclose(r, expected, rtol=1e-5, atol=1e-4)
+        if info["collision"].any():
+            assert np.all(terms[info["collision"], 4] == -50.0)
+    with pytest.raises(ValueError, match="finite weights"):
+        ForestNavVectorEnv(1, reward_weights=(float("nan"), 1.0, 1.0, 1.0))

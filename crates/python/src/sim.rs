@@ -70,6 +70,7 @@ impl PyNavBatch {
         density = 0.2, side = (0.4, 0.6), height = (3.0, 6.0), v_des = (1.0, 4.0),
         lidar = "grid", range_noise_std = 0.0, dropout = 0.0, physics_dt = 0.005,
         v_max = (5.0, 5.0, 2.0), goal_radius = 1.0, vehicle_radius = 0.3, lateral = 2.0,
+        reward_weights = (1.0, 1.0, 1.0, 1.0), terminal_rewards = (20.0, -20.0, -10.0),
         randomize_vehicle = false,
     ))]
     #[allow(clippy::too_many_arguments)]
@@ -95,6 +96,8 @@ impl PyNavBatch {
         goal_radius: f32,
         vehicle_radius: f32,
         lateral: f32,
+        reward_weights: (f32, f32, f32, f32),
+        terminal_rewards: (f32, f32, f32),
         randomize_vehicle: bool,
         py: Python<'_>,
     ) -> PyResult<Self> {
@@ -139,6 +142,9 @@ impl PyNavBatch {
             seed,
             ..cfg.lidar
         };
+        let w = reward_weights;
+        cfg.reward.weights = [w.0, w.1, w.2, w.3];
+        (cfg.reward.goal, cfg.reward.collision, cfg.reward.limit) = terminal_rewards;
         if randomize_vehicle {
             cfg.vehicle.randomization = Randomization::default_ranges();
         }
