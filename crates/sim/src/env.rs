@@ -147,7 +147,6 @@ struct EpisodeStats {
     speed_sum: f64,
     aoi_sum: f64,
     ticks: u64,
-    decisions: u64,
     episode_return: f64,
 }
 
@@ -527,9 +526,6 @@ impl NavBatch {
             env.step_terms = RewardTerms::default();
             env.summary = None;
             env.new_frame = false;
-            if !env.needs_reset {
-                env.stats.decisions += 1;
-            }
         }
         for _ in 0..ticks {
             self.quads
