@@ -148,3 +148,37 @@ def test_configs_load_from_json_and_toml(tmp_path):
     t = TrainConfig.from_file(tmp_path / "c.toml")
     assert (j.num_envs, j.hidden_dims) == (3, (16, 16))
     assert (t.num_envs, t.rollout_steps, t.ppo) == (5, 4, {"clip": 0.2})
+
+
+def test_a_tiny_run_learns_to_reach_a_goal_in_an_empty_world(tmp_path):
+    """PPO end to end on a trivial task: 3 m straight to the goal, no obstacles. The random
+    initial policy hovers (timeouts); after about 90 updates (92k steps, a minute on one core)
+    the deterministic policy flies to the goal."""
+    env = dict(
+        density=0.0,
+        path_length=3.0,
+        width=4.0,
+        lateral=0.0,
+        v_des=(1.5, 1.5),
+        v_max=(2.0, 2.0, 0.3),
+        terminal_rewards=(50.0, -20.0, -20.0),
+    )
+    cfg = TrainConfig(
+        out_dir=str(tmp_path / "tiny"),
+        num_envs=16,
+        rollout_steps=64,
+        stage1_env_steps=10**7,
+        stage2_env_steps=0,
+        hidden_dims=(32,),
+        env=env,
+        ppo=dict(minibatches=2, epochs=4, learning_rate=3e-3, gamma=0.995),
+        torch_threads=1,
+        seed=0,
+    )
+    trainer = Trainer(cfg, log=False)
+    flight = dict(trials=16, num_envs=16, speed=1.5, timing="ideal", seed=5)
+    flight.update({k: v for k, v in env.items() if k != "v_des"})
+    assert evaluate(trainer.policy, **flight)["success_rate"] == 0.0
+    for _ in range(120):
+        trainer.update_once()
+    assert evaluate(trainer.policy, **flight)["success_rate"] >= 0.5
