@@ -211,6 +211,19 @@ def test_bad_configuration_raises():
         ForestNavVectorEnv(1, lidar="velodyne")
     with pytest.raises(ValueError, match="num_envs"):
         ForestNavVectorEnv(0)
+    with pytest.raises(ValueError, match="latency_distribution must be"):
+        ForestNavVectorEnv(1, latency_distribution="poisson")
+
+
+def test_normal_latency_keeps_the_age_in_its_bounds():
+    venv = ForestNavVectorEnv(16, seed=2, latency_distribution="normal", density=0.0)
+    venv.reset(seed=2)
+    ages = []
+    for _ in range(80):
+        obs, *_ = venv.step(np.zeros((16, 3), np.float32))
+        ages.append(obs["aoi"][:, 0].copy())
+    a = np.concatenate(ages[15:])
+    assert a.max() <= 0.13 + 1e-6 and 0.04 < a.mean() < 0.09
 
 
 def test_the_scan_drawn_lands_on_the_prisms():

@@ -5,8 +5,8 @@
 use asyncnav_dynamics::Randomization;
 use asyncnav_lidar::{LidarConfig, NoiseModel, Pattern};
 use asyncnav_sim::{
-    NavBatch as CoreBatch, NavConfig, REWARD_TERMS, STATE_DIM, SimError, Timing,
-    env::grid_pattern_for,
+    LatencyDistribution, NavBatch as CoreBatch, NavConfig, REWARD_TERMS, STATE_DIM, SimError,
+    Timing, env::grid_pattern_for,
 };
 use numpy::ndarray::{Array1, Array2, Array4};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray4, PyUntypedArrayMethods};
@@ -66,7 +66,7 @@ impl PyNavBatch {
     #[new]
     #[pyo3(signature = (
         num_envs, *, seed = 0, timing = "async", control_hz = 100.0, perception_hz = 10.0,
-        latency = (0.005, 0.030), drop_prob = 0.0, path_length = 20.0, width = 10.0,
+        latency = (0.005, 0.030), latency_distribution = "uniform", drop_prob = 0.0, path_length = 20.0, width = 10.0,
         density = 0.2, side = (0.4, 0.6), height = (3.0, 6.0), v_des = (1.0, 4.0),
         lidar = "grid", range_noise_std = 0.0, dropout = 0.0, physics_dt = 0.005,
         v_max = (5.0, 5.0, 2.0), goal_radius = 1.0, vehicle_radius = 0.3, lateral = 2.0,
@@ -81,6 +81,7 @@ impl PyNavBatch {
         control_hz: f64,
         perception_hz: f64,
         latency: (f64, f64),
+        latency_distribution: &str,
         drop_prob: f64,
         path_length: f32,
         width: f32,
@@ -112,6 +113,15 @@ impl PyNavBatch {
         cfg.timing.control_hz = control_hz;
         cfg.timing.perception_hz = perception_hz;
         (cfg.timing.latency_min_s, cfg.timing.latency_max_s) = latency;
+        cfg.timing.latency_distribution = match latency_distribution {
+            "uniform" => LatencyDistribution::Uniform,
+            "normal" => LatencyDistribution::TruncatedNormal,
+            _ => {
+                return Err(PyValueError::new_err(format!(
+                    "latency_distribution must be 'uniform' or 'normal', got {latency_distribution:?}"
+                )));
+            }
+        };
         cfg.timing.drop_prob = drop_prob;
         let t = &mut cfg.task;
         (t.path_length, t.width, t.density, t.side, t.height, t.v_des) =

@@ -10,5 +10,5 @@ pub mod task;
 pub use env::{NavBatch, NavConfig, Outputs, REWARD_TERMS, STATE_DIM};
 pub use error::SimError;
 pub use reward::{Outcome, RewardConfig, RewardTerms};
-pub use schedule::{PerceptionSchedule, Tick, Timing, TimingConfig};
+pub use schedule::{LatencyDistribution, PerceptionSchedule, Tick, Timing, TimingConfig};
 pub use task::{Episode, TaskConfig};

@@ -27,6 +27,35 @@ pub enum Timing {
     Sync,
 }
 
+/// How a frame's processing latency is drawn within [latency_min_s, latency_max_s].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LatencyDistribution {
+    /// Uniform over the range (the default).
+    Uniform,
+    /// A normal centred on the range's middle with sd = range / 4, truncated to the range
+    /// (redrawn outside it): most frames near the typical latency, a few near the extremes.
+    TruncatedNormal,
+}
+
+impl LatencyDistribution {
+    fn draw(self, lo: f64, hi: f64, rng: &mut EnvRng) -> f64 {
+        match self {
+            Self::Uniform => rng.uniform(lo, hi),
+            Self::TruncatedNormal => {
+                let (mean, sd) = (0.5 * (lo + hi), 0.25 * (hi - lo));
+                // 95 % of draws land in the range: the loop ends after about one redraw.
+                for _ in 0..64 {
+                    let v = mean + sd * rng.normal();
+                    if (lo..=hi).contains(&v) {
+                        return v;
+                    }
+                }
+                mean
+            }
+        }
+    }
+}
+
 /// Timing parameters shared by every env of a batch.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TimingConfig {
@@ -38,6 +67,7 @@ pub struct TimingConfig {
     /// Processing latency of a frame, uniform in [min, max] seconds (default 5-30 ms).
     pub latency_min_s: f64,
     pub latency_max_s: f64,
+    pub latency_distribution: LatencyDistribution,
     /// Probability that a frame is lost (never usable).
     pub drop_prob: f64,
 }
@@ -50,6 +80,7 @@ impl Default for TimingConfig {
             perception_hz: 10.0,
             latency_min_s: 0.005,
             latency_max_s: 0.030,
+            latency_distribution: LatencyDistribution::Uniform,
             drop_prob: 0.0,
         }
     }
@@ -225,7 +256,8 @@ impl PerceptionSchedule {
                 self.next_capture_s += period;
             }
             if !rng.bernoulli(self.config.drop_prob) {
-                let latency = rng.uniform(self.config.latency_min_s, self.config.latency_max_s);
+                let (lo, hi) = (self.config.latency_min_s, self.config.latency_max_s);
+                let latency = self.config.latency_distribution.draw(lo, hi, rng);
                 let slot = self.free_slot();
                 self.in_flight[slot] = Some(InFlight {
                     slot: slot as u8,
@@ -372,6 +404,31 @@ mod tests {
         let mean = a[20..].iter().map(|x| x.1).sum::<f64>() / (a.len() - 20) as f64;
         // Mean age = mean latency rounded up (about 22 ms) + (period - tick) / 2 (45 ms).
         assert!((mean - 0.067).abs() < 0.006, "{mean}");
+    }
+
+    #[test]
+    fn latency_distributions_stay_in_range_and_differ_in_shape() {
+        let mut rng = EnvRng::for_env(2, 0);
+        let draws = |d: LatencyDistribution, rng: &mut EnvRng| -> Vec<f64> {
+            (0..20_000).map(|_| d.draw(0.005, 0.030, rng)).collect()
+        };
+        let uniform = draws(LatencyDistribution::Uniform, &mut rng);
+        let normal = draws(LatencyDistribution::TruncatedNormal, &mut rng);
+        for v in uniform.iter().chain(&normal) {
+            assert!((0.005..=0.030).contains(v));
+        }
+        let middle = |v: &[f64]| v.iter().filter(|x| (0.01375..0.02125).contains(*x)).count();
+        // The middle 30 % of the range: 30 % of uniform draws, about 46 % of truncated normal.
+        assert!(
+            (5_500..6_500).contains(&middle(&uniform)),
+            "{}",
+            middle(&uniform)
+        );
+        assert!(
+            (8_700..9_900).contains(&middle(&normal)),
+            "{}",
+            middle(&normal)
+        );
     }
 
     #[test]
