@@ -314,6 +314,23 @@ impl Lidar {
         Ok(())
     }
 
+    /// Sensor poses of a batch's bodies and the pattern frames of its times, checked.
+    fn batch_poses_frames(
+        &self,
+        poses: &[Pose],
+        times: &[f64],
+    ) -> Result<(Vec<SensorPose>, Vec<i64>), LidarError> {
+        let sps = poses
+            .iter()
+            .map(|p| self.sensor_pose(p))
+            .collect::<Result<_, _>>()?;
+        let frames = times
+            .iter()
+            .map(|&t| self.frame_index(t))
+            .collect::<Result<_, _>>()?;
+        Ok((sps, frames))
+    }
+
     /// [`Self::scan_ranges_into`] for E envs in parallel: `worlds` and `times` hold one entry
     /// or one per env, env e uses noise stream e, `out` is (E, rays_per_frame) row-major.
     pub fn scan_ranges_batch(
@@ -326,20 +343,13 @@ impl Lidar {
         Self::check_batch(worlds, poses, times)?;
         let r = self.rays_per_frame;
         self.check_out("the batch ranges", out.len(), poses.len() * r)?;
-        let sps = poses
-            .iter()
-            .map(|p| self.sensor_pose(p))
-            .collect::<Result<Vec<_>, _>>()?;
-        let frames = times
-            .iter()
-            .map(|&t| self.frame_index(t))
-            .collect::<Result<Vec<_>, _>>()?;
+        let (sps, frames) = self.batch_poses_frames(poses, times)?;
         if r == 0 {
             return Ok(());
         }
         chunked(out, r, &sps, 1, |e, out, sp| {
-            let world = worlds[if worlds.len() == 1 { 0 } else { e }];
-            let frame = frames[if frames.len() == 1 { 0 } else { e }];
+            let world = *one_or_per_env(worlds, e);
+            let frame = *one_or_per_env(&frames, e);
             let key = frame_key(self.config.seed, e as u64, frame);
             let dirs = &self.frames[self.slot(frame)];
             self.cast(
@@ -371,12 +381,9 @@ impl Lidar {
         self.check_out("the batch points", out.len(), poses.len() * r * 3)?;
         let mut ranges = vec![0.0f32; poses.len() * r];
         self.scan_ranges_batch(worlds, poses, times, &mut ranges)?;
-        let frames = times
-            .iter()
-            .map(|&t| self.frame_index(t))
-            .collect::<Result<Vec<_>, _>>()?;
+        let (_, frames) = self.batch_poses_frames(&[], times)?;
         for (e, (pts, rs)) in out.chunks_mut(3 * r).zip(ranges.chunks(r)).enumerate() {
-            let dirs = &self.frames[self.slot(frames[if frames.len() == 1 { 0 } else { e }])];
+            let dirs = &self.frames[self.slot(*one_or_per_env(&frames, e))];
             for ((p, range), d) in pts.chunks_mut(3).zip(rs).zip(dirs) {
                 let v = if range.is_finite() {
                     self.to_body(*range, d)
@@ -454,10 +461,24 @@ impl Lidar {
         env: u64,
         out: &mut [f32],
     ) -> Result<(), LidarError> {
+        self.scan_image_with(world, pose, t, env, &mut Vec::new(), out)
+    }
+
+    /// [`Self::scan_image_into`] with the caller's scratch for the in-view ranges, so that a
+    /// simulator scanning every env at 10 Hz allocates nothing per frame.
+    pub fn scan_image_with(
+        &self,
+        world: &World,
+        pose: &Pose,
+        t: f64,
+        env: u64,
+        scratch: &mut Vec<f32>,
+        out: &mut [f32],
+    ) -> Result<(), LidarError> {
         self.check_out("the image", out.len(), self.image_len())?;
         let sp = self.sensor_pose(pose)?;
         let frame = self.frame_index(t)?;
-        self.image_one(world, &sp, env, frame, &mut Vec::new(), out)
+        self.image_one(world, &sp, env, frame, scratch, out)
     }
 
     /// [`Self::scan_image_into`] for E envs in parallel, `out` (E, image_len()) row-major.
@@ -471,22 +492,15 @@ impl Lidar {
         Self::check_batch(worlds, poses, times)?;
         let n = self.image_len();
         self.check_out("the batch images", out.len(), poses.len() * n)?;
-        let sps = poses
-            .iter()
-            .map(|p| self.sensor_pose(p))
-            .collect::<Result<Vec<_>, _>>()?;
-        let frames = times
-            .iter()
-            .map(|&t| self.frame_index(t))
-            .collect::<Result<Vec<_>, _>>()?;
+        let (sps, frames) = self.batch_poses_frames(poses, times)?;
         // Bind every frame the batch needs before going parallel, so errors surface here.
         for &f in &frames {
             self.image_frame(self.slot(f))?;
         }
         // Every frame is bound above, so a failure here is a broken invariant, reported as such.
         let ok = chunked(out, n, &sps, 1, |e, out, sp| {
-            let world = worlds[if worlds.len() == 1 { 0 } else { e }];
-            let frame = frames[if frames.len() == 1 { 0 } else { e }];
+            let world = *one_or_per_env(worlds, e);
+            let frame = *one_or_per_env(&frames, e);
             self.image_one(world, &sp[0], e as u64, frame, &mut Vec::new(), out)
                 .is_ok()
         });
@@ -498,4 +512,9 @@ impl Lidar {
             ))
         }
     }
+}
+
+/// `items[0]` when the batch gave one shared item, else env `e`'s own.
+fn one_or_per_env<T>(items: &[T], e: usize) -> &T {
+    &items[if items.len() == 1 { 0 } else { e }]
 }

@@ -186,7 +186,8 @@ struct EnvSlot {
     step_terms: RewardTerms,
     summary: Option<EpisodeSummary>,
     error: Option<SimError>,
-    // Scratch of the safety beams.
+    // Scratch of the LiDAR frame and of the safety beams: nothing is allocated per tick.
+    scan_scratch: Vec<f32>,
     beam_dirs: Vec<[f32; 3]>,
     beam_ranges: Vec<f32>,
 }
@@ -331,6 +332,7 @@ impl NavBatch {
                 step_terms: RewardTerms::default(),
                 summary: None,
                 error: None,
+                scan_scratch: Vec::new(),
                 beam_dirs: vec![[0.0; 3]; beams.len()],
                 beam_ranges: vec![0.0; beams.len()],
             });
@@ -451,7 +453,7 @@ impl NavBatch {
                     let slot = env.schedule.latest_slot();
                     let key = (env.index as u64) << 32 | env.episode_number;
                     lidar
-                        .scan_image_into(
+                        .scan_image_with(
                             &env.episode.world,
                             &Pose {
                                 position: p,
@@ -459,6 +461,7 @@ impl NavBatch {
                             },
                             0.0,
                             key,
+                            &mut env.scan_scratch,
                             &mut env.images[slot * pix..(slot + 1) * pix],
                         )
                         .map_err(|e| SimError::component("lidar", e))
@@ -680,11 +683,12 @@ fn tick_env(
     if let Some(slot) = tick.capture_slot {
         let key = (env.index as u64) << 32 | env.episode_number;
         lidar
-            .scan_image_into(
+            .scan_image_with(
                 &env.episode.world,
                 &pose,
                 env.t,
                 key,
+                &mut env.scan_scratch,
                 &mut env.images[slot * pix..(slot + 1) * pix],
             )
             .map_err(|e| SimError::component("lidar", e))?;
