@@ -192,6 +192,13 @@ struct EnvSlot {
     beam_ranges: Vec<f32>,
 }
 
+impl EnvSlot {
+    /// The LiDAR noise stream of this env's current episode.
+    fn noise_key(&self) -> u64 {
+        (self.index as u64) << 32 | self.episode_number
+    }
+}
+
 /// Observation and step outputs of all envs, row-major; owned by the batch and overwritten by
 /// every call (the Python layer copies them).
 #[derive(Debug, Clone, Default)]
@@ -451,7 +458,7 @@ impl NavBatch {
                 .try_for_each(|env| {
                     let (p, q, _, _) = vehicles.pose(env.index);
                     let slot = env.schedule.latest_slot();
-                    let key = (env.index as u64) << 32 | env.episode_number;
+                    let key = env.noise_key();
                     lidar
                         .scan_image_with(
                             &env.episode.world,
@@ -681,7 +688,7 @@ fn tick_env(
     let tick = env.schedule.tick(env.t, &mut env.rng);
     env.new_frame |= tick.new_frame;
     if let Some(slot) = tick.capture_slot {
-        let key = (env.index as u64) << 32 | env.episode_number;
+        let key = env.noise_key();
         lidar
             .scan_image_with(
                 &env.episode.world,
