@@ -6,6 +6,7 @@ import torch
 from scipy import stats
 
 from asyncnav.models import BetaActionHead, TEMPolicy
+from asyncnav.models.policy import state_features
 
 
 def inputs(batch=8, seed=0):
@@ -71,7 +72,23 @@ def test_the_tem_changes_the_output_and_the_ablation_ignores_aoi():
         _, v2 = policy(z, state, aoi + 0.05)
         assert (not torch.allclose(v1, v2)) == should_change
     first = with_tem.trunk[0].in_features
-    assert first == 32 + 17 + 4 and without.trunk[0].in_features == 32 + 17
+    assert first == 32 + 18 + 4 and without.trunk[0].in_features == 32 + 18
+
+
+def test_state_features_give_goal_direction_clipped_distance_and_scaled_rest():
+    rng = np.random.default_rng(0)
+    state = rng.normal(size=(6, 17)).astype(np.float32) * 5
+    state[0, :3] = [30.0, -40.0, 0.0]  # 50 m away: distance clipped to 1
+    state[1, :3] = [0.0, 3.0, 4.0]  # 5 m: 0.5
+    out = state_features(torch.from_numpy(state)).numpy()
+    p = state[:, :3].astype(np.float64)
+    d = np.linalg.norm(p, axis=1, keepdims=True)
+    scales = np.array([1, 1, 1, 1, 4, 4, 4, 2, 2, 2, 1, 1, 1, 4], np.float64)
+    expected = np.hstack([p / d, np.minimum(d / 10.0, 1.0), state[:, 3:] / scales])
+    np.testing.assert_allclose(out, expected, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(out[:2, 3], [1.0, 0.5], rtol=1e-6)
+    # At the goal itself the direction is zero, not NaN.
+    assert np.isfinite(state_features(torch.zeros(1, 17)).numpy()).all()
 
 
 def test_wrong_shapes_raise():

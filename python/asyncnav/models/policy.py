@@ -15,6 +15,8 @@ from asyncnav.tem import AOI_RESOLUTION_S, TEM_DIM
 
 #: Added after softplus + 1 so that alpha, beta > 1 strictly: a unimodal Beta (no U shape).
 BETA_EPSILON = 1e-6
+#: Length of the env's state vector (ForestNav's ``state`` observation).
+STATE_DIM = 17
 
 
 def temporal_encoding_torch(aoi: torch.Tensor) -> torch.Tensor:
@@ -92,19 +94,39 @@ class BetaActionHead(nn.Module):
         return (dist.log_prob(unit) - torch.log(torch.tensor(2.0))).sum(-1)
 
 
+#: Distance to the goal beyond which the policy sees only its direction, m.
+GOAL_DISTANCE_SCALE = 10.0
+#: Divisors of state[3:17] (q, v body m/s, omega body rad/s, a_prev, v_des m/s): order one.
+_STATE_SCALES = (1.0,) * 4 + (4.0,) * 3 + (2.0,) * 3 + (1.0,) * 3 + (4.0,)
+
+
+def state_features(state: torch.Tensor) -> torch.Tensor:
+    """The env's state (B, 17) -> network input (B, 18): the goal offset p_rel becomes its unit
+    direction plus min(|p_rel|, 10 m) / 10 m, and the other entries are scaled to order one.
+
+    A raw offset of up to 20 m beside unit-sized entries slowed learning; the direction is what
+    steering needs and the clipped distance what braking near the goal needs.
+    """
+    p_rel, rest = state[..., :3], state[..., 3:]
+    dist = p_rel.norm(dim=-1, keepdim=True)
+    direction = p_rel / dist.clamp_min(1e-6)
+    near = (dist / GOAL_DISTANCE_SCALE).clamp_max(1.0)
+    scales = rest.new_tensor(_STATE_SCALES)
+    return torch.cat([direction, near, rest / scales], dim=-1)
+
+
 class TEMPolicy(nn.Module):
     """Actor-critic over [z, state, TEM(AoI)] (paper Eq. state vector).
 
     state: (B, state_dim) = [p_rel (3, body), q (4, w x y z), v (3, body), omega (3, body),
-    a_prev (3), v_des (1)] = 17 by default; aoi: (B,) or (B, 1) seconds. ``use_tem=False`` is
-    the paper's ablation: the AoI is not an input at all.
+    a_prev (3), v_des (1)] = 17, the env's layout (see :func:`state_features`); aoi: (B,) or
+    (B, 1) seconds. ``use_tem=False`` is the paper's ablation: the AoI is not an input at all.
     """
 
     def __init__(
         self,
         *,
         image_shape=(1, 13, 60),
-        state_dim: int = 17,
         action_dim: int = 3,
         feature_dim: int = 32,
         hidden_dims=(256, 256),
@@ -114,9 +136,9 @@ class TEMPolicy(nn.Module):
         super().__init__()
         self.cnn = PerceptionCNN(image_shape, feature_dim, r_max)
         self.use_tem = use_tem
-        self.state_dim = state_dim
+        self.state_dim = STATE_DIM
         layers: list[nn.Module] = []
-        width = feature_dim + state_dim + (TEM_DIM if use_tem else 0)
+        width = feature_dim + STATE_DIM + 1 + (TEM_DIM if use_tem else 0)
         for h in hidden_dims:
             layers += [nn.Linear(width, h), nn.ELU()]
             width = h
@@ -131,7 +153,7 @@ class TEMPolicy(nn.Module):
     def hidden(self, z: torch.Tensor, state: torch.Tensor, aoi: torch.Tensor) -> torch.Tensor:
         if state.shape[-1] != self.state_dim:
             raise ValueError(f"state must be (B, {self.state_dim}), got {tuple(state.shape)}")
-        parts = [z, state]
+        parts = [z, state_features(state)]
         if self.use_tem:
             parts.append(temporal_encoding_torch(aoi.reshape(-1)).to(z.dtype))
         return self.trunk(torch.cat(parts, dim=-1))

@@ -1,7 +1,9 @@
 """Proximal policy optimisation (clip 0.1, AdamW) with GAE and value normalisation.
 
 Defaults are the paper's (clip 0.1, AdamW) and, where the paper is silent, NavRL's published
-recipe (entropy 1e-3, 4 epochs, 16 minibatches, lr 5e-4, gamma 0.99, lambda 0.95, grad clip 5).
+recipe (entropy 1e-3, 4 epochs, 16 minibatches, lr 5e-4, lambda 0.95, grad clip 5). gamma is
+0.995, not NavRL's 0.99: at our 100 Hz control rate 0.99 is a 1 s horizon, 2.5 m at 2.5 m/s,
+too short to see a tree and the goal coming; 0.995 looks 2 s ahead.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ class PPOConfig:
     value_coef: float = 1.0
     epochs: int = 4
     minibatches: int = 16
-    gamma: float = 0.99
+    gamma: float = 0.995
     gae_lambda: float = 0.95
     max_grad_norm: float = 5.0
 
