@@ -7,8 +7,7 @@ measured in the same run, checked to produce the same trajectories, and timed wi
 
     python benches/bench_dynamics.py [--envs 4096] [--repeats 30]
 
-Thread counts are set with asyncnav.set_num_threads when the module has it, else by running
-this script again in a subprocess with ASYNCNAV_NUM_THREADS.
+Thread counts are set with asyncnav.set_num_threads and alternate repeat by repeat.
 """
 
 import argparse
@@ -234,12 +233,26 @@ def time_per_env_step(step, n, repeats, inner):
     return [float(np.median(times)) / n * 1e9, float(np.min(times)) / n * 1e9]
 
 
-def measure_asyncnav(n, repeats):
-    out = {}
+def measure_asyncnav(n, repeats, thread_counts=(1, 2)):
+    """{threads: {"integrator/substeps": [median, best] ns per env-step}}.
+
+    The thread counts alternate repeat by repeat (each block of 20 steps after 3 warm-up steps
+    on a fresh pool), so a drift of this shared machine's speed hits both counts alike.
+    """
+    out = {t: {} for t in thread_counts}
     for integrator in ("rk4", "semi_implicit_euler"):
         for substeps in (1, 2, 4):
             b = asyncnav.QuadrotorBatch(n, physics_dt=0.01 / substeps, integrator=integrator)
-            out[f"{integrator}/{substeps}"] = time_per_env_step(b.step, n, repeats, 20)
+            samples = {t: [] for t in thread_counts}
+            for _ in range(repeats):
+                for t in thread_counts:
+                    asyncnav.set_num_threads(t)
+                    samples[t].append(time_per_env_step(b.step, n, 1, 20)[0])
+            for t in thread_counts:
+                out[t][f"{integrator}/{substeps}"] = [
+                    float(np.median(samples[t])),
+                    float(np.min(samples[t])),
+                ]
     return out
 
 
@@ -271,25 +284,12 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--envs", type=int, default=4096)
     ap.add_argument("--repeats", type=int, default=30)
-    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    if args.worker:
-        print(json.dumps(measure_asyncnav(args.envs, args.repeats)))
-        return
 
     n = args.envs
     diff = check_same_model()
     print(f"same model: max |v_asyncnav - v_numpy| over 1.5 s of random commands = {diff:.2e} m/s")
-    results = {}
-    for threads in (1, 2):
-        if hasattr(asyncnav, "set_num_threads"):
-            asyncnav.set_num_threads(threads)
-            results[threads] = measure_asyncnav(n, args.repeats)
-        else:
-            env = dict(os.environ, ASYNCNAV_NUM_THREADS=str(threads))
-            cmd = [sys.executable, __file__, "--worker", f"--envs={n}", f"--repeats={args.repeats}"]
-            run = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
-            results[threads] = json.loads(run.stdout.strip().splitlines()[-1])
+    results = measure_asyncnav(n, args.repeats)
     numpy_ns = {}
     for substeps in (1, 2, 4):
         ref = NumpyQuadrotors(n, asyncnav.QuadrotorParams(), physics_dt=0.01 / substeps)

@@ -6,8 +6,10 @@
 //! only once, which is why the pool lives here instead.
 
 mod rng;
+pub mod team;
 
 pub use rng::EnvRng;
+pub use team::{Claims, Team};
 
 use std::sync::{Arc, RwLock};
 
@@ -25,6 +27,7 @@ pub enum CoreError {
 }
 
 static POOL: RwLock<Option<Arc<ThreadPool>>> = RwLock::new(None);
+static TEAM: RwLock<Option<Arc<Team>>> = RwLock::new(None);
 
 fn default_threads() -> usize {
     std::env::var("ASYNCNAV_NUM_THREADS")
@@ -69,14 +72,42 @@ pub fn pool() -> Arc<ThreadPool> {
     p
 }
 
-/// Replace the worker pool by one of `threads` threads. Work already running finishes on the old
-/// pool.
+fn build_team(threads: usize) -> Result<Arc<Team>, CoreError> {
+    Team::new(threads)
+        .map(Arc::new)
+        .map_err(|e| CoreError::PoolStart {
+            threads,
+            reason: e.to_string(),
+        })
+}
+
+/// The spinning team (see [`team`]) for short loops, of as many threads as [`pool`].
+pub fn team() -> Arc<Team> {
+    if let Some(t) = TEAM.read().unwrap_or_else(|e| e.into_inner()).as_ref() {
+        return Arc::clone(t);
+    }
+    let mut slot = TEAM.write().unwrap_or_else(|e| e.into_inner());
+    if let Some(t) = slot.as_ref() {
+        return Arc::clone(t);
+    }
+    let threads = num_threads();
+    let t = build_team(threads)
+        .or_else(|_| build_team(1))
+        .expect("a team of one thread starts no thread");
+    *slot = Some(Arc::clone(&t));
+    t
+}
+
+/// Replace the worker pool and the team by ones of `threads` threads. Work already running
+/// finishes on the old ones.
 pub fn set_num_threads(threads: usize) -> Result<(), CoreError> {
     if threads == 0 {
         return Err(CoreError::InvalidThreadCount(threads));
     }
     let p = build_pool(threads)?;
+    let t = build_team(threads)?;
     *POOL.write().unwrap_or_else(|e| e.into_inner()) = Some(p);
+    *TEAM.write().unwrap_or_else(|e| e.into_inner()) = Some(t);
     Ok(())
 }
 

@@ -13,7 +13,7 @@ use crate::mixer::MixerGeometry;
 use crate::model::{Integrator, PlantShared};
 use crate::params::QuadrotorParams;
 
-/// Blocks per rayon task (BLOCKS_PER_TASK * LANES envs).
+/// Blocks per task of a parallel step (BLOCKS_PER_TASK * LANES envs: 256, about 5 us of RK4).
 const BLOCKS_PER_TASK: usize = 16;
 /// Most physics substeps one control step may take.
 pub const MAX_SUBSTEPS: usize = 1000;
@@ -63,8 +63,8 @@ pub struct ResetState<'a> {
 /// How a step with more than one worker thread shares the blocks out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Schedule {
-    /// One contiguous share per thread, the calling thread taking the first (default).
-    Split,
+    /// Tasks claimed by the calling thread and asyncnav's spinning team (default).
+    Team,
     /// Rayon parallel iterator over tasks of `BLOCKS_PER_TASK` blocks inside
     /// `asyncnav_core::install`.
     Pool,
@@ -221,7 +221,7 @@ impl QuadrotorBatch {
             physics_dt,
             seed,
             integrator: Integrator::default(),
-            schedule: Schedule::Split,
+            schedule: Schedule::Team,
             lag_step: f32::NAN,
             state: vec![StateBlock::zeroed(); blocks],
             memory: vec![ControlBlock::zeroed(); blocks],
@@ -468,26 +468,19 @@ impl QuadrotorBatch {
             return Ok(());
         }
         match self.schedule {
-            Schedule::Split => {
-                // One contiguous share per thread: the caller runs the first share itself while
-                // the pool runs the others, so a step wakes threads - 1 workers and no one waits
-                // for a hand-back.
-                let per = state.len().div_ceil(threads);
-                asyncnav_core::pool().in_place_scope(|scope| {
-                    let mut shares = state
-                        .chunks_mut(per)
-                        .zip(memory.chunks_mut(per))
-                        .zip(plant.chunks(per))
-                        .zip(gains.chunks(per))
-                        .enumerate();
-                    let first = shares.next();
-                    for (i, (((s, m), p), g)) in shares {
-                        let ctx = &ctx;
-                        scope.spawn(move |_| run_task(s, m, p, g, i * per, drive, ctx));
-                    }
-                    if let Some((_, (((s, m), p), g))) = first {
-                        run_task(s, m, p, g, 0, drive, &ctx);
-                    }
+            Schedule::Team => {
+                // Tasks of BLOCKS_PER_TASK blocks claimed by the caller and the team's spinning
+                // workers: a step is about 80 us, so a worker must be awake to help at all.
+                let claims = asyncnav_core::Claims::new(
+                    state
+                        .chunks_mut(BLOCKS_PER_TASK)
+                        .zip(memory.chunks_mut(BLOCKS_PER_TASK))
+                        .zip(plant.chunks(BLOCKS_PER_TASK))
+                        .zip(gains.chunks(BLOCKS_PER_TASK)),
+                );
+                asyncnav_core::team().run(claims.len(), &|task| {
+                    let (((s, m), p), g) = claims.take(task);
+                    run_task(s, m, p, g, task * BLOCKS_PER_TASK, drive, &ctx);
                 });
             }
             Schedule::Pool => asyncnav_core::install(|| {

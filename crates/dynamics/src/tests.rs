@@ -301,8 +301,8 @@ fn timing() {
 fn timing_threads() {
     let cmd: Vec<f32> = (0..4096 * 3).map(|i| (i % 7) as f32 * 0.1).collect();
     for (threads, schedule) in [
-        (1, crate::Schedule::Split),
-        (2, crate::Schedule::Split),
+        (1, crate::Schedule::Team),
+        (2, crate::Schedule::Team),
         (2, crate::Schedule::Pool),
     ] {
         asyncnav_core::set_num_threads(threads).unwrap();

@@ -1,17 +1,18 @@
-//! Chunked loops on the asyncnav worker pool, with the calling thread taking a share.
+//! Chunked loops on the asyncnav team (see `asyncnav_core::team`): the calling thread and the
+//! team's spinning workers claim chunks from a shared counter.
 //!
-//! Handing a job to a sleeping worker and waking the caller again costs two thread wake-ups per
-//! call: tens of microseconds on a quiet machine and up to milliseconds on a loaded one, against
-//! about half a millisecond for a whole LiDAR frame. So the calling thread (which holds no GIL
-//! here) works through the first 1/threads of the chunks itself while the pool takes the rest:
-//! one wake-up is saved and the other overlaps the caller's share. With a one-thread pool the
-//! whole loop runs on the calling thread.
+//! A whole LiDAR frame is about half a millisecond of work, so a worker that must be woken up
+//! (tens of microseconds here, milliseconds on a loaded machine) would cost a fixed share a
+//! large part of its speed-up; claiming chunks lets a late worker take fewer of them. With one
+//! thread the whole loop runs on the calling thread.
 
-use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use asyncnav_core::Claims;
 
 /// Call `f(task, out_chunk, in_chunk)` for matching chunks of `out` (`out_chunk` items each)
-/// and `input` (`in_chunk` items each): the calling thread takes the first share in order, the
-/// asyncnav pool the rest in parallel. True when every call returned true.
+/// and `input` (`in_chunk` items each), on the calling thread and the asyncnav team. True when
+/// every call returned true.
 pub fn chunked<T: Sync, U: Send>(
     out: &mut [U],
     out_chunk: usize,
@@ -20,37 +21,23 @@ pub fn chunked<T: Sync, U: Send>(
     f: impl Fn(usize, &mut [U], &[T]) -> bool + Sync,
 ) -> bool {
     let (out_chunk, in_chunk) = (out_chunk.max(1), in_chunk.max(1));
-    let sequential = |out: &mut [U], input: &[T], first_task: usize| {
-        out.chunks_mut(out_chunk)
+    let team = asyncnav_core::team();
+    if team.threads() <= 1 {
+        return out
+            .chunks_mut(out_chunk)
             .zip(input.chunks(in_chunk))
             .enumerate()
-            .fold(true, |ok, (k, (o, i))| f(first_task + k, o, i) && ok)
-    };
-    let threads = asyncnav_core::num_threads();
-    let tasks = out
-        .len()
-        .div_ceil(out_chunk)
-        .min(input.len().div_ceil(in_chunk));
-    if threads <= 1 || tasks <= 1 {
-        return sequential(out, input, 0);
+            .fold(true, |ok, (k, (o, i))| f(k, o, i) && ok);
     }
-    let own = tasks.div_ceil(threads);
-    let (out_own, out_rest) = out.split_at_mut((own * out_chunk).min(out.len()));
-    let (in_own, in_rest) = input.split_at((own * in_chunk).min(input.len()));
-    let mut rest_ok = true;
-    let pool = asyncnav_core::pool();
-    let own_ok = pool.in_place_scope(|scope| {
-        scope.spawn(|_| {
-            rest_ok = out_rest
-                .par_chunks_mut(out_chunk)
-                .zip(in_rest.par_chunks(in_chunk))
-                .enumerate()
-                .map(|(k, (o, i))| f(own + k, o, i))
-                .reduce(|| true, |a, b| a && b);
-        });
-        sequential(out_own, in_own, 0)
+    let claims = Claims::new(out.chunks_mut(out_chunk).zip(input.chunks(in_chunk)));
+    let all_ok = AtomicBool::new(true);
+    team.run(claims.len(), &|k| {
+        let (o, i) = claims.take(k);
+        if !f(k, o, i) {
+            all_ok.store(false, Ordering::Relaxed);
+        }
     });
-    own_ok && rest_ok
+    all_ok.into_inner()
 }
 
 #[cfg(test)]
