@@ -11,11 +11,9 @@ Thread counts are set with asyncnav.set_num_threads and alternate repeat by repe
 """
 
 import argparse
-import json
 import os
 import platform
 import subprocess
-import sys
 import time
 
 import numpy as np
