@@ -184,13 +184,13 @@ def test_sync_step_covers_a_perception_period():
 
 
 def test_reward_terms_sum_to_the_reward():
-    # Default weights: 0.01 per dense term (one control period), terminal rewards unweighted.
+    # Default weights: 0.1 per dense term; terminal rewards unweighted.
     venv = ForestNavVectorEnv(8, seed=0)
     venv.reset(seed=0)
     for _ in range(50):
         obs, r, te, tr, info = venv.step(forward(8, 0.4))
         terms = info["reward_terms"]
-        expected = 0.01 * terms[:, :4].sum(axis=1) + terms[:, 4]
+        expected = 0.1 * terms[:, :4].sum(axis=1) + terms[:, 4]
         np.testing.assert_allclose(expected, r, rtol=1e-5, atol=1e-6)
     assert len(REWARD_TERM_NAMES) == info["reward_terms"].shape[1]
 

@@ -70,7 +70,7 @@ impl PyNavBatch {
         density = 0.2, side = (0.4, 0.6), height = (3.0, 6.0), v_des = (1.0, 4.0),
         lidar = "grid", range_noise_std = 0.0, dropout = 0.0, physics_dt = 0.005,
         v_max = (5.0, 5.0, 2.0), goal_radius = 1.0, vehicle_radius = 0.3, lateral = 2.0,
-        reward_weights = (0.01, 0.01, 0.01, 0.01), terminal_rewards = (20.0, -20.0, -10.0),
+        reward_weights = (0.1, 0.1, 0.1, 0.1), terminal_rewards = (20.0, -20.0, -10.0),
         randomize_vehicle = false,
     ))]
     #[allow(clippy::too_many_arguments)]

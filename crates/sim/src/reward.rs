@@ -30,11 +30,12 @@ pub struct RewardConfig {
     /// alpha_max: roll and pitch beyond it are penalised (35 deg, well inside the
     /// controller's tilt limit).
     pub attitude_limit: f32,
-    /// w_i of (static safety, velocity, height, attitude). 0.01 each, one 100 Hz control
-    /// period: the dense terms then act as rates per second, so a whole 8 s flight earns about
-    /// as much as r_goal and a collision costs more than any avoidance manoeuvre. With w_i = 1
-    /// a 0.5 s slow-down at v_des = 4 m/s costs 50 x 10.2 = -512 against -20 for crashing, and
-    /// the first training run (issue 6) learned to fly into trees rather than brake.
+    /// w_i of (static safety, velocity, height, attitude): 0.1 each. What makes a collision
+    /// costly is the discounted future it forfeits: flying at v_des earns about
+    /// w (v_des + 1.7) per step, so with gamma 0.995 a crash forfeits about 200 such steps plus
+    /// r_collision, against w 50 (0.8 v_des)^2 for a 0.5 s stop. 0.1 keeps the terminal
+    /// rewards worth about a second of good flight; at 0.01 (tried) the shaping toward the goal
+    /// drowned under the terminal events and a run flew nowhere after 1 M steps.
     pub weights: [f32; 4],
     /// r_goal, r_collision, r_limit: terminal rewards.
     pub goal: f32,
@@ -53,7 +54,7 @@ impl Default for RewardConfig {
             speed_sigma: 0.5,
             height_corridor: (0.5, 3.0),
             attitude_limit: 35f32.to_radians(),
-            weights: [0.01, 0.01, 0.01, 0.01],
+            weights: [0.1, 0.1, 0.1, 0.1],
             goal: 20.0,
             collision: -20.0,
             limit: -10.0,
