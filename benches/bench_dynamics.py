@@ -218,9 +218,9 @@ def commands(n, k):
     return rng.uniform(-2, 2, (n, 3)).astype(F32)
 
 
-def time_per_env_step(step, n, repeats, inner):
+def time_per_env_step(step, n, repeats, inner, warmup=3):
     cmds = [commands(n, k) for k in range(4)]
-    for k in range(3):
+    for k in range(warmup):
         step(cmds[k % 4])
     times = []
     for r in range(repeats):
@@ -234,8 +234,9 @@ def time_per_env_step(step, n, repeats, inner):
 def measure_asyncnav(n, repeats, thread_counts=(1, 2)):
     """{threads: {"integrator/substeps": [median, best] ns per env-step}}.
 
-    The thread counts alternate repeat by repeat (each block of 20 steps after 3 warm-up steps
-    on a fresh pool), so a drift of this shared machine's speed hits both counts alike.
+    The thread counts alternate repeat by repeat (each block of 50 steps after 10 warm-up steps
+    on a fresh pool, so that its new worker is running), so a drift of this shared machine's
+    speed hits both counts alike.
     """
     out = {t: {} for t in thread_counts}
     for integrator in ("rk4", "semi_implicit_euler"):
@@ -245,7 +246,7 @@ def measure_asyncnav(n, repeats, thread_counts=(1, 2)):
             for _ in range(repeats):
                 for t in thread_counts:
                     asyncnav.set_num_threads(t)
-                    samples[t].append(time_per_env_step(b.step, n, 1, 20)[0])
+                    samples[t].append(time_per_env_step(b.step, n, 1, 50, warmup=10)[0])
             for t in thread_counts:
                 out[t][f"{integrator}/{substeps}"] = [
                     float(np.median(samples[t])),
