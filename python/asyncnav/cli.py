@@ -37,6 +37,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     train.add_argument("--no-tem", action="store_true", help="the TEM ablation")
     train.add_argument("--resume", action="store_true", help="continue from --out/checkpoint.pt")
     train.add_argument("--max-updates", type=int, help="stop after this many PPO updates")
+    im = commands.add_parser(
+        "imitate", help="DAgger behaviour cloning of the gap-following pilot (PPO warm start)"
+    )
+    im.add_argument("--out", required=True, help="policy file to write (e.g. runs/bc/policy.pt)")
+    im.add_argument("--config", help="JSON or TOML file of ImitationConfig fields")
+    im.add_argument("--iterations", type=int)
+    im.add_argument("--envs", type=int)
+    im.add_argument("--seed", type=int)
     ev = commands.add_parser("eval", help="success/collision/timeout rates of a policy")
     ev.add_argument(
         "--policy", default="pretrained", help="policy file, checkpoint or 'pretrained'"
@@ -63,11 +71,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         demo_main(num_rays=args.rays, repeats=args.repeats)
         print()
         return _fly(seed=3, out=args.out, timing="async", speed=2.5, density=0.2)
-    if args.command in ("train", "eval"):
+    if args.command in ("train", "eval", "imitate"):
         from asyncnav.errors import AsyncnavError
 
+        run = {"train": _train, "eval": _eval, "imitate": _imitate}[args.command]
         try:
-            return _train(args) if args.command == "train" else _eval(args)
+            return run(args)
         except (FileNotFoundError, AsyncnavError, ValueError) as e:
             print(f"asyncnav {args.command}: {e}", file=sys.stderr)
             return 2
@@ -109,6 +118,32 @@ def _train(args: argparse.Namespace) -> int:
     trainer = Trainer(cfg, resume=args.resume)
     trainer.run(max_updates=args.max_updates)
     print(f"checkpoint: {trainer.checkpoint_path}")
+    return 0
+
+
+def _imitate(args: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+    from pathlib import Path
+
+    from asyncnav.training.imitation import ImitationConfig, imitate
+    from asyncnav.training.policy_io import save_policy
+    from asyncnav.training.trainer import read_config_file
+
+    cfg = ImitationConfig()
+    if args.config:
+        cfg = ImitationConfig.from_dict(read_config_file(args.config))
+    overrides = {"iterations": args.iterations, "num_envs": args.envs, "seed": args.seed}
+    cfg = dataclasses.replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
+    policy, history = imitate(cfg, log=lambda line: print(line, flush=True))
+    out = save_policy(
+        policy,
+        args.out,
+        trained_env_steps=history[-1]["env_steps"],
+        recipe=f"DAgger of the gap-following pilot: {json.dumps(dataclasses.asdict(cfg))}",
+    )
+    Path(out).with_suffix(".history.json").write_text(json.dumps(history, indent=1))
+    print(f"policy: {out}")
     return 0
 
 

@@ -6,6 +6,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import torch
+
 from asyncnav.errors import CheckpointError
 from asyncnav.models.policy import TEMPolicy
 from asyncnav.training.checkpoint import load_checkpoint, save_checkpoint
@@ -15,6 +17,23 @@ PRETRAINED = "pretrained"
 
 def _pretrained_path() -> Path:
     return Path(str(resources.files("asyncnav") / "data" / "pretrained_policy.pt"))
+
+
+def save_policy(
+    policy: TEMPolicy, out: str | Path, *, trained_env_steps: int, recipe: str = ""
+) -> Path:
+    """Write ``policy`` (weights and architecture) to a policy file ``load_policy`` reads."""
+    hidden = [m.out_features for m in policy.trunk if isinstance(m, torch.nn.Linear)]
+    return save_checkpoint(
+        out,
+        {
+            "model": policy.state_dict(),
+            "use_tem": policy.use_tem,
+            "hidden_dims": hidden,
+            "trained_env_steps": int(trained_env_steps),
+            "recipe": recipe,
+        },
+    )
 
 
 def export_policy(checkpoint: str | Path, out: str | Path) -> Path:

@@ -171,9 +171,16 @@ class PPOLearner:
             "clip_fraction": ((ratio - 1).abs() > clip).float().mean(),
         }
 
-    def update(self, batch: RolloutBatch, generator: torch.Generator | None = None) -> dict:
+    def update(
+        self,
+        batch: RolloutBatch,
+        generator: torch.Generator | None = None,
+        critic_only: bool = False,
+    ) -> dict:
         """Epochs x minibatches of clipped PPO steps. A minibatch whose loss or gradient is not
-        finite is skipped (parameters untouched) and counted in ``skipped``."""
+        finite is skipped (parameters untouched) and counted in ``skipped``. ``critic_only``
+        steps the critic head alone on the value loss: the shared CNN and trunk, and so the
+        actor, stay as they are."""
         self.value_normalizer.update(batch.returns)
         cfg = self.config
         size = len(batch)
@@ -184,11 +191,18 @@ class PPOLearner:
             order = torch.randperm(size, generator=generator)
             for start in range(0, size - mb + 1, mb):
                 out = self.losses(batch, order[start : start + mb])
+                if critic_only:
+                    out["loss"] = self.config.value_coef * out["value_loss"]
                 if not torch.isfinite(out["loss"]):
                     skipped += 1
                     continue
                 self.optimizer.zero_grad(set_to_none=True)
                 out["loss"].backward()
+                if critic_only:
+                    critic = {id(p) for p in self.policy.critic.parameters()}
+                    for p in self.policy.parameters():
+                        if id(p) not in critic:
+                            p.grad = None
                 grad_norm = torch.nn.utils.clip_grad_norm_(
                     self.policy.parameters(), cfg.max_grad_norm
                 )

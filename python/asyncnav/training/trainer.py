@@ -45,6 +45,11 @@ class TrainConfig:
     hidden_dims: tuple[int, ...] = (256, 256)
     torch_threads: int = 1
     checkpoint_every: int = 10
+    #: A policy file (for example from ``asyncnav imitate``) whose weights start the run.
+    init_policy: str | None = None
+    #: PPO updates at the start that train only the critic, so that a warm-started actor is
+    #: not steered by a critic that has not yet seen its returns.
+    critic_warmup_updates: int = 0
     env: dict[str, Any] = field(default_factory=dict)
     ppo: dict[str, Any] = field(default_factory=dict)
 
@@ -62,15 +67,7 @@ class TrainConfig:
     @classmethod
     def from_file(cls, path: str | Path) -> TrainConfig:
         """Read a JSON or TOML file of TrainConfig fields."""
-        path = Path(path)
-        text = path.read_text()
-        if path.suffix == ".toml":
-            try:
-                import tomllib
-            except ImportError as e:  # Python 3.10
-                raise ValueError(f"{path}: TOML configs need Python >= 3.11; use JSON") from e
-            return cls.from_dict(tomllib.loads(text))
-        return cls.from_dict(json.loads(text))
+        return cls.from_dict(read_config_file(path))
 
     def validate(self) -> None:
         rules = {
@@ -82,11 +79,25 @@ class TrainConfig:
             "perception_hz > 0": self.perception_hz > 0,
             "torch_threads >= 1": self.torch_threads >= 1,
             "checkpoint_every >= 1": self.checkpoint_every >= 1,
+            "critic_warmup_updates >= 0": self.critic_warmup_updates >= 0,
         }
         bad = [rule for rule, ok in rules.items() if not ok]
         if bad:
             raise ValueError(f"invalid training config: {', '.join(bad)}")
         PPOConfig(**self.ppo)
+
+
+def read_config_file(path: str | Path) -> dict[str, Any]:
+    """The table of a JSON or TOML (by suffix) config file."""
+    path = Path(path)
+    text = path.read_text()
+    if path.suffix == ".toml":
+        try:
+            import tomllib
+        except ImportError as e:  # Python 3.10
+            raise ValueError(f"{path}: TOML configs need Python >= 3.11; use JSON") from e
+        return tomllib.loads(text)
+    return json.loads(text)
 
 
 class Trainer:
@@ -107,6 +118,8 @@ class Trainer:
         self.generator = torch.Generator().manual_seed(config.seed)
         if resume:
             self._restore(self.checkpoint_path)
+        elif config.init_policy:
+            self._initialise_from(config.init_policy)
         self.collector = self._collector()
         self.writer = None
         if log:
@@ -159,6 +172,17 @@ class Trainer:
         torch.set_rng_state(s["torch_rng"])
         self.generator.set_state(s["generator"])
 
+    def _initialise_from(self, path: str) -> None:
+        from asyncnav.training.policy_io import load_policy
+
+        source = load_policy(path)
+        if source.use_tem != self.policy.use_tem:
+            raise ValueError(
+                f"init_policy {path} has use_tem={source.use_tem}, the run {self.policy.use_tem}"
+            )
+        self.policy.load_state_dict(source.state_dict())
+        self.policy.train()
+
     def budget(self, stage: int) -> int:
         return (self.config.stage1_env_steps, self.config.stage2_env_steps)[stage]
 
@@ -174,7 +198,8 @@ class Trainer:
             cfg.rollout_steps, self.learner.value_normalizer, ppo.gamma, ppo.gae_lambda
         )
         t1 = time.perf_counter()
-        stats = self.learner.update(batch, generator=self.generator)
+        critic_only = self.updates < cfg.critic_warmup_updates
+        stats = self.learner.update(batch, generator=self.generator, critic_only=critic_only)
         t2 = time.perf_counter()
         steps = cfg.rollout_steps * cfg.num_envs
         self.stage_steps[self.stage] += steps

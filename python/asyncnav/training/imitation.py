@@ -1,0 +1,195 @@
+"""Behaviour cloning of the gap-following pilot with DAgger: a warm start for PPO on a CPU.
+
+The paper trains from scratch with 4000 GPU environments. On two CPU cores PPO from scratch
+reached 15-20 % success after 2.7 M steps (54 min, BENCHMARKS.md), so stage I here starts from
+a policy that imitates :class:`~asyncnav.training.expert.GapFollower`, which reads the same
+observation as the network. DAgger (Ross et al., 2011) labels the states the *student* visits
+with the pilot's action, so the student learns to recover from its own mistakes: iteration i
+flies with the pilot's action with probability ``expert_decay ** i`` per step and the student's
+otherwise, adds every ``keep_every``-th step to the data set, and fits the student's Beta policy
+to the labels by maximum likelihood.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+import torch
+
+from asyncnav.envs.nav import ForestNavVectorEnv
+from asyncnav.models.policy import BetaActionHead, TEMPolicy
+from asyncnav.training.expert import GapFollower
+
+#: Labels are kept this far inside (-1, 1), where the Beta density is finite.
+LABEL_LIMIT = 0.995
+
+
+@dataclass
+class ImitationConfig:
+    """One DAgger run. ``env`` holds extra ForestNav keyword arguments."""
+
+    seed: int = 0
+    num_envs: int = 64
+    iterations: int = 10
+    steps_per_iteration: int = 400
+    keep_every: int = 2
+    expert_decay: float = 0.5
+    gradient_steps: int = 300
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    timing: str = "ideal"
+    use_tem: bool = True
+    hidden_dims: tuple[int, ...] = (256, 256)
+    torch_threads: int = 2
+    env: dict[str, Any] | None = None
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ImitationConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"unknown imitation config keys: {sorted(unknown)}")
+        cfg = cls(**data)
+        cfg.hidden_dims = tuple(cfg.hidden_dims)
+        cfg.validate()
+        return cfg
+
+    def validate(self) -> None:
+        rules = {
+            "num_envs >= 1": self.num_envs >= 1,
+            "iterations >= 1": self.iterations >= 1,
+            "steps_per_iteration >= 1": self.steps_per_iteration >= 1,
+            "keep_every >= 1": self.keep_every >= 1,
+            "0 <= expert_decay <= 1": 0 <= self.expert_decay <= 1,
+            "gradient_steps >= 1": self.gradient_steps >= 1,
+            "batch_size >= 1": self.batch_size >= 1,
+            "learning_rate > 0": self.learning_rate > 0,
+        }
+        bad = [rule for rule, ok in rules.items() if not ok]
+        if bad:
+            raise ValueError(f"invalid imitation config: {', '.join(bad)}")
+
+
+class _Dataset:
+    """Aggregated (image, state, aoi, label) samples; images stored as float16 (ranges <= 10 m
+    keep about 3 decimal digits, far finer than the 5 cm the pillars resolve)."""
+
+    def __init__(self):
+        self.parts: dict[str, list[np.ndarray]] = {"image": [], "state": [], "aoi": [], "label": []}
+
+    def add(self, image, state, aoi, label) -> None:
+        self.parts["image"].append(image.astype(np.float16))
+        self.parts["state"].append(state.astype(np.float32))
+        self.parts["aoi"].append(aoi.astype(np.float32))
+        self.parts["label"].append(label.astype(np.float32))
+
+    def __len__(self) -> int:
+        return sum(len(a) for a in self.parts["state"])
+
+    def arrays(self) -> dict[str, torch.Tensor]:
+        return {k: torch.from_numpy(np.concatenate(v)) for k, v in self.parts.items()}
+
+
+def behaviour_loss(policy: TEMPolicy, image, state, aoi, label) -> torch.Tensor:
+    """Mean negative log-likelihood of the labels (B, 3) in [-1, 1] under the policy."""
+    dist, _ = policy(policy.encode(image), state, aoi)
+    return -BetaActionHead.log_prob(dist, label).mean()
+
+
+def imitate(
+    config: ImitationConfig,
+    expert: GapFollower | None = None,
+    *,
+    log=print,
+) -> tuple[TEMPolicy, list[dict[str, float]]]:
+    """Run DAgger; returns the student and one stats dict per iteration (episodes flown in it,
+    their success and collision rates, the loss after training, env steps so far)."""
+    config.validate()
+    expert = expert or GapFollower()
+    torch.set_num_threads(config.torch_threads)
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    policy = TEMPolicy(use_tem=config.use_tem, hidden_dims=tuple(config.hidden_dims))
+    optimizer = torch.optim.AdamW(policy.parameters(), lr=config.learning_rate)
+    env = ForestNavVectorEnv(
+        config.num_envs, seed=config.seed, timing=config.timing, **(config.env or {})
+    )
+    obs, _ = env.reset(seed=config.seed)
+    data = _Dataset()
+    history = []
+    env_steps = 0
+    for it in range(config.iterations):
+        t0 = time.perf_counter()
+        p_expert = config.expert_decay**it
+        outcomes = np.zeros(5, dtype=np.int64)
+        policy.eval()
+        for step in range(config.steps_per_iteration):
+            label = expert.act(obs["image"], obs["state"])
+            action = label
+            if p_expert < 1.0:
+                with torch.no_grad():
+                    z = policy.encode(torch.from_numpy(obs["image"]))
+                    student, _, _ = policy.act(
+                        z,
+                        torch.from_numpy(obs["state"]),
+                        torch.from_numpy(obs["aoi"][:, 0]),
+                        deterministic=True,
+                    )
+                use_expert = rng.random(config.num_envs) < p_expert
+                action = np.where(use_expert[:, None], label, student.numpy())
+            if step % config.keep_every == 0:
+                data.add(
+                    obs["image"],
+                    obs["state"],
+                    obs["aoi"][:, 0],
+                    np.clip(label, -LABEL_LIMIT, LABEL_LIMIT),
+                )
+            obs, _, term, trunc, info = env.step(action)
+            ended = term | trunc
+            np.add.at(outcomes, info["outcome"][ended], 1)
+            env_steps += config.num_envs
+        t1 = time.perf_counter()
+        policy.train()
+        arrays = data.arrays()
+        n = len(arrays["state"])
+        losses = []
+        for _ in range(config.gradient_steps):
+            idx = torch.from_numpy(rng.integers(0, n, size=min(config.batch_size, n)))
+            loss = behaviour_loss(
+                policy,
+                arrays["image"][idx].float(),
+                arrays["state"][idx],
+                arrays["aoi"][idx],
+                arrays["label"][idx],
+            )
+            if not torch.isfinite(loss):
+                continue
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(policy.parameters(), 5.0)
+            optimizer.step()
+            losses.append(float(loss.detach()))
+        episodes = int(outcomes[1:].sum())
+        stats = {
+            "iteration": it,
+            "p_expert": p_expert,
+            "episodes": episodes,
+            "success_rate": outcomes[1] / max(episodes, 1),
+            "collision_rate": outcomes[2] / max(episodes, 1),
+            "loss": float(np.mean(losses[-50:])) if losses else float("nan"),
+            "samples": n,
+            "env_steps": env_steps,
+            "rollout_s": t1 - t0,
+            "train_s": time.perf_counter() - t1,
+        }
+        history.append(stats)
+        log(
+            f"dagger {it}: p_expert {p_expert:.3f}, {episodes} episodes, success "
+            f"{stats['success_rate']:.2f}, collisions {stats['collision_rate']:.2f}, loss "
+            f"{stats['loss']:.3f}, {n} samples, {stats['rollout_s']:.0f}+{stats['train_s']:.0f} s"
+        )
+    env.close()
+    return policy.eval(), history
