@@ -3,6 +3,7 @@
 import json
 
 from asyncnav.cli import main
+from asyncnav.training.policy_io import load_policy
 
 
 def test_fly_writes_the_pictures(tmp_path, capsys):
@@ -57,9 +58,31 @@ def test_train_then_eval_writes_the_issues_json(tmp_path):
     assert result["trials"] == 4
 
 
-def test_missing_pretrained_policy_is_a_clear_error(capsys):
-    assert main(["eval", "--policy", "pretrained", "--trials", "2"]) == 2
-    assert "no pretrained policy" in capsys.readouterr().err
+def test_a_missing_policy_file_is_a_clear_error(capsys, tmp_path):
+    assert main(["eval", "--policy", str(tmp_path / "none.pt"), "--trials", "2"]) == 2
+    assert "none.pt" in capsys.readouterr().err
+
+
+def test_the_pretrained_policy_ships_and_flies(tmp_path, capsys):
+    policy = load_policy("pretrained")
+    assert policy.use_tem and not policy.training
+    assert main(["eval", "--policy", "pretrained", "--trials", "2", "--density", "0.1"]) == 0
+    assert '"trials": 2' in capsys.readouterr().out
+
+
+def test_fly_with_the_scripted_pilot(tmp_path, capsys):
+    assert main(["fly", "--pilot", "gap", "--out", str(tmp_path), "--density", "0.1"]) == 0
+    assert "scripted gap follower" in capsys.readouterr().out
+    assert (tmp_path / "flight.png").stat().st_size > 0
+
+
+def test_demo_prints_the_table_and_writes_the_flights(tmp_path, capsys):
+    args = ["demo", "--trials", "2", "--repeats", "3", "--out", str(tmp_path)]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "| async 10 Hz |" in out and "| ideal 100 Hz |" in out
+    assert (tmp_path / "flights.png").stat().st_size > 0
+    assert (tmp_path / "flight.gif").stat().st_size > 0
 
 
 def test_version_and_help(capsys):

@@ -14,13 +14,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     commands = parser.add_subparsers(dest="command")
     demo = commands.add_parser(
         "demo",
-        help="pillarize a generated LiDAR frame and time it, then fly one ForestNav episode",
+        help="pillarize a LiDAR frame, evaluate the pretrained policy, picture a few flights",
     )
     demo.add_argument("--rays", type=int, default=20_000, help="rays in the frame (default 20000)")
     demo.add_argument("--repeats", type=int, default=200, help="timing repeats (default 200)")
-    demo.add_argument("--out", default="asyncnav-demo", help="folder for flight.png / flight.gif")
+    demo.add_argument("--trials", type=int, default=50, help="episodes per timing (default 50)")
+    demo.add_argument("--out", default="asyncnav-demo", help="folder for flights.png / flight.gif")
     fly = commands.add_parser(
-        "fly", help="fly one ForestNav episode with a scripted pilot; write flight.png/.gif"
+        "fly", help="fly one ForestNav episode with a pilot; write flight.png and flight.gif"
+    )
+    fly.add_argument(
+        "--pilot", default="pretrained", help="'pretrained', 'gap' (scripted) or a policy file"
     )
     fly.add_argument("--seed", type=int, default=0)
     fly.add_argument("--timing", choices=["ideal", "async", "sync"], default="async")
@@ -63,38 +67,77 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         print(asyncnav.__version__)
         return 0
-    if args.command == "demo":
-        if args.rays < 1 or args.repeats < 1:
-            parser.error("--rays and --repeats must be >= 1")
-        from asyncnav.demo import main as demo_main
-
-        demo_main(num_rays=args.rays, repeats=args.repeats)
-        print()
-        return _fly(seed=3, out=args.out, timing="async", speed=2.5, density=0.2)
-    if args.command in ("train", "eval", "imitate"):
+    if args.command == "demo" and min(args.rays, args.repeats, args.trials) < 1:
+        parser.error("--rays, --repeats and --trials must be >= 1")
+    if args.command in ("train", "eval", "imitate", "demo", "fly"):
         from asyncnav.errors import AsyncnavError
 
-        run = {"train": _train, "eval": _eval, "imitate": _imitate}[args.command]
+        run = {
+            "train": _train,
+            "eval": _eval,
+            "imitate": _imitate,
+            "demo": _demo,
+            "fly": _fly,
+        }[args.command]
         try:
             return run(args)
         except (FileNotFoundError, AsyncnavError, ValueError) as e:
             print(f"asyncnav {args.command}: {e}", file=sys.stderr)
             return 2
-    if args.command == "fly":
-        return _fly(args.seed, args.out, args.timing, args.speed, args.density)
     parser.print_help()
     return 2
 
 
-def _fly(seed: int, out: str, timing: str, speed: float, density: float) -> int:
-    from asyncnav.flight_demo import fly as fly_episode
+def _fly(args: argparse.Namespace) -> int:
+    from asyncnav.flight_demo import fly, make_pilot
 
-    print(f"flying one ForestNav episode ({timing} perception, {speed} m/s, scripted pilot)")
-    result = fly_episode(seed=seed, out_dir=out, timing=timing, v_des=speed, density=density)
+    pilot, name = make_pilot(args.pilot)
+    print(f"flying one ForestNav episode ({args.timing} perception, {args.speed} m/s, {name})")
+    result = fly(
+        pilot,
+        seed=args.seed,
+        out_dir=args.out,
+        timing=args.timing,
+        v_des=args.speed,
+        density=args.density,
+    )
+    result.pop("frame")
     print(
         " ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in result.items())
     )
-    print(f"wrote {out}/flight.png and {out}/flight.gif")
+    print(f"wrote {args.out}/flight.png and {args.out}/flight.gif")
+    return 0
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from asyncnav.demo import main as pillar_demo
+    from asyncnav.flight_demo import PolicyPilot, flights_picture, fly
+    from asyncnav.training.evaluate import evaluate
+    from asyncnav.training.policy_io import load_policy
+
+    pillar_demo(num_rays=args.rays, repeats=args.repeats)
+    policy = load_policy("pretrained")
+    print(
+        f"\nthe pretrained policy on {args.trials} new forests per row "
+        "(density 0.2 /m^2, 2.5 m/s, seed 12345; the paper's Table I setting):"
+    )
+    print(f"| perception | success | collision | timeout | mean speed m/s |\n|{'---|' * 5}")
+    for timing, label in (("async", "async 10 Hz"), ("ideal", "ideal 100 Hz")):
+        r = evaluate(policy, trials=args.trials, timing=timing, seed=12345)
+        print(
+            f"| {label} | {r['success_rate']:.1%} | {r['collision_rate']:.1%} | "
+            f"{r['timeout_rate']:.1%} | {r['mean_speed']:.2f} |"
+        )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    pilot = PolicyPilot(policy)
+    flights = flights_picture(pilot, seeds=range(4), out=out / "flights.png", timing="async")
+    outcomes = ", ".join(f["outcome"] for f in flights)
+    print(f"\nwrote {out}/flights.png: four async flights ({outcomes})")
+    fly(pilot, seed=3, out_dir=out, timing="async")
+    print(f"wrote {out}/flight.gif and {out}/flight.png: one flight, frame by frame")
     return 0
 
 

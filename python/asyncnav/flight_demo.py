@@ -1,81 +1,90 @@
-"""Fly one episode of ``asyncnav/ForestNav-v0`` with a scripted reactive pilot and save it.
+"""Fly ForestNav episodes with a pilot and save pictures of them.
 
-The pilot is not the learned policy (that is issue 6's job): it steers toward the goal and away
-from the nearest returns of the (stale, 10 Hz) pseudo-image, which shows what the observation
-holds and how the environment ends an episode.
+A pilot maps a batch of observations to actions (N, 3) in [-1, 1]: :class:`PolicyPilot` wraps a
+trained :class:`~asyncnav.models.TEMPolicy` (deterministic: the Beta's mode) and
+:class:`GapPilot` the scripted gap follower that teaches it (:mod:`asyncnav.training.expert`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from asyncnav.envs.nav import OUTCOMES, ForestNavEnv
 from asyncnav.envs.render import write_gif, write_png
+from asyncnav.models import TEMPolicy
+from asyncnav.training.expert import GapFollower
+
+Pilot = Callable[[dict[str, np.ndarray]], np.ndarray]
 
 
-def _heading_from_body(q: np.ndarray) -> np.ndarray:
-    """Rotation (3, 3) taking body-frame vectors to the heading frame (yaw removed)."""
-    w, x, y, z = q / np.linalg.norm(q)
-    r = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-    yaw = np.arctan2(r[1, 0], r[0, 0])
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]]) @ r
+class PolicyPilot:
+    """A TEMPolicy as a pilot. The CNN runs on every call: a demo flies one env, and the
+    feature of a stale frame is the same however often it is recomputed."""
+
+    def __init__(self, policy: TEMPolicy):
+        self.policy = policy.eval()
+
+    @torch.no_grad()
+    def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        z = self.policy.encode(torch.from_numpy(obs["image"]))
+        action, _, _ = self.policy.act(
+            z,
+            torch.from_numpy(obs["state"]),
+            torch.from_numpy(obs["aoi"][:, 0]),
+            deterministic=True,
+        )
+        return action.numpy()
 
 
-def reactive_action(obs: dict[str, np.ndarray], grid_theta_min: float = -np.pi / 2) -> np.ndarray:
-    """Goal attraction plus repulsion from near pixels of the image, as an action in [-1, 1].
+class GapPilot:
+    """The scripted gap follower as a pilot."""
 
-    The state's p_rel is in the body frame, which tilts with the vehicle; the command is in the
-    heading frame, so p_rel is rotated there first.
-    """
-    p_rel = _heading_from_body(obs["state"][3:7]) @ obs["state"][:3]
-    v_des = float(obs["state"][16])
-    # Rows 0..8 look 10 deg or more above the body's horizon (phi <= 80 deg): the prisms are
-    # there, the ground (which a forward pitch brings into the lower rows) is not.
-    image = obs["image"][0, :9]  # ranges, m
-    n_theta = image.shape[1]
-    theta = grid_theta_min + (np.arange(n_theta) + 0.5) * np.pi / n_theta
-    # Follow the gap: the clearance of a column is the nearest return within +-3 columns
-    # (+-9 deg, the vehicle's width at a few metres); prefer clear columns near the goal.
-    column = image.min(axis=0)
-    clearance = np.array([column[max(0, k - 3) : k + 4].min() for k in range(n_theta)])
-    goal_theta = np.arctan2(p_rel[1], p_rel[0])
-    score = np.minimum(clearance, 6.0) - 2.0 * np.abs(theta - goal_theta)
-    best = int(np.argmax(score))
-    heading = theta[best] if abs(goal_theta) < np.pi / 2 else goal_theta
-    direction = np.array([np.cos(heading), np.sin(heading)])
-    speed = v_des * float(np.clip((clearance[best] - 0.5) / 2.5, 0.2, 1.0))
-    cmd = np.array([direction[0] * speed, direction[1] * speed, np.clip(p_rel[2], -0.5, 0.5)])
-    return np.clip(cmd / np.array([5.0, 5.0, 2.0]), -1, 1).astype(np.float32)
+    def __init__(self, follower: GapFollower | None = None):
+        self.follower = follower or GapFollower()
+
+    def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return self.follower.act(obs["image"], obs["state"])
 
 
-def fly(seed: int = 0, out_dir: str | Path = ".", gif: bool = True, **env_kwargs) -> dict:
-    """Fly one episode; write ``flight.png`` (and ``flight.gif``) into ``out_dir``."""
+def make_pilot(source: str) -> tuple[Pilot, str]:
+    """("gap" | "pretrained" | a policy file or checkpoint) -> (pilot, its description)."""
+    if source == "gap":
+        return GapPilot(), "scripted gap follower"
+    from asyncnav.training.policy_io import load_policy
+
+    return PolicyPilot(load_policy(source)), f"policy {source}"
+
+
+def fly(
+    pilot: Pilot, seed: int = 0, out_dir: str | Path | None = ".", gif: bool = True, **env_kwargs
+) -> dict:
+    """Fly one episode; unless ``out_dir`` is None write ``flight.png`` (and ``flight.gif``)
+    there. Returns the outcome and statistics, and the last rendered frame as ``"frame"``."""
     env = ForestNavEnv(render_mode="rgb_array", **env_kwargs)
     obs, _ = env.reset(seed=seed)
-    frames = [env.render()]
+    frames = [env.render()] if gif else []
     steps, total = 0, 0.0
     while True:
-        obs, reward, terminated, truncated, info = env.step(reactive_action(obs))
+        batch = {k: v[None] for k, v in obs.items()}
+        obs, reward, terminated, truncated, info = env.step(pilot(batch)[0])
         steps += 1
         total += reward
         if gif and steps % 10 == 0:
             frames.append(env.render())
         if terminated or truncated:
             break
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_png(env.render(), out_dir / "flight.png")
-    if gif:
-        write_gif(frames, out_dir / "flight.gif", fps=10)
+    last = env.render()
+    env.close()
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        write_png(last, out_dir / "flight.png")
+        if gif:
+            write_gif(frames + [last], out_dir / "flight.gif", fps=10)
     return {
         "outcome": OUTCOMES[int(info["outcome"])],
         "steps": steps,
@@ -83,4 +92,21 @@ def fly(seed: int = 0, out_dir: str | Path = ".", gif: bool = True, **env_kwargs
         "path_length": float(info["path_length"]),
         "mean_speed": float(info["mean_speed"]),
         "mean_aoi": float(info["mean_aoi"]),
+        "frame": last,
     }
+
+
+def flights_picture(
+    pilot: Pilot, seeds: Sequence[int], out: str | Path, columns: int = 2, **env_kwargs
+) -> list[dict]:
+    """Fly one episode per seed and tile their last frames (rows of ``columns``) into one PNG."""
+    results = [fly(pilot, seed=s, out_dir=None, gif=False, **env_kwargs) for s in seeds]
+    frames = [r.pop("frame") for r in results]
+    blank = np.full_like(frames[0], 255)
+    rows = []
+    for i in range(0, len(frames), columns):
+        row = frames[i : i + columns]
+        row += [blank] * (columns - len(row))
+        rows.append(np.concatenate(row, axis=1))
+    write_png(np.concatenate(rows, axis=0), out)
+    return results

@@ -33,11 +33,11 @@ class ImitationConfig:
 
     seed: int = 0
     num_envs: int = 64
-    iterations: int = 10
+    iterations: int = 12
     steps_per_iteration: int = 400
     keep_every: int = 2
     expert_decay: float = 0.5
-    gradient_steps: int = 300
+    gradient_steps: int = 400
     batch_size: int = 256
     learning_rate: float = 1e-3
     timing: str = "ideal"

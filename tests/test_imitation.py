@@ -1,0 +1,216 @@
+"""The gap-following pilot against hand-worked scenes, DAgger, and the PPO warm start."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from test_ppo import fixed_batch
+
+from asyncnav.cli import main
+from asyncnav.models import TEMPolicy
+from asyncnav.training import PPOConfig, PPOLearner
+from asyncnav.training.expert import GapFollower
+from asyncnav.training.imitation import ImitationConfig, behaviour_loss, imitate
+from asyncnav.training.policy_io import load_policy, save_policy
+from asyncnav.training.trainer import TrainConfig, Trainer
+
+N_THETA = 60
+THETA = -np.pi / 2 + (np.arange(N_THETA) + 0.5) * np.pi / N_THETA  # column azimuths
+
+
+def scene(ranges_per_column, goal=(20.0, 0.0, 0.0), v_des=2.5, a_prev=(0.0, 0.0, 0.0)):
+    """One observation: every row of column c reads ranges_per_column[c]."""
+    image = np.broadcast_to(np.asarray(ranges_per_column, np.float32), (1, 1, 13, N_THETA))
+    state = np.zeros((1, 17), np.float32)
+    state[0, :3] = goal
+    state[0, 3] = 1.0  # identity quaternion
+    state[0, 13:16] = a_prev
+    state[0, 16] = v_des
+    return image.copy(), state
+
+
+def heading_and_speed(action):
+    v = action[0, :2] * 5.0
+    return np.arctan2(v[1], v[0]), np.hypot(v[0], v[1])
+
+
+def test_open_space_flies_at_the_goal_bearing_at_the_desired_speed():
+    pilot = GapFollower()
+    for bearing in (0.0, 0.4, -0.9):
+        goal = (15 * np.cos(bearing), 15 * np.sin(bearing), 0.0)
+        heading, speed = heading_and_speed(pilot.act(*scene(np.full(N_THETA, 10.0), goal)))
+        # The nearest column centre to the bearing (3 deg columns).
+        assert abs(heading - bearing) <= np.pi / 120 + 1e-6
+        assert speed == pytest.approx(2.5, rel=1e-5)
+
+
+def test_a_tree_ahead_is_passed_with_the_clearance_radius():
+    pilot = GapFollower()
+    ranges = np.full(N_THETA, 10.0)
+    ranges[29:31] = 3.0  # a trunk 3 m straight ahead (columns at -1.5 and +1.5 deg)
+    heading, speed = heading_and_speed(pilot.act(*scene(ranges)))
+    # Brute force: the smallest |theta| whose distance to both returns exceeds the blocked
+    # half-width asin(0.75 / 3) plus half a column.
+    blocked = np.arcsin(0.75 / 3.0) + 0.5 * np.pi / 60
+    free = [t for t in THETA if all(abs(t - THETA[c]) > blocked for c in (29, 30))]
+    assert abs(heading) == pytest.approx(min(abs(t) for t in free), abs=1e-6)
+    assert speed == pytest.approx(2.5, rel=1e-5)
+
+
+def test_hysteresis_keeps_the_side_it_turned_to():
+    pilot = GapFollower()
+    ranges = np.full(N_THETA, 10.0)
+    ranges[29:31] = 3.0  # symmetric: either side is as near the goal
+    left = heading_and_speed(pilot.act(*scene(ranges, a_prev=(0.3, 0.2, 0.0))))[0]
+    right = heading_and_speed(pilot.act(*scene(ranges, a_prev=(0.3, -0.2, 0.0))))[0]
+    assert left > 0 > right
+
+
+def brute_force_free(ranges, radius=0.75):
+    """free[c] = min range over the returns whose blocked half-width covers column c."""
+    free = []
+    for t in THETA:
+        hits = [
+            r
+            for tc, r in zip(THETA, ranges, strict=True)
+            if abs(t - tc) <= np.arcsin(min(1.0, radius / r)) + 0.5 * np.pi / N_THETA
+        ]
+        free.append(min(hits, default=np.inf))
+    return np.array(free)
+
+
+def test_blocked_everywhere_takes_the_freest_direction_slowly_and_follows_the_height():
+    pilot = GapFollower()
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        ranges = rng.uniform(0.6, 1.8, N_THETA)  # nothing free for half the 3.75 m look-ahead
+        free = brute_force_free(ranges)
+        assert free.max() < 0.5 * 3.75
+        action = pilot.act(*scene(ranges, goal=(20.0, 0.0, 0.5)))
+        heading, speed = heading_and_speed(action)
+        assert heading == pytest.approx(THETA[free.argmax()], abs=1e-6)
+        assert speed == pytest.approx(2.5 * max(0.25, free.max() / 3.75), rel=1e-5)
+        assert action[0, 2] == pytest.approx(1.5 * 0.5 / 2.0, rel=1e-5)
+
+
+def test_bad_observations_raise():
+    pilot = GapFollower()
+    image, state = scene(np.full(N_THETA, 10.0))
+    with pytest.raises(ValueError, match="state \\(N, 17\\)"):
+        pilot.act(image, state[:, :10])
+    with pytest.raises(ValueError, match="image \\(N, 1, n_phi, n_theta\\)"):
+        pilot.act(image[0], state)
+
+
+def test_behaviour_loss_falls_on_fixed_labels():
+    torch.manual_seed(0)
+    policy = TEMPolicy(hidden_dims=(64,))
+    g = torch.Generator().manual_seed(0)
+    image = torch.rand(256, 1, 13, 60, generator=g) * 10
+    state = torch.randn(256, 17, generator=g)
+    aoi = torch.zeros(256)
+    # Labels that depend on the input: the sign of the goal offset's y picks one of two actions.
+    label = torch.where(
+        state[:, 1:2] > 0, torch.tensor([0.6, 0.4, 0.0]), torch.tensor([0.6, -0.4, 0.0])
+    )
+    opt = torch.optim.Adam(policy.parameters(), lr=1e-3)
+    before = behaviour_loss(policy, image, state, aoi, label).item()
+    for _ in range(150):
+        opt.zero_grad()
+        behaviour_loss(policy, image, state, aoi, label).backward()
+        opt.step()
+    after = behaviour_loss(policy, image, state, aoi, label).item()
+    # Uniform actions score 3 ln 2 = 2.08; a sharp fit of the two labels scores far below 0.
+    assert after < -1.0 < before, (before, after)
+
+
+def test_dagger_runs_and_its_policy_round_trips(tmp_path):
+    cfg = ImitationConfig(
+        num_envs=4, iterations=2, steps_per_iteration=20, gradient_steps=5, hidden_dims=(32,)
+    )
+    policy, history = imitate(cfg, log=lambda _: None)
+    assert [h["iteration"] for h in history] == [0, 1]
+    assert history[0]["p_expert"] == 1.0 and history[1]["p_expert"] == 0.5
+    assert history[-1]["samples"] == 2 * 4 * 10 and history[-1]["env_steps"] == 160
+    path = save_policy(policy, tmp_path / "bc.pt", trained_env_steps=160, recipe="test")
+    back = load_policy(path)
+    for a, b in zip(policy.state_dict().values(), back.state_dict().values(), strict=True):
+        torch.testing.assert_close(a, b)
+    with pytest.raises(ValueError, match="iterations >= 1"):
+        imitate(ImitationConfig(iterations=0))
+    with pytest.raises(ValueError, match="unknown imitation config keys"):
+        ImitationConfig.from_dict({"iterations": 1, "typo": 3})
+
+
+def test_trainer_starts_from_a_policy_file_and_warms_up_the_critic_alone(tmp_path):
+    source = TEMPolicy(hidden_dims=(32,))
+    path = save_policy(source, tmp_path / "init.pt", trained_env_steps=0)
+    cfg = TrainConfig.from_dict(
+        dict(
+            out_dir=str(tmp_path / "run"),
+            num_envs=4,
+            rollout_steps=8,
+            stage1_env_steps=64,
+            stage2_env_steps=0,
+            hidden_dims=(32,),
+            env=dict(density=0.1),
+            ppo=dict(minibatches=2, epochs=1),
+            init_policy=str(path),
+            critic_warmup_updates=1,
+        )
+    )
+    trainer = Trainer(cfg, log=False)
+    for a, b in zip(
+        source.state_dict().values(), trainer.policy.state_dict().values(), strict=True
+    ):
+        torch.testing.assert_close(a, b)
+    before = {k: v.clone() for k, v in trainer.policy.state_dict().items()}
+    trainer.update_once()  # a critic-only update
+    after = trainer.policy.state_dict()
+    changed = {k for k in before if not torch.equal(before[k], after[k])}
+    assert changed == {"critic.weight", "critic.bias"}
+    trainer.update_once()  # a full update moves the actor too
+    assert not torch.equal(after["actor.linear.weight"], before["actor.linear.weight"])
+    no_tem = TEMPolicy(hidden_dims=(32,), use_tem=False)
+    mismatch = save_policy(no_tem, tmp_path / "x.pt", trained_env_steps=0)
+    with pytest.raises(ValueError, match="use_tem"):
+        Trainer(TrainConfig.from_dict({**cfg.__dict__, "init_policy": str(mismatch)}), log=False)
+
+
+def test_critic_only_update_moves_only_the_critic_head():
+    torch.manual_seed(0)
+    policy = TEMPolicy(hidden_dims=(32,))
+    learner = PPOLearner(policy, PPOConfig(epochs=1, minibatches=1))
+    batch = fixed_batch(policy, m=64, frames=8)
+    before = {k: v.clone() for k, v in policy.state_dict().items()}
+    learner.update(batch, critic_only=True)
+    changed = {k for k, v in policy.state_dict().items() if not torch.equal(before[k], v)}
+    assert changed == {"critic.weight", "critic.bias"}
+
+
+def test_cli_imitate_writes_a_loadable_policy_and_its_history(tmp_path, capsys):
+    config = tmp_path / "bc.json"
+    config.write_text(
+        json.dumps(dict(num_envs=2, steps_per_iteration=10, gradient_steps=2, hidden_dims=[16]))
+    )
+    out = tmp_path / "bc.pt"
+    assert main(["imitate", "--config", str(config), "--out", str(out), "--iterations", "1"]) == 0
+    assert "policy:" in capsys.readouterr().out
+    assert load_policy(out).use_tem
+    history = json.loads(out.with_suffix(".history.json").read_text())
+    assert len(history) == 1 and history[0]["samples"] == 2 * 5
+    assert main(["imitate", "--config", str(config), "--out", str(out), "--iterations", "0"]) == 2
+
+
+def test_the_packaged_recipes_parse():
+    from importlib import resources
+
+    from asyncnav.training.trainer import read_config_file
+
+    recipes = resources.files("asyncnav") / "data" / "recipes"
+    ImitationConfig.from_dict(read_config_file(str(recipes / "imitate.json")))
+    cfg = TrainConfig.from_file(str(recipes / "train.json"))
+    assert cfg.init_policy and cfg.critic_warmup_updates > 0
