@@ -22,15 +22,21 @@ Pilot = Callable[[dict[str, np.ndarray]], np.ndarray]
 
 
 class PolicyPilot:
-    """A TEMPolicy as a pilot. The CNN runs on every call: a demo flies one env, and the
-    feature of a stale frame is the same however often it is recomputed."""
+    """A TEMPolicy as a pilot. The CNN runs only when the image changed since the last call
+    (once per perception frame, as on the vehicle)."""
 
     def __init__(self, policy: TEMPolicy):
         self.policy = policy.eval()
+        self._image: np.ndarray | None = None
+        self._z: torch.Tensor | None = None
 
     @torch.no_grad()
     def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        z = self.policy.encode(torch.from_numpy(obs["image"]))
+        image = obs["image"]
+        if self._image is None or not np.array_equal(image, self._image):
+            self._image = image.copy()
+            self._z = self.policy.encode(torch.from_numpy(image))
+        z = self._z
         action, _, _ = self.policy.act(
             z,
             torch.from_numpy(obs["state"]),
