@@ -214,3 +214,28 @@ def test_the_packaged_recipes_parse():
     ImitationConfig.from_dict(read_config_file(str(recipes / "imitate.json")))
     cfg = TrainConfig.from_file(str(recipes / "train.json"))
     assert cfg.init_policy and cfg.critic_warmup_updates > 0
+
+
+def test_a_privileged_teacher_sees_every_frame_while_the_async_student_flies():
+    class Recorder(GapFollower):
+        def act(self, image, state):
+            seen.append(image[0].copy())
+            return super().act(image, state)
+
+    seen: list[np.ndarray] = []
+    cfg = ImitationConfig(
+        num_envs=2,
+        iterations=1,
+        steps_per_iteration=60,
+        gradient_steps=1,
+        timing="async",
+        teacher_timing="ideal",
+        hidden_dims=(16,),
+    )
+    imitate(cfg, Recorder(), log=lambda _: None)
+    changed = sum(not np.array_equal(a, b) for a, b in zip(seen, seen[1:]))
+    # An ideal frame every 10 ms step (a moving vehicle sees a new image each time); the async
+    # student's own image would change about 6 times in 60 steps.
+    assert changed >= 50, changed
+    with pytest.raises(ValueError, match="teacher_timing"):
+        imitate(ImitationConfig(teacher_timing="sometimes"))

@@ -41,6 +41,12 @@ class ImitationConfig:
     batch_size: int = 256
     learning_rate: float = 1e-3
     timing: str = "ideal"
+    #: Timing of a second env that flies in lockstep and whose observation the pilot labels
+    #: from (None: the student's env): "ideal" under an "async" student makes the pilot a
+    #: privileged teacher that sees the current frame while the student sees the stale one.
+    teacher_timing: str | None = None
+    #: A policy file whose weights start the student (for example an ideal-timing student).
+    init_policy: str | None = None
     use_tem: bool = True
     hidden_dims: tuple[int, ...] = (256, 256)
     torch_threads: int = 2
@@ -67,6 +73,8 @@ class ImitationConfig:
             "gradient_steps >= 1": self.gradient_steps >= 1,
             "batch_size >= 1": self.batch_size >= 1,
             "learning_rate > 0": self.learning_rate > 0,
+            "timing in ideal/async/sync": self.timing in ("ideal", "async", "sync"),
+            "teacher_timing in None/ideal/async": self.teacher_timing in (None, "ideal", "async"),
         }
         bad = [rule for rule, ok in rules.items() if not ok]
         if bad:
@@ -113,11 +121,23 @@ def imitate(
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     policy = TEMPolicy(use_tem=config.use_tem, hidden_dims=tuple(config.hidden_dims))
+    if config.init_policy:
+        from asyncnav.training.policy_io import load_policy
+
+        policy.load_state_dict(load_policy(config.init_policy).state_dict())
     optimizer = torch.optim.AdamW(policy.parameters(), lr=config.learning_rate)
-    env = ForestNavVectorEnv(
-        config.num_envs, seed=config.seed, timing=config.timing, **(config.env or {})
-    )
+    def make_env(timing: str) -> ForestNavVectorEnv:
+        return ForestNavVectorEnv(
+            config.num_envs, seed=config.seed, timing=timing, **(config.env or {})
+        )
+
+    env = make_env(config.timing)
     obs, _ = env.reset(seed=config.seed)
+    teacher_env, teacher_obs = None, obs
+    if config.teacher_timing not in (None, config.timing):
+        # Same seed, same actions: the same worlds and flights, only the perception differs.
+        teacher_env = make_env(config.teacher_timing)
+        teacher_obs, _ = teacher_env.reset(seed=config.seed)
     data = _Dataset()
     history = []
     env_steps = 0
@@ -127,7 +147,7 @@ def imitate(
         outcomes = np.zeros(5, dtype=np.int64)
         policy.eval()
         for step in range(config.steps_per_iteration):
-            label = expert.act(obs["image"], obs["state"])
+            label = expert.act(teacher_obs["image"], teacher_obs["state"])
             action = label
             if p_expert < 1.0:
                 with torch.no_grad():
@@ -148,6 +168,15 @@ def imitate(
                     np.clip(label, -LABEL_LIMIT, LABEL_LIMIT),
                 )
             obs, _, term, trunc, info = env.step(action)
+            if teacher_env is None:
+                teacher_obs = obs
+            else:
+                teacher_obs, _, t_term, t_trunc, t_info = teacher_env.step(action)
+                if not (
+                    np.array_equal(term, t_term)
+                    and np.allclose(info["position"], t_info["position"], atol=1e-4)
+                ):
+                    raise RuntimeError("the teacher's env left the student's lockstep")
             ended = term | trunc
             np.add.at(outcomes, info["outcome"][ended], 1)
             env_steps += config.num_envs
@@ -192,4 +221,6 @@ def imitate(
             f"{stats['loss']:.3f}, {n} samples, {stats['rollout_s']:.0f}+{stats['train_s']:.0f} s"
         )
     env.close()
+    if teacher_env is not None:
+        teacher_env.close()
     return policy.eval(), history
