@@ -233,7 +233,7 @@ def test_a_privileged_teacher_sees_every_frame_while_the_async_student_flies():
         hidden_dims=(16,),
     )
     imitate(cfg, Recorder(), log=lambda _: None)
-    changed = sum(not np.array_equal(a, b) for a, b in zip(seen, seen[1:]))
+    changed = sum(not np.array_equal(a, b) for a, b in zip(seen[:-1], seen[1:], strict=True))
     # An ideal frame every 10 ms step (a moving vehicle sees a new image each time); the async
     # student's own image would change about 6 times in 60 steps.
     assert changed >= 50, changed
