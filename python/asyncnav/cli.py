@@ -51,7 +51,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     im.add_argument("--seed", type=int)
     ev = commands.add_parser("eval", help="success/collision/timeout rates of a policy")
     ev.add_argument(
-        "--policy", default="pretrained", help="policy file, checkpoint or 'pretrained'"
+        "--policy",
+        default="pretrained",
+        help="policy file, checkpoint, 'pretrained', or 'gap' (the scripted gap follower)",
     )
     ev.add_argument("--trials", type=int, default=100)
     ev.add_argument("--density", type=float, default=0.2)
@@ -194,9 +196,10 @@ def _eval(args: argparse.Namespace) -> int:
     import json
 
     from asyncnav.training.evaluate import evaluate
+    from asyncnav.training.expert import GapFollower
     from asyncnav.training.policy_io import load_policy
 
-    policy = load_policy(args.policy)
+    policy = GapFollower() if args.policy == "gap" else load_policy(args.policy)
     result = evaluate(
         policy,
         trials=args.trials,

@@ -12,11 +12,12 @@ import torch
 
 from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.models.policy import TEMPolicy
+from asyncnav.training.expert import GapFollower
 
 
 @torch.no_grad()
 def evaluate(
-    policy: TEMPolicy,
+    policy: TEMPolicy | GapFollower,
     *,
     trials: int = 100,
     density: float = 0.2,
@@ -28,7 +29,8 @@ def evaluate(
     deterministic: bool = True,
     **env_kwargs,
 ) -> dict[str, float | int]:
-    """Fly ``trials`` episodes; returns success_rate, collision_rate, timeout_rate (limit
+    """Fly ``trials`` episodes with a policy (the Beta's mode unless not ``deterministic``) or
+    the scripted :class:`GapFollower`; returns success_rate, collision_rate, timeout_rate (limit
     violations count as neither and are reported as limit_rate), mean_speed (m/s, over all
     episodes), mean_aoi (s) and trials."""
     if trials < 1:
@@ -46,23 +48,28 @@ def evaluate(
         **env_kwargs,
     )
     obs, info = env.reset(seed=seed)
-    policy.eval()
-    z = torch.zeros(envs, policy.cnn.feature_dim)
+    scripted = isinstance(policy, GapFollower)
+    if not scripted:
+        policy.eval()
+        z = torch.zeros(envs, policy.cnn.feature_dim)
     fresh = np.ones(envs, dtype=bool)
     flown = np.zeros(envs, dtype=np.int64)
     counts = {1: 0, 2: 0, 3: 0, 4: 0}
     speeds, aois = [], []
     while (flown < quota).any():
-        idx = np.flatnonzero(fresh)
-        if len(idx):
-            z[idx] = policy.encode(torch.from_numpy(obs["image"][idx]))
-        action, _, _ = policy.act(
-            z,
-            torch.from_numpy(obs["state"]),
-            torch.from_numpy(obs["aoi"][:, 0]),
-            deterministic=deterministic,
-        )
-        obs, _, term, trunc, info = env.step(action.numpy())
+        if scripted:
+            action = policy.act(obs["image"], obs["state"])
+        else:
+            idx = np.flatnonzero(fresh)
+            if len(idx):
+                z[idx] = policy.encode(torch.from_numpy(obs["image"][idx]))
+            action = policy.act(
+                z,
+                torch.from_numpy(obs["state"]),
+                torch.from_numpy(obs["aoi"][:, 0]),
+                deterministic=deterministic,
+            )[0].numpy()
+        obs, _, term, trunc, info = env.step(action)
         fresh = info["new_frame"]
         for k in np.flatnonzero(term | trunc):
             if flown[k] < quota[k]:

@@ -126,6 +126,7 @@ def imitate(
 
         policy.load_state_dict(load_policy(config.init_policy).state_dict())
     optimizer = torch.optim.AdamW(policy.parameters(), lr=config.learning_rate)
+
     def make_env(timing: str) -> ForestNavVectorEnv:
         return ForestNavVectorEnv(
             config.num_envs, seed=config.seed, timing=timing, **(config.env or {})
