@@ -1,7 +1,7 @@
 //! Two threads against one on a 4096-env RK4 step, without Python in the loop: the thread
 //! counts alternate block by block, and the cost of an empty team job is printed beside them.
 //!
-//!     cargo run --release -p asyncnav-dynamics --example scaling
+//!     cargo run --release -p asyncnav-dynamics --example scaling [--synthetic | --two-batches | --solo]
 
 use std::time::Instant;
 
@@ -9,6 +9,7 @@ use asyncnav_dynamics::{QuadrotorBatch, QuadrotorParams};
 
 const ENVS: usize = 4096;
 const BLOCK: usize = 50;
+const SYNTH_ITERS: usize = 1300;
 
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -24,7 +25,7 @@ fn main() {
         // 16 compute-only tasks of about 5 us: the team's own overhead, no memory traffic.
         let work = |k: usize| {
             let mut x = k as f64;
-            for _ in 0..4000 {
+            for _ in 0..SYNTH_ITERS {
                 x = std::hint::black_box(x * 1.000001 + 0.5);
             }
             std::hint::black_box(x);
@@ -46,6 +47,34 @@ fn main() {
         println!(
             "synthetic: 1 thread {a:.1} us, 2 threads {b:.1} us, ratio {:.2}",
             a / b
+        );
+        return;
+    }
+    if std::env::args().any(|a| a == "--two-batches") {
+        // Two independent 2048-env batches, one per OS thread, no team: what the hardware gives.
+        asyncnav_core::set_num_threads(1).expect("threads");
+        let half = &cmd[..ENVS / 2 * 3];
+        let mut a = QuadrotorBatch::new(ENVS / 2, QuadrotorParams::default(), 0.01, 0).expect("a");
+        let mut b = QuadrotorBatch::new(ENVS / 2, QuadrotorParams::default(), 0.01, 1).expect("b");
+        let (mut seq, mut par) = (Vec::new(), Vec::new());
+        for _ in 0..100 {
+            let t0 = Instant::now();
+            for _ in 0..BLOCK {
+                a.step(half, None, 0.01).expect("a");
+                b.step(half, None, 0.01).expect("b");
+            }
+            seq.push(t0.elapsed().as_secs_f64() * 1e6 / BLOCK as f64);
+            let t0 = Instant::now();
+            std::thread::scope(|s| {
+                s.spawn(|| (0..BLOCK).for_each(|_| a.step(half, None, 0.01).expect("a")));
+                s.spawn(|| (0..BLOCK).for_each(|_| b.step(half, None, 0.01).expect("b")));
+            });
+            par.push(t0.elapsed().as_secs_f64() * 1e6 / BLOCK as f64);
+        }
+        let (x, y) = (median(&mut seq), median(&mut par));
+        println!(
+            "two batches: one thread {x:.1} us per step of both, two threads {y:.1}, ratio {:.2}",
+            x / y
         );
         return;
     }
