@@ -254,5 +254,10 @@ def test_reward_weights_and_terminal_rewards_are_configurable():
         np.testing.assert_allclose(r, expected, rtol=1e-5, atol=1e-4)
         if info["collision"].any():
             assert np.all(terms[info["collision"], 4] == -50.0)
+    # Lists (as JSON configs give them) work like tuples.
+    as_lists = ForestNavVectorEnv(
+        1, seed=0, latency=[0.01, 0.02], terminal_rewards=[5.0, -50.0, -1.0]
+    )
+    as_lists.close()
     with pytest.raises(ValueError, match="finite weights"):
         ForestNavVectorEnv(1, reward_weights=(float("nan"), 1.0, 1.0, 1.0))

@@ -133,6 +133,8 @@ class ForestNavVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs: Any):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        # Pairs and tuples may come as lists (JSON and TOML configs have no tuples).
+        kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in kwargs.items()}
         v_des = kwargs.get("v_des")
         if isinstance(v_des, int | float):
             kwargs["v_des"] = (float(v_des), float(v_des))
