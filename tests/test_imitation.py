@@ -178,6 +178,9 @@ def test_trainer_starts_from_a_policy_file_and_warms_up_the_critic_alone(tmp_pat
     mismatch = save_policy(no_tem, tmp_path / "x.pt", trained_env_steps=0)
     with pytest.raises(ValueError, match="use_tem"):
         Trainer(TrainConfig.from_dict({**cfg.__dict__, "init_policy": str(mismatch)}), log=False)
+    wider = save_policy(TEMPolicy(hidden_dims=(64,)), tmp_path / "w.pt", trained_env_steps=0)
+    with pytest.raises(ValueError, match="does not fit"):
+        Trainer(TrainConfig.from_dict({**cfg.__dict__, "init_policy": str(wider)}), log=False)
 
 
 def test_critic_only_update_moves_only_the_critic_head():

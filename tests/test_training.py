@@ -114,8 +114,15 @@ def test_evaluation_reports_the_rates_and_exports_load(tmp_path):
     assert sum(result[k] for k in rates) == pytest.approx(1.0)
     assert result["mean_speed"] >= 0
     json.dumps(result)
-    with pytest.raises(FileNotFoundError, match="pretrained"):
-        load_policy("pretrained")
+    shipped = load_policy("pretrained")
+    assert set(shipped.state_dict()) == set(TEMPolicy().state_dict())
+
+
+@pytest.mark.slow
+def test_the_pretrained_policy_flies_the_table_i_setting():
+    """Opt-in (-m slow): the shipped policy on 128 evaluation worlds; BENCHMARKS.md has 1000."""
+    result = evaluate(load_policy("pretrained"), trials=128, timing="ideal", seed=12345)
+    assert result["success_rate"] >= 0.5, result
 
 
 def test_the_same_seed_gives_the_same_worlds_whatever_the_policy():

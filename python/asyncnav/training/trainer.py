@@ -180,7 +180,10 @@ class Trainer:
             raise ValueError(
                 f"init_policy {path} has use_tem={source.use_tem}, the run {self.policy.use_tem}"
             )
-        self.policy.load_state_dict(source.state_dict())
+        try:
+            self.policy.load_state_dict(source.state_dict())
+        except RuntimeError as e:  # another architecture (hidden_dims)
+            raise ValueError(f"init_policy {path} does not fit this run's network: {e}") from e
         self.policy.train()
 
     def budget(self, stage: int) -> int:
