@@ -132,6 +132,10 @@ def _demo(args: argparse.Namespace) -> int:
             f"| {label} | {r['success_rate']:.1%} | {r['collision_rate']:.1%} | "
             f"{r['timeout_rate']:.1%} | {r['mean_speed']:.2f} |"
         )
+    print(
+        f"({args.trials} worlds move these rates by several points; on 1000 worlds, and beside "
+        "the paper's 91.08 / 93.67 %, see BENCHMARKS.md)"
+    )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     pilot = PolicyPilot(policy)
