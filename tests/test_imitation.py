@@ -7,7 +7,6 @@ import json
 import numpy as np
 import pytest
 import torch
-from test_ppo import fixed_batch
 
 from asyncnav.cli import main
 from asyncnav.models import TEMPolicy
@@ -16,6 +15,9 @@ from asyncnav.training.expert import GapFollower
 from asyncnav.training.imitation import ImitationConfig, behaviour_loss, imitate
 from asyncnav.training.policy_io import load_policy, save_policy
 from asyncnav.training.trainer import TrainConfig, Trainer
+
+from test_ppo import fixed_batch
+from test_training import tiny_config
 
 N_THETA = 60
 THETA = -np.pi / 2 + (np.arange(N_THETA) + 0.5) * np.pi / N_THETA  # column azimuths
@@ -148,19 +150,12 @@ def test_dagger_runs_and_its_policy_round_trips(tmp_path):
 def test_trainer_starts_from_a_policy_file_and_warms_up_the_critic_alone(tmp_path):
     source = TEMPolicy(hidden_dims=(32,))
     path = save_policy(source, tmp_path / "init.pt", trained_env_steps=0)
-    cfg = TrainConfig.from_dict(
-        dict(
-            out_dir=str(tmp_path / "run"),
-            num_envs=4,
-            rollout_steps=8,
-            stage1_env_steps=64,
-            stage2_env_steps=0,
-            hidden_dims=(32,),
-            env=dict(density=0.1),
-            ppo=dict(minibatches=2, epochs=1),
-            init_policy=str(path),
-            critic_warmup_updates=1,
-        )
+    cfg = tiny_config(
+        tmp_path,
+        stage2_env_steps=0,
+        ppo=dict(minibatches=2, epochs=1),
+        init_policy=str(path),
+        critic_warmup_updates=1,
     )
     trainer = Trainer(cfg, log=False)
     for a, b in zip(
@@ -211,7 +206,7 @@ def test_cli_imitate_writes_a_loadable_policy_and_its_history(tmp_path, capsys):
 def test_the_packaged_recipes_parse():
     from importlib import resources
 
-    from asyncnav.training.trainer import read_config_file
+    from asyncnav.training.config_io import read_config_file
 
     recipes = resources.files("asyncnav") / "data" / "recipes"
     ImitationConfig.from_dict(read_config_file(str(recipes / "imitate.json")))

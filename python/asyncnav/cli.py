@@ -175,9 +175,9 @@ def _imitate(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
+    from asyncnav.training.config_io import read_config_file
     from asyncnav.training.imitation import ImitationConfig, imitate
     from asyncnav.training.policy_io import save_policy
-    from asyncnav.training.trainer import read_config_file
 
     cfg = ImitationConfig()
     if args.config:

@@ -13,7 +13,7 @@ to the labels by maximum likelihood.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -21,6 +21,7 @@ import torch
 
 from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.models.policy import BetaActionHead, TEMPolicy
+from asyncnav.training.config_io import config_from_dict
 from asyncnav.training.expert import GapFollower
 
 #: Labels are kept this far inside (-1, 1), where the Beta density is finite.
@@ -54,14 +55,7 @@ class ImitationConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ImitationConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = set(data) - known
-        if unknown:
-            raise ValueError(f"unknown imitation config keys: {sorted(unknown)}")
-        cfg = cls(**data)
-        cfg.hidden_dims = tuple(cfg.hidden_dims)
-        cfg.validate()
-        return cfg
+        return config_from_dict(cls, data, "imitation")
 
     def validate(self) -> None:
         rules = {

@@ -187,6 +187,7 @@ class PPOLearner:
         mb = max(1, size // cfg.minibatches)
         sums: dict[str, float] = {}
         steps = skipped = 0
+        critic = {id(p) for p in self.policy.critic.parameters()}
         for _ in range(cfg.epochs):
             order = torch.randperm(size, generator=generator)
             for start in range(0, size - mb + 1, mb):
@@ -199,7 +200,6 @@ class PPOLearner:
                 self.optimizer.zero_grad(set_to_none=True)
                 out["loss"].backward()
                 if critic_only:
-                    critic = {id(p) for p in self.policy.critic.parameters()}
                     for p in self.policy.parameters():
                         if id(p) not in critic:
                             p.grad = None

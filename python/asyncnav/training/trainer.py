@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import time
 from collections import deque
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +22,7 @@ import torch
 from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.models.policy import TEMPolicy
 from asyncnav.training.checkpoint import load_checkpoint, save_checkpoint
+from asyncnav.training.config_io import config_from_dict, read_config_file
 from asyncnav.training.ppo import PPOConfig, PPOLearner
 from asyncnav.training.rollout import RolloutCollector
 
@@ -55,14 +56,7 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = set(data) - known
-        if unknown:
-            raise ValueError(f"unknown training config keys: {sorted(unknown)}")
-        cfg = cls(**data)
-        cfg.hidden_dims = tuple(cfg.hidden_dims)
-        cfg.validate()
-        return cfg
+        return config_from_dict(cls, data, "training")
 
     @classmethod
     def from_file(cls, path: str | Path) -> TrainConfig:
@@ -85,19 +79,6 @@ class TrainConfig:
         if bad:
             raise ValueError(f"invalid training config: {', '.join(bad)}")
         PPOConfig(**self.ppo)
-
-
-def read_config_file(path: str | Path) -> dict[str, Any]:
-    """The table of a JSON or TOML (by suffix) config file."""
-    path = Path(path)
-    text = path.read_text()
-    if path.suffix == ".toml":
-        try:
-            import tomllib
-        except ImportError as e:  # Python 3.10
-            raise ValueError(f"{path}: TOML configs need Python >= 3.11; use JSON") from e
-        return tomllib.loads(text)
-    return json.loads(text)
 
 
 class Trainer:
