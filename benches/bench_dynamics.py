@@ -72,7 +72,8 @@ class NumpyQuadrotors:
             (2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)),
         )
 
-    def derivative(self, x, cmd):
+    def derivative(self, x):
+        """d/dt of the 13 rigid-body states (x holds the 17 with the rotor speeds)."""
         v = x[3:6]
         qw, qx, qy, qz = x[6:10]
         w0, w1, w2 = x[10:13]
@@ -102,18 +103,29 @@ class NumpyQuadrotors:
             (tau[0] - gyro[0]) / j[0],
             (tau[1] - gyro[1]) / j[1],
             (tau[2] - gyro[2]) / j[2],
-            *[(cmd[i] - x[13 + i]) * self.inv_tau for i in range(4)],
         ]
 
     def rk4(self, x, cmd, h):
-        k1 = self.derivative(x, cmd)
-        k2 = self.derivative([a + F32(0.5 * h) * b for a, b in zip(x, k1, strict=True)], cmd)
-        k3 = self.derivative([a + F32(0.5 * h) * b for a, b in zip(x, k2, strict=True)], cmd)
-        k4 = self.derivative([a + F32(h) * b for a, b in zip(x, k3, strict=True)], cmd)
+        """RK4 of the rigid body; the rotor speeds follow their held command exactly (as in
+        model.rs): O(t + s) = cmd + (O(t) - cmd) exp(-s / tau_m) at each stage's time."""
+        decay_half = F32(np.exp(-0.5 * h * self.inv_tau))
+        decay = F32(np.exp(-h * self.inv_tau))
+        gap = [x[13 + i] - cmd[i] for i in range(4)]
+        o_mid = [g * decay_half + c for g, c in zip(gap, cmd, strict=True)]
+        o_end = [g * decay + c for g, c in zip(gap, cmd, strict=True)]
+
+        def at(k, c, o):
+            return [a + F32(c) * b for a, b in zip(x[:13], k, strict=True)] + o
+
+        k1 = self.derivative(x)
+        k2 = self.derivative(at(k1, 0.5 * h, o_mid))
+        k3 = self.derivative(at(k2, 0.5 * h, o_mid))
+        k4 = self.derivative(at(k3, h, o_end))
         h6 = F32(h / 6)
         out = [
-            a + (b + 2 * (c + d) + e) * h6 for a, b, c, d, e in zip(x, k1, k2, k3, k4, strict=True)
-        ]
+            a + (b + 2 * (c + d) + e) * h6
+            for a, b, c, d, e in zip(x[:13], k1, k2, k3, k4, strict=True)
+        ] + o_end
         inv = 1 / np.sqrt(out[6] ** 2 + out[7] ** 2 + out[8] ** 2 + out[9] ** 2)
         for i in range(6, 10):
             out[i] = out[i] * inv

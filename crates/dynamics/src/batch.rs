@@ -7,7 +7,7 @@ use crate::blocks::{
 };
 use crate::controller::ControllerModel;
 use crate::error::DynamicsError;
-use crate::kernel::{Drive, StepContext, run_task};
+use crate::kernel::{Drive, Path, StepContext, run_task};
 use crate::math::clamp;
 use crate::mixer::MixerGeometry;
 use crate::model::{Integrator, PlantShared};
@@ -79,7 +79,9 @@ pub struct QuadrotorBatch {
     seed: u64,
     integrator: Integrator,
     schedule: Schedule,
-    /// The substep for which `PlantBlock::motor_lag_factor` holds (NaN: none yet).
+    /// The SIMD build the kernels run (`Path::Auto` except in tests comparing builds).
+    path: Path,
+    /// The substep for which the motor-lag factors of the `PlantBlock`s hold (NaN: none yet).
     lag_step: f32,
     state: Vec<StateBlock>,
     memory: Vec<ControlBlock>,
@@ -183,19 +185,7 @@ impl QuadrotorBatch {
         let mut plant = Vec::with_capacity(blocks);
         let mut gains = Vec::with_capacity(blocks);
         for b in 0..blocks {
-            let mut pb = PlantBlock {
-                mass: ZERO,
-                inv_mass: ZERO,
-                inertia: [ZERO; 3],
-                inv_inertia: [ZERO; 3],
-                thrust_coefficient: ZERO,
-                moment_coefficient: ZERO,
-                motor_time_constant: ZERO,
-                inv_motor_time_constant: ZERO,
-                motor_lag_factor: ZERO,
-                drag_linear: [ZERO; 3],
-                drag_quadratic: ZERO,
-            };
+            let mut pb = PlantBlock::zeroed();
             let mut gb = GainBlock {
                 velocity: [ZERO; 3],
                 integral: [ZERO; 3],
@@ -210,7 +200,7 @@ impl QuadrotorBatch {
                 } else {
                     nominal
                 };
-                draw.store(l, &mut pb, &mut gb);
+                draw.store(l, params.arm_length, &mut pb, &mut gb);
             }
             plant.push(pb);
             gains.push(gb);
@@ -222,6 +212,7 @@ impl QuadrotorBatch {
             seed,
             integrator: Integrator::default(),
             schedule: Schedule::Team,
+            path: Path::Auto,
             lag_step: f32::NAN,
             state: vec![StateBlock::zeroed(); blocks],
             memory: vec![ControlBlock::zeroed(); blocks],
@@ -273,6 +264,12 @@ impl QuadrotorBatch {
     /// Choose how multi-threaded steps share the blocks out (for benchmarks).
     pub fn set_schedule(&mut self, schedule: Schedule) {
         self.schedule = schedule;
+    }
+
+    /// Run the kernels' baseline or AVX2 build instead of the widest one (tests).
+    #[cfg(test)]
+    pub(crate) fn set_path(&mut self, path: Path) {
+        self.path = path;
     }
 
     /// Substeps per control step of `dt` seconds: max(1, round(dt / physics_dt)); each is dt / n.
@@ -418,10 +415,7 @@ impl QuadrotorBatch {
         let c = &p.controller;
         let max_thrust = p.max_rotor_thrust();
         Ok(StepContext {
-            shared: PlantShared {
-                arm_length: p.arm_length,
-                gravity: p.gravity,
-            },
+            shared: PlantShared { gravity: p.gravity },
             model: ControllerModel {
                 mass: p.mass,
                 inertia: p.inertia,
@@ -445,16 +439,15 @@ impl QuadrotorBatch {
             substeps,
             num_envs: self.num_envs,
             integrator: self.integrator,
+            path: self.path,
         })
     }
 
     fn advance(&mut self, drive: Drive<'_>, dt: f32) -> Result<(), DynamicsError> {
         let ctx = self.context(dt)?;
-        if ctx.integrator == Integrator::SemiImplicitEuler && ctx.h != self.lag_step {
+        if ctx.h != self.lag_step {
             for p in &mut self.plant {
-                for l in 0..LANES {
-                    p.motor_lag_factor[l] = -(-ctx.h * p.inv_motor_time_constant[l]).exp_m1();
-                }
+                p.set_substep(ctx.h);
             }
             self.lag_step = ctx.h;
         }

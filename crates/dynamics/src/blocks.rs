@@ -41,22 +41,66 @@ pub(crate) struct ControlBlock {
     pub reference_velocity: [Lane; 3],
 }
 
-/// The true (possibly randomised) plant of each lane, with the reciprocals the step needs.
+/// The true (possibly randomised) plant of each lane, and the per-lane constants of the
+/// right-hand side folded from it once (see `crate::model`).
 #[derive(Debug, Clone, Copy)]
 #[repr(C, align(64))]
 pub(crate) struct PlantBlock {
     pub mass: Lane,
-    pub inv_mass: Lane,
     pub inertia: [Lane; 3],
-    pub inv_inertia: [Lane; 3],
     pub thrust_coefficient: Lane,
     pub moment_coefficient: Lane,
     pub motor_time_constant: Lane,
-    pub inv_motor_time_constant: Lane,
-    /// 1 - exp(-h / tau_m) for the substep h of the last semi-implicit step (exact motor lag).
-    pub motor_lag_factor: Lane,
     pub drag_linear: [Lane; 3],
     pub drag_quadratic: Lane,
+    /// k_f / m.
+    pub thrust_over_mass: Lane,
+    /// (l k_f / J_x, l k_f / J_y, k_m / J_z): angular acceleration per (rad/s)^2 of the rotor
+    /// speed differentials.
+    pub rotor_accel: [Lane; 3],
+    /// ((J_y - J_z) / J_x, (J_z - J_x) / J_y, (J_x - J_y) / J_z): Euler's equations.
+    pub euler: [Lane; 3],
+    /// D / m per body axis.
+    pub drag_over_mass: [Lane; 3],
+    /// c_q / m.
+    pub quadratic_over_mass: Lane,
+    /// Exact motor lag over the substep h of the last step: exp(-h / (2 tau_m)), exp(-h / tau_m)
+    /// and 1 - exp(-h / tau_m) (see [`PlantBlock::set_substep`]).
+    pub motor_decay_half: Lane,
+    pub motor_decay: Lane,
+    pub motor_lag_gain: Lane,
+}
+
+impl PlantBlock {
+    pub(crate) fn zeroed() -> Self {
+        Self {
+            mass: ZERO,
+            inertia: [ZERO; 3],
+            thrust_coefficient: ZERO,
+            moment_coefficient: ZERO,
+            motor_time_constant: ZERO,
+            drag_linear: [ZERO; 3],
+            drag_quadratic: ZERO,
+            thrust_over_mass: ZERO,
+            rotor_accel: [ZERO; 3],
+            euler: [ZERO; 3],
+            drag_over_mass: [ZERO; 3],
+            quadratic_over_mass: ZERO,
+            motor_decay_half: ZERO,
+            motor_decay: ZERO,
+            motor_lag_gain: ZERO,
+        }
+    }
+
+    /// The motor-lag factors for substeps of `h` seconds (in f64, rounded once).
+    pub(crate) fn set_substep(&mut self, h: f32) {
+        for l in 0..LANES {
+            let r = -f64::from(h) / f64::from(self.motor_time_constant[l]);
+            self.motor_decay_half[l] = (0.5 * r).exp() as f32;
+            self.motor_decay[l] = r.exp() as f32;
+            self.motor_lag_gain[l] = -r.exp_m1() as f32;
+        }
+    }
 }
 
 /// The controller gains of each lane (possibly randomised).
@@ -146,14 +190,21 @@ impl EnvDraw {
         }
     }
 
-    /// Write this draw into lane `l` of a plant block and a gain block.
-    pub(crate) fn store(&self, l: usize, plant: &mut PlantBlock, gains: &mut GainBlock) {
+    /// Write this draw into lane `l` of a plant block and a gain block (`arm_length`: the shared
+    /// rotor arm, m).
+    pub(crate) fn store(
+        &self,
+        l: usize,
+        arm_length: f32,
+        plant: &mut PlantBlock,
+        gains: &mut GainBlock,
+    ) {
+        let j = self.inertia;
         plant.mass[l] = self.mass;
-        plant.inv_mass[l] = 1.0 / self.mass;
         for k in 0..3 {
-            plant.inertia[k][l] = self.inertia[k];
-            plant.inv_inertia[k][l] = 1.0 / self.inertia[k];
+            plant.inertia[k][l] = j[k];
             plant.drag_linear[k][l] = self.drag_linear[k];
+            plant.drag_over_mass[k][l] = self.drag_linear[k] / self.mass;
             gains.velocity[k][l] = self.velocity_gain[k];
             gains.integral[k][l] = self.integral_gain[k];
             gains.attitude[k][l] = self.attitude_gain[k];
@@ -163,8 +214,16 @@ impl EnvDraw {
         plant.thrust_coefficient[l] = self.thrust_coefficient;
         plant.moment_coefficient[l] = self.moment_coefficient;
         plant.motor_time_constant[l] = self.motor_time_constant;
-        plant.inv_motor_time_constant[l] = 1.0 / self.motor_time_constant;
         plant.drag_quadratic[l] = self.drag_quadratic;
+        plant.thrust_over_mass[l] = self.thrust_coefficient / self.mass;
+        plant.quadratic_over_mass[l] = self.drag_quadratic / self.mass;
+        let arm_kf = arm_length * self.thrust_coefficient;
+        plant.rotor_accel[0][l] = arm_kf / j[0];
+        plant.rotor_accel[1][l] = arm_kf / j[1];
+        plant.rotor_accel[2][l] = self.moment_coefficient / j[2];
+        plant.euler[0][l] = (j[1] - j[2]) / j[0];
+        plant.euler[1][l] = (j[2] - j[0]) / j[1];
+        plant.euler[2][l] = (j[0] - j[1]) / j[2];
     }
 }
 

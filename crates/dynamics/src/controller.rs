@@ -31,7 +31,7 @@
 use crate::blocks::{ControlBlock, GainBlock, Lane, StateBlock};
 use crate::math::{V3, cross, dot, mul, mul_t, rotation};
 use crate::mixer::{MixerGeometry, allocate};
-use crate::simd::F;
+use crate::simd::{F, Isa};
 
 /// What the controller believes about the vehicle, and its shared limits.
 #[derive(Debug, Clone, Copy)]
@@ -58,15 +58,20 @@ pub(crate) struct CommandBlock {
 }
 
 #[inline(always)]
-fn normalized(v: V3<F>) -> V3<F> {
+fn normalized<I: Isa>(v: V3<F<I>>) -> V3<F<I>> {
     let inv = 1.0 / dot(v, v).sqrt();
     [v[0] * inv, v[1] * inv, v[2] * inv]
+}
+
+#[inline(always)]
+fn lanes3<I: Isa>(a: &[Lane; 3]) -> [F<I>; 3] {
+    [F::load(&a[0]), F::load(&a[1]), F::load(&a[2])]
 }
 
 /// Run the controller for every lane of a block: update its memory and write the rotor speed
 /// commands (rad/s) into `rotor_cmd`. `dt` is the control period, s.
 #[inline(always)]
-pub(crate) fn control_block(
+pub(crate) fn control_block<I: Isa>(
     state: &StateBlock,
     memory: &mut ControlBlock,
     gains: &GainBlock,
@@ -75,49 +80,64 @@ pub(crate) fn control_block(
     dt: f32,
     rotor_cmd: &mut [Lane; 4],
 ) {
-    let splat = F::splat;
-    let r = rotation(state.quaternion.map(F));
-    let v = state.velocity.map(F);
-    let w = state.angular_velocity.map(F);
-    let [hx, hy] = memory.heading.map(F);
-    let kv = gains.velocity.map(F);
+    let splat = F::<I>::splat;
+    let q = state.quaternion.each_ref().map(F::<I>::load);
+    let r = rotation(q);
+    let v = lanes3::<I>(&state.velocity);
+    let w = lanes3::<I>(&state.angular_velocity);
+    let [hx, hy] = memory.heading.each_ref().map(F::<I>::load);
+    let kv = lanes3::<I>(&gains.velocity);
 
     // Heading frame of the command: the body x axis projected on the ground (the desired heading
     // when the body x axis is vertical).
     let (bx, by) = (r[0][0], r[1][0]);
-    let bn = (bx * bx + by * by).sqrt();
+    let bn = by.mul_add(by, bx * bx).sqrt();
     let inv_bn = 1.0 / bn.max(splat(1e-3));
     let cx = bn.gt_select(splat(1e-3), bx * inv_bn, hx);
     let cy = bn.gt_select(splat(1e-3), by * inv_bn, hy);
-    let vc = cmd.velocity.map(F);
-    let v_des = [cx * vc[0] - cy * vc[1], cy * vc[0] + cx * vc[1], vc[2]];
-    let e = [v[0] - v_des[0], v[1] - v_des[1], v[2] - v_des[2]];
+    let vc = lanes3::<I>(&cmd.velocity);
+    let v_des = [
+        cx.mul_sub(vc[0], cy * vc[1]),
+        cy.mul_add(vc[0], cx * vc[1]),
+        vc[2],
+    ];
 
     // 1. Commanded acceleration with drag compensation, under the vertical and tilt limits.
-    let integral = memory.integral.map(F);
+    let integral = lanes3::<I>(&memory.integral);
     let d = model.drag_linear;
-    let drag_w = if d[0] == d[1] && d[0] == d[2] {
-        [v[0] * d[0], v[1] * d[0], v[2] * d[0]]
+    let inv_m = 1.0 / model.mass;
+    // drag / m at the measured velocity.
+    let mut drag = if d[0] == d[1] && d[0] == d[2] {
+        let dm = d[0] * inv_m;
+        [v[0] * dm, v[1] * dm, v[2] * dm]
     } else {
         let vb = mul_t(&r, v);
-        mul(&r, [vb[0] * d[0], vb[1] * d[1], vb[2] * d[2]])
+        mul(
+            &r,
+            [
+                vb[0] * (d[0] * inv_m),
+                vb[1] * (d[1] * inv_m),
+                vb[2] * (d[2] * inv_m),
+            ],
+        )
     };
-    let cq = if model.drag_quadratic != 0.0 {
-        dot(v, v).sqrt() * model.drag_quadratic
-    } else {
-        F::splat(0.0)
-    };
-    let inv_m = 1.0 / model.mass;
+    if model.drag_quadratic != 0.0 {
+        let cq = dot(v, v).sqrt() * (model.drag_quadratic * inv_m);
+        for k in 0..3 {
+            drag[k] = cq.mul_add(v[k], drag[k]);
+        }
+    }
+    // a = drag / m - K_v (v - v_des) - I.
     let mut a = [F::splat(0.0); 3];
     for k in 0..3 {
-        a[k] = (drag_w[k] + cq * v[k]) * inv_m - kv[k] * e[k] - integral[k];
+        a[k] = kv[k].mul_add(v_des[k] - v[k], drag[k]) - integral[k];
     }
     let az_raw = a[2] + model.gravity;
     let az = az_raw.clamp(
         splat(model.min_vertical_accel),
         splat(model.max_vertical_accel),
     );
-    let horiz = (a[0] * a[0] + a[1] * a[1]).sqrt();
+    let horiz = a[1].mul_add(a[1], a[0] * a[0]).sqrt();
     let horiz_max = az * model.tan_max_tilt;
     let shrink = (horiz_max / horiz.max(splat(1e-12))).min(splat(1.0));
     let acc = [a[0] * shrink, a[1] * shrink, az];
@@ -127,7 +147,7 @@ pub(crate) fn control_block(
     let xy_limited = horiz.gt_select(horiz_max, splat(1.0), splat(0.0));
     let z_limited = az_raw.ne_select(az, splat(1.0), splat(0.0));
     let limited = [xy_limited, xy_limited, z_limited];
-    let vm = memory.reference_velocity.map(F);
+    let vm = lanes3::<I>(&memory.reference_velocity);
     let am = [
         kv[0] * (v_des[0] - vm[0]),
         kv[1] * (v_des[1] - vm[1]),
@@ -137,19 +157,20 @@ pub(crate) fn control_block(
         splat(0.9 * model.min_vertical_accel - model.gravity),
         splat(0.9 * model.max_vertical_accel - model.gravity),
     );
-    let am_h = (am[0] * am[0] + am[1] * am[1]).sqrt();
+    let am_h = am[1].mul_add(am[1], am[0] * am[0]).sqrt();
     let am_h_max = (amz + model.gravity) * (0.9 * model.tan_max_tilt);
     let am_shrink = (am_h_max / am_h.max(splat(1e-12))).min(splat(1.0));
     let am = [am[0] * am_shrink, am[1] * am_shrink, amz];
     let lim = splat(model.integral_limit);
+    let ki = lanes3::<I>(&gains.integral);
     for k in 0..3 {
-        let di = F(gains.integral[k]) * (v[k] - vm[k]) * dt;
+        let di = (ki[k] * dt) * (v[k] - vm[k]);
         let next = (integral[k] + di).clamp(-lim, lim);
         // Integrate unless limited, or when integrating shrinks the term (di * I < 0).
         let freeze = splat(0.0).gt_select(di * integral[k], splat(0.0), limited[k]);
         let updated = freeze.gt_select(splat(0.5), integral[k], next);
-        memory.integral[k] = updated.0;
-        memory.reference_velocity[k] = (vm[k] + am[k] * dt).0;
+        memory.integral[k] = updated.lanes();
+        memory.reference_velocity[k] = am[k].mul_add(dt, vm[k]).lanes();
     }
 
     // 3. Desired attitude (Lee): b3d along the force, b1d from the desired heading.
@@ -175,7 +196,7 @@ pub(crate) fn control_block(
 
     // 4. Rate reference (rate limits) and torque.
     let max_yaw = splat(model.max_rate[2]);
-    let yaw_rate = F(cmd.yaw_rate).clamp(-max_yaw, max_yaw);
+    let yaw_rate = F::<I>::load(&cmd.yaw_rate).clamp(-max_yaw, max_yaw);
     let ff = [r[2][0] * yaw_rate, r[2][1] * yaw_rate, r[2][2] * yaw_rate];
     let jw = [
         w[0] * model.inertia[0],
@@ -185,16 +206,18 @@ pub(crate) fn control_block(
     let gyro = cross(w, jw);
     let mut tau = [F::splat(0.0); 3];
     for k in 0..3 {
-        let kw = F(gains.rate[k]);
+        let kw = F::<I>::load(&gains.rate[k]);
         let max = splat(model.max_rate[k]);
-        let w_ref = (ff[k] - F(gains.attitude_over_rate[k]) * e_r[k]).clamp(-max, max);
-        tau[k] = kw * (w_ref - w[k]) + gyro[k];
+        let w_ref = F::<I>::load(&gains.attitude_over_rate[k])
+            .neg_mul_add(e_r[k], ff[k])
+            .clamp(-max, max);
+        tau[k] = kw.mul_add(w_ref - w[k], gyro[k]);
     }
 
     // 5. Allocation and rotor speed commands.
     let thrusts = allocate(collective, tau, &model.mixer);
     for i in 0..4 {
-        rotor_cmd[i] = (thrusts[i] * model.inv_thrust_coefficient).sqrt().0;
+        rotor_cmd[i] = (thrusts[i] * model.inv_thrust_coefficient).sqrt().lanes();
     }
 
     // Turn the desired heading by the yaw-rate input (rotation by y = rate dt; the truncated
@@ -205,8 +228,8 @@ pub(crate) fn control_block(
         let ang2 = ang * ang;
         let cos_a = 1.0 - ang2 * 0.5 + ang2 * ang2 * (1.0 / 24.0);
         let sin_a = ang * (1.0 - ang2 * (1.0 / 6.0));
-        let (nx, ny) = (cos_a * hx - sin_a * hy, sin_a * hx + cos_a * hy);
-        let inv_h = 1.0 / (nx * nx + ny * ny).sqrt();
-        memory.heading = [(nx * inv_h).0, (ny * inv_h).0];
+        let (nx, ny) = (cos_a.mul_sub(hx, sin_a * hy), sin_a.mul_add(hx, cos_a * hy));
+        let inv_h = 1.0 / ny.mul_add(ny, nx * nx).sqrt();
+        memory.heading = [(nx * inv_h).lanes(), (ny * inv_h).lanes()];
     }
 }

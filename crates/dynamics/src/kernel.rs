@@ -4,6 +4,7 @@ use crate::blocks::{ControlBlock, GainBlock, LANES, Lane, PlantBlock, StateBlock
 use crate::controller::{CommandBlock, ControllerModel, control_block};
 use crate::math::clamp;
 use crate::model::{Integrator, PlantShared, integrate_block};
+use crate::simd::{Isa, Scalar};
 
 /// Per-call values every block reads.
 pub(crate) struct StepContext {
@@ -14,6 +15,7 @@ pub(crate) struct StepContext {
     pub substeps: usize,
     pub num_envs: usize,
     pub integrator: Integrator,
+    pub path: Path,
 }
 
 /// What drives the rotors during one control step.
@@ -50,7 +52,7 @@ fn gather<const C: usize>(data: &[f32], b: usize, num_envs: usize) -> [Lane; C] 
 }
 
 #[inline(always)]
-fn task_body(
+fn task_body<I: Isa>(
     state: &mut [StateBlock],
     memory: &mut [ControlBlock],
     plant: &[PlantBlock],
@@ -70,11 +72,15 @@ fn task_body(
         let mut rotor_cmd = [ZERO; 4];
         match drive {
             Drive::Velocity(v, yaw) => {
+                let yaw_rate = match yaw {
+                    Some(y) => gather::<1>(y, b, ctx.num_envs)[0],
+                    None => ZERO,
+                };
                 let cmd = CommandBlock {
                     velocity: gather::<3>(v, b, ctx.num_envs),
-                    yaw_rate: yaw.map_or(ZERO, |y| gather::<1>(y, b, ctx.num_envs)[0]),
+                    yaw_rate,
                 };
-                control_block(s, m, g, &ctx.model, &cmd, ctx.dt, &mut rotor_cmd);
+                control_block::<I>(s, m, g, &ctx.model, &cmd, ctx.dt, &mut rotor_cmd);
             }
             Drive::Rotors(t) => {
                 let thrust = gather::<4>(t, b, ctx.num_envs);
@@ -88,7 +94,7 @@ fn task_body(
                 }
             }
         }
-        integrate_block(
+        integrate_block::<I>(
             s,
             p,
             &ctx.shared,
@@ -100,12 +106,12 @@ fn task_body(
     }
 }
 
-/// `task_body` compiled for AVX2 (8 f32 lanes per instruction).
+/// `task_body` compiled for AVX2 + FMA (8 f32 lanes per instruction).
 ///
 /// # Safety
-/// The CPU must support AVX2.
+/// The CPU must support AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 unsafe fn task_body_avx2(
     state: &mut [StateBlock],
     memory: &mut [ControlBlock],
@@ -115,7 +121,7 @@ unsafe fn task_body_avx2(
     drive: Drive<'_>,
     ctx: &StepContext,
 ) {
-    task_body(state, memory, plant, gains, first_block, drive, ctx);
+    task_body::<crate::simd::Avx2>(state, memory, plant, gains, first_block, drive, ctx);
 }
 
 /// `task_body` compiled for AVX-512F (one 16-lane block per instruction).
@@ -133,17 +139,23 @@ unsafe fn task_body_avx512(
     drive: Drive<'_>,
     ctx: &StepContext,
 ) {
-    task_body(state, memory, plant, gains, first_block, drive, ctx);
+    task_body::<crate::simd::Avx512>(state, memory, plant, gains, first_block, drive, ctx);
 }
 
-/// Tests set this to run the baseline build and compare it with the dispatched one.
-#[cfg(test)]
-pub(crate) static FORCE_BASELINE: std::sync::atomic::AtomicBool =
-    std::sync::atomic::AtomicBool::new(false);
+/// Which build `run_task` uses (tests pick one per batch).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(not(test), allow(dead_code))]
+pub(crate) enum Path {
+    /// The widest the CPU has (always, outside tests).
+    Auto,
+    Baseline,
+    Avx2,
+}
 
-/// Run one rayon task's blocks with the widest SIMD the CPU has (AVX-512F, else AVX2, else the
-/// baseline build). Results are bit-identical
-/// across paths: no fused multiply-add is used, and sqrt and division are exact in IEEE 754.
+/// Run one task's blocks with the widest SIMD the CPU has (AVX-512F, else AVX2 + FMA, else the
+/// baseline build; `ctx.path` can ask for a narrower one). The two AVX builds are bit-identical;
+/// the baseline build rounds the kernels' multiply-adds twice where the AVX builds fuse them
+/// (see `crate::simd`).
 pub(crate) fn run_task(
     state: &mut [StateBlock],
     memory: &mut [ControlBlock],
@@ -153,22 +165,21 @@ pub(crate) fn run_task(
     drive: Drive<'_>,
     ctx: &StepContext,
 ) {
-    #[cfg(test)]
-    if FORCE_BASELINE.load(std::sync::atomic::Ordering::Relaxed) {
-        task_body(state, memory, plant, gains, first_block, drive, ctx);
-        return;
-    }
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        // SAFETY: AVX-512F support was just detected at run time.
-        unsafe { task_body_avx512(state, memory, plant, gains, first_block, drive, ctx) };
-        return;
+    {
+        if ctx.path == Path::Auto && std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: AVX-512F support was just detected at run time.
+            unsafe { task_body_avx512(state, memory, plant, gains, first_block, drive, ctx) };
+            return;
+        }
+        if ctx.path != Path::Baseline
+            && std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: AVX2 and FMA support were just detected at run time.
+            unsafe { task_body_avx2(state, memory, plant, gains, first_block, drive, ctx) };
+            return;
+        }
     }
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: AVX2 support was just detected at run time.
-        unsafe { task_body_avx2(state, memory, plant, gains, first_block, drive, ctx) };
-        return;
-    }
-    task_body(state, memory, plant, gains, first_block, drive, ctx);
+    task_body::<Scalar>(state, memory, plant, gains, first_block, drive, ctx);
 }

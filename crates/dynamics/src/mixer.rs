@@ -11,7 +11,7 @@
 //!    that fits them;
 //! 3. the yaw differential tau_z / (4 c) (signs +, -, +, -) is clipped to the headroom left.
 
-use crate::simd::F;
+use crate::simd::{F, Isa};
 
 /// The nominal geometry the allocation assumes.
 #[derive(Debug, Clone, Copy)]
@@ -26,7 +26,7 @@ pub(crate) struct MixerGeometry {
 /// Rotor thrusts (N) producing collective `f` (N) and body torques `tau` (N m) as closely as the
 /// limits allow, for every lane.
 #[inline(always)]
-pub(crate) fn allocate(f: F, tau: [F; 3], g: &MixerGeometry) -> [F; 4] {
+pub(crate) fn allocate<I: Isa>(f: F<I>, tau: [F<I>; 3], g: &MixerGeometry) -> [F<I>; 4] {
     let zero = F::splat(0.0);
     let t_max = F::splat(g.max_thrust);
     let half_inv_arm = 0.5 / g.arm_length;
@@ -56,7 +56,7 @@ pub(crate) fn allocate(f: F, tau: [F; 3], g: &MixerGeometry) -> [F; 4] {
 /// One lane of [`allocate`], for tests.
 #[cfg(test)]
 fn allocate_one(f: f32, tau: [f32; 3], g: &MixerGeometry) -> [f32; 4] {
-    allocate(F::splat(f), tau.map(F::splat), g).map(|x| x.0[0])
+    allocate(F::<crate::simd::Scalar>::splat(f), tau.map(F::splat), g).map(|x| x.lanes()[0])
 }
 
 /// The wrench of rotor thrusts `t` under geometry `g`: (f, tau_x, tau_y, tau_z).

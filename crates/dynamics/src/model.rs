@@ -13,27 +13,43 @@
 //! O_i' = (O_cmd,i - O_i) / tau_m
 //! ```
 //!
-//! The rotor speed command is held over the control step (zero-order hold). Two integrators
-//! ([`Integrator`]); after every substep q is renormalised:
-//! - `Rk4` (default): one classical RK4 step per substep, fourth order.
+//! The rotor speed command is held over the control step (zero-order hold), so the motor lag is a
+//! linear ODE with a constant input, and both integrators step it exactly:
+//! O(t + s) = O_cmd + (O(t) - O_cmd) exp(-s / tau_m). Two integrators ([`Integrator`]) for the
+//! 13 rigid-body states; after every substep q is renormalised:
+//! - `Rk4` (default): one classical RK4 step per substep, fourth order, with the rotor speeds of
+//!   each stage taken from the exact lag at the stage's time (t, t + h/2 for stages 2 and 3,
+//!   t + h). Until issue 4's second pass the four rotor speeds were RK4 states too; RK4's
+//!   polynomial in h / tau_m = 0.3 is off the exponential by ~(h / tau_m)^5 / 120 = 2e-5 of the
+//!   lag's remaining gap per step, the exact step by nothing, and the rigid body's RK4 sees the
+//!   same stage inputs up to that difference. It also takes 4 of the 17 states out of every
+//!   stage and evaluates the rotor wrench 3 times instead of 4.
 //! - `SemiImplicitEuler`: v and w step first with the forces at the start of the substep, then p
-//!   and q step with the new v and w (symplectic Euler, first order); the linear motor lag is
-//!   stepped exactly, O <- O + (1 - exp(-h / tau_m)) (O_cmd - O). About 3x cheaper per substep.
+//!   and q step with the new v and w (symplectic Euler, first order); the motor lag is stepped
+//!   exactly, O <- O + (1 - exp(-h / tau_m)) (O_cmd - O). About 3x cheaper per substep.
+//!
+//! The right-hand side is evaluated with per-env constants folded in when the batch is built
+//! (`crate::blocks::PlantBlock`): k_f / m, the rotors' angular accelerations per (rad/s)^2
+//! (l k_f / J_x, l k_f / J_y, k_m / J_z), D / m, c_q / m, and Euler's equations for the diagonal
+//! inertia, J^-1 (w x J w) = -((J_y - J_z) / J_x w_y w_z, (J_z - J_x) / J_y w_z w_x,
+//! (J_x - J_y) / J_z w_x w_y): the same equations as above, fewer operations per stage.
 //!
 //! Rotor inertia, gyroscopic rotor torques and ground contact are not modelled.
 
 use crate::blocks::{Lane, PlantBlock, StateBlock};
-use crate::math::{body_z, cross, mul, mul_t, rotation};
-use crate::simd::F;
+use crate::math::{body_z, mul, mul_t, rotation};
+use crate::simd::{F, Isa};
 
-/// Length of the per-lane state vector x.
-pub(crate) const STATE_DIM: usize = 17;
-/// The state of every lane of a block.
-type X = [F; STATE_DIM];
+/// Number of rigid-body states x = (p, v, q, w) that the integrators step (the rotor speeds are
+/// stepped exactly, outside).
+pub(crate) const STATE_DIM: usize = 13;
+/// The rigid-body state of every lane of a block.
+type X<I> = [F<I>; STATE_DIM];
+/// The four rotor speeds of every lane, rad/s.
+type Rotors<I> = [F<I>; 4];
 
-/// `$body` for each listed state index, written out: a `for` loop over the state index would
-/// invite LLVM to vectorise across the index (with gathers of stride one lane vector) instead of
-/// across the lanes.
+/// `$body` for each listed state index, written out: the state is an array of vector registers,
+/// and a loop over it could stay a loop over memory.
 macro_rules! unrolled {
     ($i:ident in [$($n:literal),*] $body:block) => {
         $( { let $i = $n; $body } )*
@@ -43,32 +59,27 @@ macro_rules! unrolled {
 /// How each physics substep is integrated (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Integrator {
-    /// Classical fourth-order Runge-Kutta.
+    /// Classical fourth-order Runge-Kutta (rigid body) with the exact motor lag.
     #[default]
     Rk4,
-    /// Semi-implicit (symplectic) Euler with an exact motor lag.
+    /// Semi-implicit (symplectic) Euler with the exact motor lag.
     SemiImplicitEuler,
 }
 
-/// Values every lane shares: geometry and gravity.
+/// Values every lane shares.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct PlantShared {
-    pub arm_length: f32,
     pub gravity: f32,
 }
 
-/// The plant of a block's lanes as lane vectors.
+/// The plant of a block's lanes as lane vectors (see `PlantBlock` for the folded constants).
 #[derive(Clone, Copy)]
-struct Plant {
-    inv_mass: F,
-    inertia: [F; 3],
-    inv_inertia: [F; 3],
-    kf: F,
-    arm_kf: F,
-    km: F,
-    inv_tau: F,
-    drag: [F; 3],
-    cq: F,
+struct Plant<I: Isa> {
+    thrust_over_mass: F<I>,
+    rotor_accel: [F<I>; 3],
+    euler: [F<I>; 3],
+    drag_over_mass: [F<I>; 3],
+    quadratic_over_mass: F<I>,
     has_quadratic: bool,
     /// Every lane's linear drag is the same on the three axes.
     isotropic: bool,
@@ -76,18 +87,14 @@ struct Plant {
 }
 
 #[inline(always)]
-fn plant_of(b: &PlantBlock, s: &PlantShared) -> Plant {
-    let kf = F(b.thrust_coefficient);
+fn plant_of<I: Isa>(b: &PlantBlock, s: &PlantShared) -> Plant<I> {
+    let lanes3 = |a: &[Lane; 3]| [F::load(&a[0]), F::load(&a[1]), F::load(&a[2])];
     Plant {
-        inv_mass: F(b.inv_mass),
-        inertia: b.inertia.map(F),
-        inv_inertia: b.inv_inertia.map(F),
-        kf,
-        arm_kf: kf * s.arm_length,
-        km: F(b.moment_coefficient),
-        inv_tau: F(b.inv_motor_time_constant),
-        drag: b.drag_linear.map(F),
-        cq: F(b.drag_quadratic),
+        thrust_over_mass: F::load(&b.thrust_over_mass),
+        rotor_accel: lanes3(&b.rotor_accel),
+        euler: lanes3(&b.euler),
+        drag_over_mass: lanes3(&b.drag_over_mass),
+        quadratic_over_mass: F::load(&b.quadratic_over_mass),
         has_quadratic: b.drag_quadratic.iter().any(|&c| c != 0.0),
         isotropic: (0..crate::blocks::LANES).all(|l| {
             b.drag_linear[0][l] == b.drag_linear[1][l] && b.drag_linear[0][l] == b.drag_linear[2][l]
@@ -96,55 +103,67 @@ fn plant_of(b: &PlantBlock, s: &PlantShared) -> Plant {
     }
 }
 
-/// dx/dt for every lane under the rotor speed command `cmd` (rad/s).
+/// What the rotors at speeds O do to the body: thrust / m and the angular accelerations of the
+/// rotor torques, J^-1 tau.
+#[derive(Clone, Copy)]
+struct Wrench<I: Isa> {
+    thrust_accel: F<I>,
+    angular_accel: [F<I>; 3],
+}
+
 #[inline(always)]
-fn derivative(x: &X, p: &Plant, cmd: &[F; 4]) -> X {
-    let o2 = [x[13] * x[13], x[14] * x[14], x[15] * x[15], x[16] * x[16]];
-    let thrust = p.kf * (o2[0] + o2[1] + o2[2] + o2[3]);
-    let tau = [
-        p.arm_kf * (o2[1] - o2[3]),
-        p.arm_kf * (o2[2] - o2[0]),
-        p.km * (o2[0] - o2[1] + o2[2] - o2[3]),
-    ];
+fn wrench<I: Isa>(o: &Rotors<I>, p: &Plant<I>) -> Wrench<I> {
+    let o2 = [o[0] * o[0], o[1] * o[1], o[2] * o[2], o[3] * o[3]];
+    let (s02, s13) = (o2[0] + o2[2], o2[1] + o2[3]);
+    Wrench {
+        thrust_accel: p.thrust_over_mass * (s02 + s13),
+        angular_accel: [
+            p.rotor_accel[0] * (o2[1] - o2[3]),
+            p.rotor_accel[1] * (o2[2] - o2[0]),
+            p.rotor_accel[2] * (s02 - s13),
+        ],
+    }
+}
+
+/// dx/dt of the rigid body for every lane under rotor wrench `u`.
+#[inline(always)]
+fn derivative<I: Isa>(x: &X<I>, p: &Plant<I>, u: &Wrench<I>) -> X<I> {
     let v = [x[3], x[4], x[5]];
     let q = [x[6], x[7], x[8], x[9]];
-    let fw = if p.isotropic {
+    let w = [x[10], x[11], x[12]];
+    let d = &p.drag_over_mass;
+    // a = (R (T e3 - D R^T v) - c_q |v| v) / m - g e3.
+    let mut a = if p.isotropic {
         // R (T e3 - d R^T v) = T b3 - d v: only the body z axis is needed.
         let b3 = body_z(q);
         [
-            b3[0] * thrust - p.drag[0] * v[0],
-            b3[1] * thrust - p.drag[0] * v[1],
-            b3[2] * thrust - p.drag[0] * v[2],
+            d[0].neg_mul_add(v[0], b3[0] * u.thrust_accel),
+            d[0].neg_mul_add(v[1], b3[1] * u.thrust_accel),
+            d[0].neg_mul_add(v[2], b3[2].mul_sub(u.thrust_accel, F::splat(p.gravity))),
         ]
     } else {
         let r = rotation(q);
         let vb = mul_t(&r, v);
         let fb = [
-            -(p.drag[0] * vb[0]),
-            -(p.drag[1] * vb[1]),
-            thrust - p.drag[2] * vb[2],
+            -(d[0] * vb[0]),
+            -(d[1] * vb[1]),
+            d[2].neg_mul_add(vb[2], u.thrust_accel),
         ];
-        mul(&r, fb)
+        let f = mul(&r, fb);
+        [f[0], f[1], f[2] - p.gravity]
     };
-    // |v| costs a square root per stage; skipped (exactly) when no lane has quadratic drag.
-    let cqs = if p.has_quadratic {
-        p.cq * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
-    } else {
-        F::splat(0.0)
-    };
-    let a = [
-        (fw[0] - cqs * v[0]) * p.inv_mass,
-        (fw[1] - cqs * v[1]) * p.inv_mass,
-        (fw[2] - cqs * v[2]) * p.inv_mass - p.gravity,
-    ];
-    let (qw, qx, qy, qz) = (x[6], x[7], x[8], x[9]);
-    let w = [x[10], x[11], x[12]];
-    let jw = [
-        p.inertia[0] * w[0],
-        p.inertia[1] * w[1],
-        p.inertia[2] * w[2],
-    ];
-    let gyro = cross(w, jw);
+    // |v| costs a square root per stage; skipped when no lane has quadratic drag.
+    if p.has_quadratic {
+        let cqs =
+            p.quadratic_over_mass * (v[2].mul_add(v[2], v[1].mul_add(v[1], v[0] * v[0]))).sqrt();
+        for k in 0..3 {
+            a[k] = cqs.neg_mul_add(v[k], a[k]);
+        }
+    }
+    // q' = 1/2 q (x) (0, w).
+    let (qw, qx, qy, qz) = (q[0], q[1], q[2], q[3]);
+    let h = [w[0] * 0.5, w[1] * 0.5, w[2] * 0.5];
+    let e = &p.euler;
     [
         v[0],
         v[1],
@@ -152,33 +171,31 @@ fn derivative(x: &X, p: &Plant, cmd: &[F; 4]) -> X {
         a[0],
         a[1],
         a[2],
-        (qx * w[0] + qy * w[1] + qz * w[2]) * -0.5,
-        (qw * w[0] + qy * w[2] - qz * w[1]) * 0.5,
-        (qw * w[1] + qz * w[0] - qx * w[2]) * 0.5,
-        (qw * w[2] + qx * w[1] - qy * w[0]) * 0.5,
-        (tau[0] - gyro[0]) * p.inv_inertia[0],
-        (tau[1] - gyro[1]) * p.inv_inertia[1],
-        (tau[2] - gyro[2]) * p.inv_inertia[2],
-        (cmd[0] - x[13]) * p.inv_tau,
-        (cmd[1] - x[14]) * p.inv_tau,
-        (cmd[2] - x[15]) * p.inv_tau,
-        (cmd[3] - x[16]) * p.inv_tau,
+        qx.neg_mul_sub(h[0], qy.mul_add(h[1], qz * h[2])),
+        qw.mul_add(h[0], qy.mul_sub(h[2], qz * h[1])),
+        qw.mul_add(h[1], qz.mul_sub(h[0], qx * h[2])),
+        qw.mul_add(h[2], qx.mul_sub(h[1], qy * h[0])),
+        // w' = J^-1 tau - J^-1 (w x J w), Euler's equations.
+        e[0].mul_add(w[1] * w[2], u.angular_accel[0]),
+        e[1].mul_add(w[2] * w[0], u.angular_accel[1]),
+        e[2].mul_add(w[0] * w[1], u.angular_accel[2]),
     ]
 }
 
+/// x + h k for the states a stage reads (the position is read by no stage: left as is).
 #[inline(always)]
-fn axpy(x: &X, h: f32, k: &X) -> X {
+fn stage<I: Isa>(x: &X<I>, h: f32, k: &X<I>) -> X<I> {
     let mut out = *x;
-    unrolled!(i in [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16] {
-        out[i] += k[i] * h;
+    unrolled!(i in [3, 4, 5, 6, 7, 8, 9, 10, 11, 12] {
+        out[i] = k[i].mul_add(h, x[i]);
     });
     out
 }
 
 /// |q| = 1 for the quaternion at x[6..10].
 #[inline(always)]
-fn normalize_quaternion(x: &mut X) {
-    let n2 = x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9];
+fn normalize_quaternion<I: Isa>(x: &mut X<I>) {
+    let n2 = x[9].mul_add(x[9], x[8].mul_add(x[8], x[7].mul_add(x[7], x[6] * x[6])));
     let inv = 1.0 / n2.sqrt();
     x[6] = x[6] * inv;
     x[7] = x[7] * inv;
@@ -186,78 +203,124 @@ fn normalize_quaternion(x: &mut X) {
     x[9] = x[9] * inv;
 }
 
-/// One classical RK4 step of length `h`, then |q| = 1.
+/// The per-lane exact motor lag over a substep: exp(-h / (2 tau_m)), exp(-h / tau_m) and
+/// 1 - exp(-h / tau_m).
+#[derive(Clone, Copy)]
+struct Lag<I: Isa> {
+    decay_half: F<I>,
+    decay: F<I>,
+    gain: F<I>,
+}
+
+/// One classical RK4 step of length `h` of the rigid body, the rotor speeds `o` following their
+/// command exactly; then |q| = 1. `u0` is the wrench of `o`; returns the new state, the new rotor
+/// speeds and their wrench.
 #[inline(always)]
-fn rk4(x: &X, p: &Plant, cmd: &[F; 4], h: f32) -> X {
-    let k1 = derivative(x, p, cmd);
-    let k2 = derivative(&axpy(x, 0.5 * h, &k1), p, cmd);
-    let k3 = derivative(&axpy(x, 0.5 * h, &k2), p, cmd);
-    let k4 = derivative(&axpy(x, h, &k3), p, cmd);
+fn rk4<I: Isa>(
+    x: &X<I>,
+    o: &Rotors<I>,
+    u0: &Wrench<I>,
+    p: &Plant<I>,
+    cmd: &Rotors<I>,
+    lag: &Lag<I>,
+    h: f32,
+) -> (X<I>, Rotors<I>, Wrench<I>) {
+    let gap = [o[0] - cmd[0], o[1] - cmd[1], o[2] - cmd[2], o[3] - cmd[3]];
+    let at = |decay: F<I>| -> Rotors<I> {
+        [
+            gap[0].mul_add(decay, cmd[0]),
+            gap[1].mul_add(decay, cmd[1]),
+            gap[2].mul_add(decay, cmd[2]),
+            gap[3].mul_add(decay, cmd[3]),
+        ]
+    };
+    // sum = k1 + 2 k2 + 2 k3 + k4, accumulated as the stages come (fewer live registers).
+    let k1 = derivative(x, p, u0);
+    let mut sum = k1;
+    let u_mid = wrench(&at(lag.decay_half), p);
+    let k2 = derivative(&stage(x, 0.5 * h, &k1), p, &u_mid);
+    unrolled!(i in [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12] {
+        sum[i] = k2[i].mul_add(2.0, sum[i]);
+    });
+    let k3 = derivative(&stage(x, 0.5 * h, &k2), p, &u_mid);
+    unrolled!(i in [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12] {
+        sum[i] = k3[i].mul_add(2.0, sum[i]);
+    });
+    let o_end = at(lag.decay);
+    let u_end = wrench(&o_end, p);
+    let k4 = derivative(&stage(x, h, &k3), p, &u_end);
     let h6 = h / 6.0;
     let mut out = *x;
-    unrolled!(i in [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16] {
-        out[i] += (k1[i] + (k2[i] + k3[i]) * 2.0 + k4[i]) * h6;
+    unrolled!(i in [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12] {
+        out[i] = (sum[i] + k4[i]).mul_add(h6, x[i]);
     });
     normalize_quaternion(&mut out);
-    out
+    (out, o_end, u_end)
 }
 
 #[inline(always)]
-fn load(s: &StateBlock) -> X {
-    let [p0, p1, p2] = s.position.map(F);
-    let [v0, v1, v2] = s.velocity.map(F);
-    let [q0, q1, q2, q3] = s.quaternion.map(F);
-    let [w0, w1, w2] = s.angular_velocity.map(F);
-    let [o0, o1, o2, o3] = s.rotor_speed.map(F);
-    [
-        p0, p1, p2, v0, v1, v2, q0, q1, q2, q3, w0, w1, w2, o0, o1, o2, o3,
-    ]
+fn load<I: Isa>(s: &StateBlock) -> (X<I>, Rotors<I>) {
+    let [p0, p1, p2] = s.position.each_ref().map(F::load);
+    let [v0, v1, v2] = s.velocity.each_ref().map(F::load);
+    let [q0, q1, q2, q3] = s.quaternion.each_ref().map(F::load);
+    let [w0, w1, w2] = s.angular_velocity.each_ref().map(F::load);
+    (
+        [p0, p1, p2, v0, v1, v2, q0, q1, q2, q3, w0, w1, w2],
+        s.rotor_speed.each_ref().map(F::load),
+    )
 }
 
 #[inline(always)]
-fn store(s: &mut StateBlock, x: &X) {
+fn store<I: Isa>(s: &mut StateBlock, x: &X<I>, o: &Rotors<I>) {
     for k in 0..3 {
-        s.position[k] = x[k].0;
-        s.velocity[k] = x[3 + k].0;
-        s.angular_velocity[k] = x[10 + k].0;
+        s.position[k] = x[k].lanes();
+        s.velocity[k] = x[3 + k].lanes();
+        s.angular_velocity[k] = x[10 + k].lanes();
     }
     for k in 0..4 {
-        s.quaternion[k] = x[6 + k].0;
-        s.rotor_speed[k] = x[13 + k].0;
+        s.quaternion[k] = x[6 + k].lanes();
+        s.rotor_speed[k] = o[k].lanes();
     }
 }
 
-/// One semi-implicit Euler step of length `h` (`lag` = 1 - exp(-h / tau_m) per lane), then
-/// |q| = 1.
+/// One semi-implicit Euler step of length `h`, then |q| = 1; the rotors follow exactly.
 #[inline(always)]
-fn semi_implicit(x: &X, p: &Plant, cmd: &[F; 4], lag: F, h: f32) -> X {
-    let k = derivative(x, p, cmd);
+fn semi_implicit<I: Isa>(
+    x: &X<I>,
+    o: &Rotors<I>,
+    p: &Plant<I>,
+    cmd: &Rotors<I>,
+    lag: &Lag<I>,
+    h: f32,
+) -> (X<I>, Rotors<I>) {
+    let k = derivative(x, p, &wrench(o, p));
     let mut out = *x;
     unrolled!(i in [3, 4, 5, 10, 11, 12] {
-        out[i] += k[i] * h;
+        out[i] = k[i].mul_add(h, x[i]);
     });
     unrolled!(i in [0, 1, 2] {
-        out[i] += out[3 + i] * h;
+        out[i] = out[3 + i].mul_add(h, x[i]);
     });
     let (qw, qx, qy, qz) = (x[6], x[7], x[8], x[9]);
-    let (wx, wy, wz) = (out[10], out[11], out[12]);
     let hh = 0.5 * h;
-    out[6] = qw - (qx * wx + qy * wy + qz * wz) * hh;
-    out[7] = qx + (qw * wx + qy * wz - qz * wy) * hh;
-    out[8] = qy + (qw * wy + qz * wx - qx * wz) * hh;
-    out[9] = qz + (qw * wz + qx * wy - qy * wx) * hh;
+    let (wx, wy, wz) = (out[10] * hh, out[11] * hh, out[12] * hh);
+    out[6] = qx.neg_mul_add(wx, qy.neg_mul_add(wy, qz.neg_mul_add(wz, qw)));
+    out[7] = qw.mul_add(wx, qy.mul_add(wz, qz.neg_mul_add(wy, qx)));
+    out[8] = qw.mul_add(wy, qz.mul_add(wx, qx.neg_mul_add(wz, qy)));
+    out[9] = qw.mul_add(wz, qx.mul_add(wy, qy.neg_mul_add(wx, qz)));
     normalize_quaternion(&mut out);
-    unrolled!(i in [0, 1, 2, 3] {
-        out[13 + i] += (cmd[i] - x[13 + i]) * lag;
-    });
-    out
+    let mut o_next = *o;
+    for i in 0..4 {
+        o_next[i] = (cmd[i] - o[i]).mul_add(lag.gain, o[i]);
+    }
+    (out, o_next)
 }
 
 /// Advance every lane of a block by `substeps` steps of `h` seconds under the held rotor
-/// speed command `cmd` (rad/s), with `integrator`. The semi-implicit path reads
-/// `plant.motor_lag_factor`, which must have been computed for `h`.
+/// speed command `cmd` (rad/s), with `integrator`. Reads the motor-lag factors of `plant`,
+/// which must have been computed for `h` (`PlantBlock::set_substep`).
 #[inline(always)]
-pub(crate) fn integrate_block(
+pub(crate) fn integrate_block<I: Isa>(
     state: &mut StateBlock,
     plant: &PlantBlock,
     shared: &PlantShared,
@@ -266,21 +329,26 @@ pub(crate) fn integrate_block(
     substeps: usize,
     integrator: Integrator,
 ) {
-    let p = plant_of(plant, shared);
-    let c = cmd.map(F);
-    let mut x = load(state);
+    let p = plant_of::<I>(plant, shared);
+    let c = cmd.each_ref().map(F::load);
+    let lag = Lag {
+        decay_half: F::load(&plant.motor_decay_half),
+        decay: F::load(&plant.motor_decay),
+        gain: F::load(&plant.motor_lag_gain),
+    };
+    let (mut x, mut o) = load::<I>(state);
     match integrator {
         Integrator::Rk4 => {
+            let mut u = wrench(&o, &p);
             for _ in 0..substeps {
-                x = rk4(&x, &p, &c, h);
+                (x, o, u) = rk4(&x, &o, &u, &p, &c, &lag, h);
             }
         }
         Integrator::SemiImplicitEuler => {
-            let lag = F(plant.motor_lag_factor);
             for _ in 0..substeps {
-                x = semi_implicit(&x, &p, &c, lag, h);
+                (x, o) = semi_implicit(&x, &o, &p, &c, &lag, h);
             }
         }
     }
-    store(state, &x);
+    store(state, &x, &o);
 }

@@ -1,151 +1,498 @@
-//! `F`: [`LANES`] f32 values operated on together. Each operator is a fixed-length loop over the
-//! lanes that LLVM turns into one SIMD instruction (two on SSE), so kernels written with `F` are
-//! vectorised across envs by construction instead of by the optimiser's guess.
+//! `F<I>`: [`LANES`] f32 values operated on together, in the registers of instruction set `I`.
+//!
+//! The kernels are written once on `F<I>` and compiled three times (see `crate::kernel`):
+//! - [`Avx512`]: one `__m512` per `F`, explicit AVX-512F intrinsics, fused multiply-add;
+//! - [`Avx2`]: two `__m256`, explicit AVX2 + FMA intrinsics, fused multiply-add;
+//! - [`Scalar`]: a `[f32; LANES]` and lane loops (LLVM vectorises them for the baseline target),
+//!   with [`F::mul_add`] as a multiply then an add (a fused one would be a libm call per lane on
+//!   a CPU without FMA).
+//!
+//! Explicit intrinsics, not lane loops, in the two AVX builds: with `f32::mul_add` in lane loops
+//! LLVM's SLP vectoriser split much of the kernel into 256-bit halves and shuffles (measured 15-38 %
+//! slower than without FMA). Every operation except `mul_add` rounds the same in every build
+//! (IEEE 754 add, sub, mul, div, sqrt; exact min, max, abs, neg, select), so the two AVX builds
+//! are bit-identical to each other and differ from the scalar build only where a fused
+//! multiply-add skips a rounding (tested in `crate::tests`).
 
 use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub};
 
 use crate::blocks::{LANES, Lane};
 
-/// One f32 per lane.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[repr(transparent)]
-pub(crate) struct F(pub Lane);
+/// An instruction set the kernels can be compiled for: how one `F` is held and operated on.
+///
+/// # Safety contract of the AVX impls
+/// `Avx2` and `Avx512` call `std::arch` intrinsics from `#[inline(always)]` functions without a
+/// `#[target_feature]` of their own. They are instantiated only by `crate::kernel`'s
+/// `task_body_avx2` / `task_body_avx512`, which carry the target features and are called only
+/// after `is_x86_feature_detected!` said the CPU has them.
+pub(crate) trait Isa: Copy + 'static {
+    /// The register(s) of one `F`.
+    type R: Copy;
+    fn splat(v: f32) -> Self::R;
+    fn load(l: &Lane) -> Self::R;
+    fn store(r: Self::R) -> Lane;
+    fn add(a: Self::R, b: Self::R) -> Self::R;
+    fn sub(a: Self::R, b: Self::R) -> Self::R;
+    fn mul(a: Self::R, b: Self::R) -> Self::R;
+    fn div(a: Self::R, b: Self::R) -> Self::R;
+    /// a * b + c (fused in the AVX builds).
+    fn mul_add(a: Self::R, b: Self::R, c: Self::R) -> Self::R;
+    /// a * b - c (fused in the AVX builds).
+    fn mul_sub(a: Self::R, b: Self::R, c: Self::R) -> Self::R;
+    /// c - a * b (fused in the AVX builds).
+    fn neg_mul_add(a: Self::R, b: Self::R, c: Self::R) -> Self::R;
+    /// -(a * b) - c (fused in the AVX builds).
+    fn neg_mul_sub(a: Self::R, b: Self::R, c: Self::R) -> Self::R;
+    /// `a < b ? a : b` per lane.
+    fn min(a: Self::R, b: Self::R) -> Self::R;
+    /// `a > b ? a : b` per lane.
+    fn max(a: Self::R, b: Self::R) -> Self::R;
+    fn sqrt(a: Self::R) -> Self::R;
+    fn abs(a: Self::R) -> Self::R;
+    fn neg(a: Self::R) -> Self::R;
+    /// Per lane: `a` where x > than, else `b`.
+    fn gt_select(x: Self::R, than: Self::R, a: Self::R, b: Self::R) -> Self::R;
+    /// Per lane: `a` where x != other (or unordered), else `b`.
+    fn ne_select(x: Self::R, other: Self::R, a: Self::R, b: Self::R) -> Self::R;
+}
 
-macro_rules! lanewise {
-    ($trait:ident, $method:ident, $op:tt) => {
-        impl $trait for F {
-            type Output = F;
+/// One f32 per lane.
+#[repr(transparent)]
+pub(crate) struct F<I: Isa>(I::R);
+
+impl<I: Isa> Clone for F<I> {
+    #[inline(always)]
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<I: Isa> Copy for F<I> {}
+
+macro_rules! binary {
+    ($trait:ident, $method:ident) => {
+        impl<I: Isa> $trait for F<I> {
+            type Output = F<I>;
             #[inline(always)]
-            fn $method(self, o: F) -> F {
-                let mut r = [0.0; LANES];
-                for i in 0..LANES {
-                    r[i] = self.0[i] $op o.0[i];
-                }
-                F(r)
+            fn $method(self, o: F<I>) -> F<I> {
+                F(I::$method(self.0, o.0))
             }
         }
-        impl $trait<f32> for F {
-            type Output = F;
+        impl<I: Isa> $trait<f32> for F<I> {
+            type Output = F<I>;
             #[inline(always)]
-            fn $method(self, o: f32) -> F {
-                let mut r = [0.0; LANES];
-                for i in 0..LANES {
-                    r[i] = self.0[i] $op o;
-                }
-                F(r)
+            fn $method(self, o: f32) -> F<I> {
+                F(I::$method(self.0, I::splat(o)))
             }
         }
-        impl $trait<F> for f32 {
-            type Output = F;
+        impl<I: Isa> $trait<F<I>> for f32 {
+            type Output = F<I>;
             #[inline(always)]
-            fn $method(self, o: F) -> F {
-                let mut r = [0.0; LANES];
-                for i in 0..LANES {
-                    r[i] = self $op o.0[i];
-                }
-                F(r)
+            fn $method(self, o: F<I>) -> F<I> {
+                F(I::$method(I::splat(self), o.0))
             }
         }
     };
 }
 
-lanewise!(Add, add, +);
-lanewise!(Sub, sub, -);
-lanewise!(Mul, mul, *);
-lanewise!(Div, div, /);
+binary!(Add, add);
+binary!(Sub, sub);
+binary!(Mul, mul);
+binary!(Div, div);
 
-impl Neg for F {
-    type Output = F;
+impl<I: Isa> Neg for F<I> {
+    type Output = F<I>;
     #[inline(always)]
-    fn neg(self) -> F {
-        self.map(|x| -x)
+    fn neg(self) -> F<I> {
+        F(I::neg(self.0))
     }
 }
 
-impl AddAssign for F {
+impl<I: Isa> AddAssign for F<I> {
     #[inline(always)]
-    fn add_assign(&mut self, o: F) {
+    fn add_assign(&mut self, o: F<I>) {
         *self = *self + o;
     }
 }
 
-impl F {
+impl<I: Isa> F<I> {
     #[inline(always)]
-    pub fn splat(v: f32) -> F {
-        F([v; LANES])
+    pub fn splat(v: f32) -> Self {
+        F(I::splat(v))
     }
 
     #[inline(always)]
-    fn map(self, f: impl Fn(f32) -> f32) -> F {
-        let mut r = [0.0; LANES];
-        for i in 0..LANES {
-            r[i] = f(self.0[i]);
-        }
-        F(r)
+    pub fn load(l: &Lane) -> Self {
+        F(I::load(l))
     }
 
     #[inline(always)]
-    fn zip(self, o: F, f: impl Fn(f32, f32) -> f32) -> F {
-        let mut r = [0.0; LANES];
-        for i in 0..LANES {
-            r[i] = f(self.0[i], o.0[i]);
-        }
-        F(r)
+    pub fn lanes(self) -> Lane {
+        I::store(self.0)
+    }
+
+    /// self * b + c: one rounding in the AVX builds, two in the scalar one.
+    #[inline(always)]
+    pub fn mul_add(self, b: impl Into<F<I>>, c: F<I>) -> Self {
+        F(I::mul_add(self.0, b.into().0, c.0))
+    }
+
+    /// self * b - c: one rounding in the AVX builds, two in the scalar one.
+    #[inline(always)]
+    pub fn mul_sub(self, b: impl Into<F<I>>, c: F<I>) -> Self {
+        F(I::mul_sub(self.0, b.into().0, c.0))
+    }
+
+    /// c - self * b: one rounding in the AVX builds, two in the scalar one.
+    #[inline(always)]
+    pub fn neg_mul_add(self, b: impl Into<F<I>>, c: F<I>) -> Self {
+        F(I::neg_mul_add(self.0, b.into().0, c.0))
+    }
+
+    /// -(self * b) - c: one rounding in the AVX builds, two in the scalar one.
+    #[inline(always)]
+    pub fn neg_mul_sub(self, b: impl Into<F<I>>, c: F<I>) -> Self {
+        F(I::neg_mul_sub(self.0, b.into().0, c.0))
     }
 
     #[inline(always)]
-    pub fn sqrt(self) -> F {
-        self.map(f32::sqrt)
+    pub fn sqrt(self) -> Self {
+        F(I::sqrt(self.0))
     }
 
     #[inline(always)]
-    pub fn abs(self) -> F {
-        self.map(f32::abs)
+    pub fn abs(self) -> Self {
+        F(I::abs(self.0))
     }
 
     /// Lane-wise minimum (inputs are never NaN in the kernels).
     #[inline(always)]
-    pub fn min(self, o: F) -> F {
-        self.zip(o, |a, b| if a < b { a } else { b })
+    pub fn min(self, o: F<I>) -> Self {
+        F(I::min(self.0, o.0))
     }
 
     /// Lane-wise maximum (inputs are never NaN in the kernels).
     #[inline(always)]
-    pub fn max(self, o: F) -> F {
-        self.zip(o, |a, b| if a > b { a } else { b })
+    pub fn max(self, o: F<I>) -> Self {
+        F(I::max(self.0, o.0))
     }
 
     #[inline(always)]
-    pub fn clamp(self, lo: F, hi: F) -> F {
+    pub fn clamp(self, lo: F<I>, hi: F<I>) -> Self {
         self.max(lo).min(hi)
     }
 
     /// Per lane: `a` where self > `than`, else `b`.
     #[inline(always)]
-    pub fn gt_select(self, than: F, a: F, b: F) -> F {
-        let mut r = [0.0; LANES];
-        for i in 0..LANES {
-            r[i] = if self.0[i] > than.0[i] {
-                a.0[i]
-            } else {
-                b.0[i]
-            };
-        }
-        F(r)
+    pub fn gt_select(self, than: F<I>, a: F<I>, b: F<I>) -> Self {
+        F(I::gt_select(self.0, than.0, a.0, b.0))
     }
 
     /// Per lane: `a` where self != `other`, else `b`.
     #[inline(always)]
-    pub fn ne_select(self, other: F, a: F, b: F) -> F {
-        let mut r = [0.0; LANES];
-        for i in 0..LANES {
-            r[i] = if self.0[i] != other.0[i] {
-                a.0[i]
-            } else {
-                b.0[i]
-            };
+    pub fn ne_select(self, other: F<I>, a: F<I>, b: F<I>) -> Self {
+        F(I::ne_select(self.0, other.0, a.0, b.0))
+    }
+}
+
+impl<I: Isa> From<f32> for F<I> {
+    #[inline(always)]
+    fn from(v: f32) -> Self {
+        F::splat(v)
+    }
+}
+
+/// The portable build: lane loops, no fused multiply-add.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Scalar;
+
+#[inline(always)]
+fn lanewise(f: impl Fn(usize) -> f32) -> Lane {
+    let mut r = [0.0; LANES];
+    for i in 0..LANES {
+        r[i] = f(i);
+    }
+    r
+}
+
+impl Isa for Scalar {
+    type R = Lane;
+    #[inline(always)]
+    fn splat(v: f32) -> Lane {
+        [v; LANES]
+    }
+    #[inline(always)]
+    fn load(l: &Lane) -> Lane {
+        *l
+    }
+    #[inline(always)]
+    fn store(r: Lane) -> Lane {
+        r
+    }
+    #[inline(always)]
+    fn add(a: Lane, b: Lane) -> Lane {
+        lanewise(|i| a[i] + b[i])
+    }
+    #[inline(always)]
+    fn sub(a: Lane, b: Lane) -> Lane {
+        lanewise(|i| a[i] - b[i])
+    }
+    #[inline(always)]
+    fn mul(a: Lane, b: Lane) -> Lane {
+        lanewise(|i| a[i] * b[i])
+    }
+    #[inline(always)]
+    fn div(a: Lane, b: Lane) -> Lane {
+        lanewise(|i| a[i] / b[i])
+    }
+    #[inline(always)]
+    fn mul_add(a: Lane, b: Lane, c: Lane) -> Lane {
+        lanewise(|i| a[i] * b[i] + c[i])
+    }
+    #[inline(always)]
+    fn mul_sub(a: Lane, b: Lane, c: Lane) -> Lane {
+        lanewise(|i| a[i] * b[i] - c[i])
+    }
+    #[inline(always)]
+    fn neg_mul_add(a: Lane, b: Lane, c: Lane) -> Lane {
+        lanewise(|i| c[i] - a[i] * b[i])
+    }
+    #[inline(always)]
+    fn neg_mul_sub(a: Lane, b: Lane, c: Lane) -> Lane {
+        lanewise(|i| -(a[i] * b[i]) - c[i])
+    }
+    #[inline(always)]
+    fn min(a: Lane, b: Lane) -> Lane {
+        lanewise(|i| if a[i] < b[i] { a[i] } else { b[i] })
+    }
+    #[inline(always)]
+    fn max(a: Lane, b: Lane) -> Lane {
+        lanewise(|i| if a[i] > b[i] { a[i] } else { b[i] })
+    }
+    #[inline(always)]
+    fn sqrt(a: Lane) -> Lane {
+        lanewise(|i| a[i].sqrt())
+    }
+    #[inline(always)]
+    fn abs(a: Lane) -> Lane {
+        lanewise(|i| a[i].abs())
+    }
+    #[inline(always)]
+    fn neg(a: Lane) -> Lane {
+        lanewise(|i| -a[i])
+    }
+    #[inline(always)]
+    fn gt_select(x: Lane, than: Lane, a: Lane, b: Lane) -> Lane {
+        lanewise(|i| if x[i] > than[i] { a[i] } else { b[i] })
+    }
+    #[inline(always)]
+    fn ne_select(x: Lane, other: Lane, a: Lane, b: Lane) -> Lane {
+        lanewise(|i| if x[i] != other[i] { a[i] } else { b[i] })
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub(crate) use x86::{Avx2, Avx512};
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    // SAFETY (every `unsafe` block of this module): the intrinsics need AVX2 + FMA (`Avx2`) or
+    // AVX-512F (`Avx512`), which the only callers checked at run time (see the trait docs).
+    use std::arch::x86_64::*;
+
+    use super::Isa;
+    use crate::blocks::{LANES, Lane};
+
+    /// AVX2 + FMA: a block is two 256-bit registers.
+    #[derive(Debug, Clone, Copy)]
+    pub(crate) struct Avx2;
+
+    /// AVX-512F: a block is one 512-bit register.
+    #[derive(Debug, Clone, Copy)]
+    pub(crate) struct Avx512;
+
+    macro_rules! pair {
+        ($f:ident, $($x:ident),+) => {
+            unsafe { [$f($($x[0]),+), $f($($x[1]),+)] }
+        };
+    }
+
+    impl Isa for Avx2 {
+        type R = [__m256; 2];
+        #[inline(always)]
+        fn splat(v: f32) -> Self::R {
+            let x = unsafe { _mm256_set1_ps(v) };
+            [x, x]
         }
-        F(r)
+        #[inline(always)]
+        fn load(l: &Lane) -> Self::R {
+            let p = l.as_ptr();
+            // SAFETY: `l` holds LANES = 16 f32, two unaligned 8-lane loads stay inside it.
+            unsafe { [_mm256_loadu_ps(p), _mm256_loadu_ps(p.add(LANES / 2))] }
+        }
+        #[inline(always)]
+        fn store(r: Self::R) -> Lane {
+            let mut l = [0.0; LANES];
+            let p = l.as_mut_ptr();
+            // SAFETY: two 8-lane stores inside the 16-lane array.
+            unsafe {
+                _mm256_storeu_ps(p, r[0]);
+                _mm256_storeu_ps(p.add(LANES / 2), r[1]);
+            }
+            l
+        }
+        #[inline(always)]
+        fn add(a: Self::R, b: Self::R) -> Self::R {
+            pair!(_mm256_add_ps, a, b)
+        }
+        #[inline(always)]
+        fn sub(a: Self::R, b: Self::R) -> Self::R {
+            pair!(_mm256_sub_ps, a, b)
+        }
+        #[inline(always)]
+        fn mul(a: Self::R, b: Self::R) -> Self::R {
+            pair!(_mm256_mul_ps, a, b)
+        }
+        #[inline(always)]
+        fn div(a: Self::R, b: Self::R) -> Self::R {
+            pair!(_mm256_div_ps, a, b)
+        }
+        #[inline(always)]
+        fn mul_add(a: Self::R, b: Self::R, c: Self::R) -> Self::R {
+            pair!(_mm256_fmadd_ps, a, b, c)
+        }
+        #[inline(always)]
+        fn mul_sub(a: Self::R, b: Self::R, c: Self::R) -> Self::R {
+            pair!(_mm256_fmsub_ps, a, b, c)
+        }
+        #[inline(always)]
+        fn neg_mul_add(a: Self::R, b: Self::R, c: Self::R) -> Self::R {
+            pair!(_mm256_fnmadd_ps, a, b, c)
+        }
+        #[inline(always)]
+        fn neg_mul_sub(a: Self::R, b: Self::R, c: Self::R) -> Self::R {
+            pair!(_mm256_fnmsub_ps, a, b, c)
+        }
+        #[inline(always)]
+        fn min(a: Self::R, b: Self::R) -> Self::R {
+            pair!(_mm256_min_ps, a, b)
+        }
+        #[inline(always)]
+        fn max(a: Self::R, b: Self::R) -> Self::R {
+            pair!(_mm256_max_ps, a, b)
+        }
+        #[inline(always)]
+        fn sqrt(a: Self::R) -> Self::R {
+            pair!(_mm256_sqrt_ps, a)
+        }
+        #[inline(always)]
+        fn abs(a: Self::R) -> Self::R {
+            let m = unsafe { _mm256_set1_ps(-0.0) };
+            unsafe { [_mm256_andnot_ps(m, a[0]), _mm256_andnot_ps(m, a[1])] }
+        }
+        #[inline(always)]
+        fn neg(a: Self::R) -> Self::R {
+            let m = unsafe { _mm256_set1_ps(-0.0) };
+            unsafe { [_mm256_xor_ps(a[0], m), _mm256_xor_ps(a[1], m)] }
+        }
+        #[inline(always)]
+        fn gt_select(x: Self::R, than: Self::R, a: Self::R, b: Self::R) -> Self::R {
+            let sel = |k: usize| unsafe {
+                _mm256_blendv_ps(b[k], a[k], _mm256_cmp_ps::<_CMP_GT_OQ>(x[k], than[k]))
+            };
+            [sel(0), sel(1)]
+        }
+        #[inline(always)]
+        fn ne_select(x: Self::R, other: Self::R, a: Self::R, b: Self::R) -> Self::R {
+            let sel = |k: usize| unsafe {
+                _mm256_blendv_ps(b[k], a[k], _mm256_cmp_ps::<_CMP_NEQ_UQ>(x[k], other[k]))
+            };
+            [sel(0), sel(1)]
+        }
+    }
+
+    impl Isa for Avx512 {
+        type R = __m512;
+        #[inline(always)]
+        fn splat(v: f32) -> __m512 {
+            unsafe { _mm512_set1_ps(v) }
+        }
+        #[inline(always)]
+        fn load(l: &Lane) -> __m512 {
+            // SAFETY: `l` holds exactly 16 f32.
+            unsafe { _mm512_loadu_ps(l.as_ptr()) }
+        }
+        #[inline(always)]
+        fn store(r: __m512) -> Lane {
+            let mut l = [0.0; LANES];
+            // SAFETY: one 16-lane store into the 16-lane array.
+            unsafe { _mm512_storeu_ps(l.as_mut_ptr(), r) };
+            l
+        }
+        #[inline(always)]
+        fn add(a: __m512, b: __m512) -> __m512 {
+            unsafe { _mm512_add_ps(a, b) }
+        }
+        #[inline(always)]
+        fn sub(a: __m512, b: __m512) -> __m512 {
+            unsafe { _mm512_sub_ps(a, b) }
+        }
+        #[inline(always)]
+        fn mul(a: __m512, b: __m512) -> __m512 {
+            unsafe { _mm512_mul_ps(a, b) }
+        }
+        #[inline(always)]
+        fn div(a: __m512, b: __m512) -> __m512 {
+            unsafe { _mm512_div_ps(a, b) }
+        }
+        #[inline(always)]
+        fn mul_add(a: __m512, b: __m512, c: __m512) -> __m512 {
+            unsafe { _mm512_fmadd_ps(a, b, c) }
+        }
+        #[inline(always)]
+        fn mul_sub(a: __m512, b: __m512, c: __m512) -> __m512 {
+            unsafe { _mm512_fmsub_ps(a, b, c) }
+        }
+        #[inline(always)]
+        fn neg_mul_add(a: __m512, b: __m512, c: __m512) -> __m512 {
+            unsafe { _mm512_fnmadd_ps(a, b, c) }
+        }
+        #[inline(always)]
+        fn neg_mul_sub(a: __m512, b: __m512, c: __m512) -> __m512 {
+            unsafe { _mm512_fnmsub_ps(a, b, c) }
+        }
+        #[inline(always)]
+        fn min(a: __m512, b: __m512) -> __m512 {
+            unsafe { _mm512_min_ps(a, b) }
+        }
+        #[inline(always)]
+        fn max(a: __m512, b: __m512) -> __m512 {
+            unsafe { _mm512_max_ps(a, b) }
+        }
+        #[inline(always)]
+        fn sqrt(a: __m512) -> __m512 {
+            unsafe { _mm512_sqrt_ps(a) }
+        }
+        #[inline(always)]
+        fn abs(a: __m512) -> __m512 {
+            unsafe { _mm512_abs_ps(a) }
+        }
+        #[inline(always)]
+        fn neg(a: __m512) -> __m512 {
+            unsafe {
+                _mm512_castsi512_ps(_mm512_xor_si512(
+                    _mm512_castps_si512(a),
+                    _mm512_set1_epi32(i32::MIN),
+                ))
+            }
+        }
+        #[inline(always)]
+        fn gt_select(x: __m512, than: __m512, a: __m512, b: __m512) -> __m512 {
+            unsafe { _mm512_mask_blend_ps(_mm512_cmp_ps_mask::<_CMP_GT_OQ>(x, than), b, a) }
+        }
+        #[inline(always)]
+        fn ne_select(x: __m512, other: __m512, a: __m512, b: __m512) -> __m512 {
+            unsafe { _mm512_mask_blend_ps(_mm512_cmp_ps_mask::<_CMP_NEQ_UQ>(x, other), b, a) }
+        }
     }
 }
 
@@ -153,23 +500,56 @@ impl F {
 mod tests {
     use super::*;
 
-    #[test]
-    fn operators_are_lanewise() {
+    fn check<I: Isa>() {
         let mut a = [0.0; LANES];
         for (i, v) in a.iter_mut().enumerate() {
             *v = i as f32 - 3.0;
         }
-        let x = F(a);
-        let y = x * x + 1.0;
+        let x = F::<I>::load(&a);
+        let y = (x * x + 1.0).lanes();
+        let f = x.mul_add(x, F::splat(1.0)).lanes();
+        let fs = x.mul_sub(x, F::splat(1.0)).lanes();
+        let fn_ = x.neg_mul_add(x, F::splat(1.0)).lanes();
+        let fns = x.neg_mul_sub(x, F::splat(1.0)).lanes();
+        let abs = x.abs().lanes();
+        let neg = (-x).lanes();
+        let clamped = x.clamp(F::splat(-1.0), F::splat(2.0)).lanes();
+        let s = x
+            .gt_select(F::splat(0.0), F::splat(1.0), F::splat(-1.0))
+            .lanes();
+        let n = x
+            .ne_select(F::splat(0.0), F::splat(1.0), F::splat(-1.0))
+            .lanes();
+        let sq = (x * x).sqrt().lanes();
+        let d = (1.0 / (x * x + 1.0)).lanes();
         for i in 0..LANES {
-            assert_eq!(y.0[i], a[i] * a[i] + 1.0);
-            assert_eq!(x.abs().0[i], a[i].abs());
-            assert_eq!(
-                x.clamp(F::splat(-1.0), F::splat(2.0)).0[i],
-                a[i].clamp(-1.0, 2.0)
-            );
-            let s = x.gt_select(F::splat(0.0), F::splat(1.0), F::splat(-1.0)).0[i];
-            assert_eq!(s, if a[i] > 0.0 { 1.0 } else { -1.0 });
+            assert_eq!(y[i], a[i] * a[i] + 1.0);
+            // Exact in every build: small integers.
+            assert_eq!(f[i], a[i] * a[i] + 1.0);
+            assert_eq!(fs[i], a[i] * a[i] - 1.0);
+            assert_eq!(fn_[i], 1.0 - a[i] * a[i]);
+            assert_eq!(fns[i], -(a[i] * a[i]) - 1.0);
+            assert_eq!(abs[i], a[i].abs());
+            assert_eq!(neg[i].to_bits(), (-a[i]).to_bits());
+            assert_eq!(clamped[i], a[i].clamp(-1.0, 2.0));
+            assert_eq!(s[i], if a[i] > 0.0 { 1.0 } else { -1.0 });
+            assert_eq!(n[i], if a[i] != 0.0 { 1.0 } else { -1.0 });
+            assert_eq!(sq[i], a[i].abs());
+            assert_eq!(d[i], 1.0 / (a[i] * a[i] + 1.0));
+        }
+    }
+
+    #[test]
+    fn operators_are_lanewise() {
+        check::<Scalar>();
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            check::<Avx2>();
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            check::<Avx512>();
         }
     }
 }

@@ -215,40 +215,70 @@ fn bad_arguments_are_errors() {
     assert!(QuadrotorBatch::new(1, QuadrotorParams::default(), f32::NAN, 0).is_err());
 }
 
-#[test]
-fn simd_builds_are_bit_identical_to_the_baseline() {
-    use std::sync::atomic::Ordering;
+fn run_path(path: crate::kernel::Path) -> QuadrotorBatch {
     let params = QuadrotorParams {
         randomization: Randomization::default_ranges(),
         drag_quadratic: 0.01,
         ..Default::default()
     };
-    let mut a = QuadrotorBatch::new(37, params, 0.005, 9).unwrap();
-    let mut b = a.clone();
+    let mut b = QuadrotorBatch::new(37, params, 0.005, 9).unwrap();
+    b.set_path(path);
     let cmd: Vec<f32> = (0..37 * 3)
         .map(|i| ((i * 13 % 17) as f32 - 8.0) * 0.3)
         .collect();
     let yaw: Vec<f32> = (0..37).map(|i| (i % 5) as f32 * 0.2 - 0.4).collect();
     for _ in 0..200 {
-        a.step(&cmd, Some(&yaw), 0.01).unwrap();
-    }
-    crate::kernel::FORCE_BASELINE.store(true, Ordering::Relaxed);
-    for _ in 0..200 {
         b.step(&cmd, Some(&yaw), 0.01).unwrap();
     }
-    crate::kernel::FORCE_BASELINE.store(false, Ordering::Relaxed);
-    for f in [
-        StateField::Position,
-        StateField::Velocity,
-        StateField::Quaternion,
-        StateField::AngularVelocity,
-        StateField::RotorSpeed,
-    ] {
+    b
+}
+
+const FIELDS: [StateField; 5] = [
+    StateField::Position,
+    StateField::Velocity,
+    StateField::Quaternion,
+    StateField::AngularVelocity,
+    StateField::RotorSpeed,
+];
+
+#[test]
+fn avx_builds_are_bit_identical() {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+    {
+        use crate::kernel::Path;
+        let (a, b) = (run_path(Path::Auto), run_path(Path::Avx2));
+        for f in FIELDS {
+            let (x, y) = (state(&a, f), state(&b, f));
+            assert!(
+                x.iter().zip(&y).all(|(p, q)| p.to_bits() == q.to_bits()),
+                "{f:?} differs between the AVX-512 and the AVX2 build"
+            );
+        }
+    }
+}
+
+/// The AVX builds fuse multiply-adds (one rounding) where the baseline build rounds twice, so
+/// they are not bit-identical to it. Bound: 2 s of randomised vehicles, quadratic drag, yaw rates
+/// and saturating commands (200 steps of 2 substeps) end within 1e-5 of each other relative to
+/// max(1, |value|) (measured: 8e-7 worst, on the body rates; float32's epsilon is 1.2e-7).
+/// Each step's rounding differences are of the order of epsilon and the closed loop damps them;
+/// a difference that kept growing (a wrong fused term, a lane mix-up) would be far outside.
+#[test]
+fn simd_builds_match_the_baseline_to_rounding() {
+    use crate::kernel::Path;
+    let (a, b) = (run_path(Path::Auto), run_path(Path::Baseline));
+    for f in FIELDS {
         let (x, y) = (state(&a, f), state(&b, f));
-        assert!(
-            x.iter().zip(&y).all(|(p, q)| p.to_bits() == q.to_bits()),
-            "{f:?} differs between the SIMD and the baseline build"
-        );
+        let worst = x
+            .iter()
+            .zip(&y)
+            .map(|(p, q)| (p - q).abs() / q.abs().max(1.0))
+            .fold(0.0, f32::max);
+        println!("{f:?}: worst relative difference {worst:e}");
+        assert!(worst < 1e-5, "{f:?}: SIMD vs baseline {worst:e}");
     }
 }
 
