@@ -59,7 +59,7 @@ pub(crate) struct CommandBlock {
 
 #[inline(always)]
 fn normalized<I: Isa>(v: V3<F<I>>) -> V3<F<I>> {
-    let inv = 1.0 / dot(v, v).sqrt();
+    let inv = dot(v, v).rsqrt();
     [v[0] * inv, v[1] * inv, v[2] * inv]
 }
 
@@ -91,10 +91,11 @@ pub(crate) fn control_block<I: Isa>(
     // Heading frame of the command: the body x axis projected on the ground (the desired heading
     // when the body x axis is vertical).
     let (bx, by) = (r[0][0], r[1][0]);
-    let bn = by.mul_add(by, bx * bx).sqrt();
-    let inv_bn = 1.0 / bn.max(splat(1e-3));
-    let cx = bn.gt_select(splat(1e-3), bx * inv_bn, hx);
-    let cy = bn.gt_select(splat(1e-3), by * inv_bn, hy);
+    // |(bx, by)| > 1e-3, compared squared.
+    let bn2 = by.mul_add(by, bx * bx);
+    let inv_bn = bn2.max(splat(1e-6)).rsqrt();
+    let cx = bn2.gt_select(splat(1e-6), bx * inv_bn, hx);
+    let cy = bn2.gt_select(splat(1e-6), by * inv_bn, hy);
     let vc = lanes3::<I>(&cmd.velocity);
     let v_des = [
         cx.mul_sub(vc[0], cy * vc[1]),
@@ -137,14 +138,16 @@ pub(crate) fn control_block<I: Isa>(
         splat(model.min_vertical_accel),
         splat(model.max_vertical_accel),
     );
-    let horiz = a[1].mul_add(a[1], a[0] * a[0]).sqrt();
+    // The horizontal part's norm and its bound (> 0: az >= min_vertical_accel > 0), compared
+    // and divided as squares and a reciprocal square root.
+    let horiz2 = a[1].mul_add(a[1], a[0] * a[0]);
     let horiz_max = az * model.tan_max_tilt;
-    let shrink = (horiz_max / horiz.max(splat(1e-12))).min(splat(1.0));
+    let shrink = (horiz_max * horiz2.max(splat(1e-24)).rsqrt()).min(splat(1.0));
     let acc = [a[0] * shrink, a[1] * shrink, az];
 
     // 2. Reference model and integral (clamped, conditional). `limited` is 1 where step 1 cut
     // the command on that axis.
-    let xy_limited = horiz.gt_select(horiz_max, splat(1.0), splat(0.0));
+    let xy_limited = horiz2.gt_select(horiz_max * horiz_max, splat(1.0), splat(0.0));
     let z_limited = az_raw.ne_select(az, splat(1.0), splat(0.0));
     let limited = [xy_limited, xy_limited, z_limited];
     let vm = lanes3::<I>(&memory.reference_velocity);
@@ -157,9 +160,9 @@ pub(crate) fn control_block<I: Isa>(
         splat(0.9 * model.min_vertical_accel - model.gravity),
         splat(0.9 * model.max_vertical_accel - model.gravity),
     );
-    let am_h = am[1].mul_add(am[1], am[0] * am[0]).sqrt();
+    let am_h2 = am[1].mul_add(am[1], am[0] * am[0]);
     let am_h_max = (amz + model.gravity) * (0.9 * model.tan_max_tilt);
-    let am_shrink = (am_h_max / am_h.max(splat(1e-12))).min(splat(1.0));
+    let am_shrink = (am_h_max * am_h2.max(splat(1e-24)).rsqrt()).min(splat(1.0));
     let am = [am[0] * am_shrink, am[1] * am_shrink, amz];
     let lim = splat(model.integral_limit);
     let ki = lanes3::<I>(&gains.integral);
@@ -178,7 +181,8 @@ pub(crate) fn control_block<I: Isa>(
     let b3 = [r[0][2], r[1][2], r[2][2]];
     let collective = dot(force, b3);
     let b3d = normalized(force);
-    let b2d = normalized(cross(b3d, [hx, hy, splat(0.0)]));
+    // b3d x h normalised is (force x h) normalised: the two normalisations run side by side.
+    let b2d = normalized(cross(force, [hx, hy, splat(0.0)]));
     let b1d = cross(b2d, b3d);
     // Columns of Rd are b1d, b2d, b3d; M = Rd^T R has M[i][j] = b_id . (column j of R).
     let rc = [
@@ -229,7 +233,7 @@ pub(crate) fn control_block<I: Isa>(
         let cos_a = 1.0 - ang2 * 0.5 + ang2 * ang2 * (1.0 / 24.0);
         let sin_a = ang * (1.0 - ang2 * (1.0 / 6.0));
         let (nx, ny) = (cos_a.mul_sub(hx, sin_a * hy), sin_a.mul_add(hx, cos_a * hy));
-        let inv_h = 1.0 / ny.mul_add(ny, nx * nx).sqrt();
+        let inv_h = ny.mul_add(ny, nx * nx).rsqrt();
         memory.heading = [(nx * inv_h).lanes(), (ny * inv_h).lanes()];
     }
 }

@@ -51,6 +51,51 @@ fn gather<const C: usize>(data: &[f32], b: usize, num_envs: usize) -> [Lane; C] 
     out
 }
 
+/// Blocks whose controllers run back to back before their plants are integrated (see
+/// `task_body`).
+const CHUNK: usize = 8;
+
+/// The rotor speed commands (rad/s) of block `b` under `drive`, updating its controller memory.
+#[inline(always)]
+fn rotor_commands<I: Isa>(
+    s: &StateBlock,
+    m: &mut ControlBlock,
+    g: &GainBlock,
+    b: usize,
+    drive: Drive<'_>,
+    ctx: &StepContext,
+) -> [Lane; 4] {
+    let mut rotor_cmd = [ZERO; 4];
+    match drive {
+        Drive::Velocity(v, yaw) => {
+            let yaw_rate = match yaw {
+                Some(y) => gather::<1>(y, b, ctx.num_envs)[0],
+                None => ZERO,
+            };
+            let cmd = CommandBlock {
+                velocity: gather::<3>(v, b, ctx.num_envs),
+                yaw_rate,
+            };
+            control_block::<I>(s, m, g, &ctx.model, &cmd, ctx.dt, &mut rotor_cmd);
+        }
+        Drive::Rotors(t) => {
+            let thrust = gather::<4>(t, b, ctx.num_envs);
+            let max = ctx.model.mixer.max_thrust;
+            for l in 0..LANES {
+                for i in 0..4 {
+                    rotor_cmd[i][l] =
+                        (clamp(thrust[i][l], 0.0, max) * ctx.model.inv_thrust_coefficient).sqrt();
+                }
+            }
+        }
+    }
+    rotor_cmd
+}
+
+/// The controllers of up to `CHUNK` blocks, then their plants. The controller of one block is a
+/// long dependent chain (five square roots and four divisions in a row), and with the plant's
+/// integration after it in the same iteration the out-of-order window could not reach the next
+/// block's controller; run back to back, independent controllers overlap.
 #[inline(always)]
 fn task_body<I: Isa>(
     state: &mut [StateBlock],
@@ -61,48 +106,21 @@ fn task_body<I: Isa>(
     drive: Drive<'_>,
     ctx: &StepContext,
 ) {
-    for (i, (((s, m), p), g)) in state
-        .iter_mut()
-        .zip(memory.iter_mut())
-        .zip(plant)
-        .zip(gains)
+    let mut rotor_cmd = [[ZERO; 4]; CHUNK];
+    for (c, (((s, m), p), g)) in state
+        .chunks_mut(CHUNK)
+        .zip(memory.chunks_mut(CHUNK))
+        .zip(plant.chunks(CHUNK))
+        .zip(gains.chunks(CHUNK))
         .enumerate()
     {
-        let b = first_block + i;
-        let mut rotor_cmd = [ZERO; 4];
-        match drive {
-            Drive::Velocity(v, yaw) => {
-                let yaw_rate = match yaw {
-                    Some(y) => gather::<1>(y, b, ctx.num_envs)[0],
-                    None => ZERO,
-                };
-                let cmd = CommandBlock {
-                    velocity: gather::<3>(v, b, ctx.num_envs),
-                    yaw_rate,
-                };
-                control_block::<I>(s, m, g, &ctx.model, &cmd, ctx.dt, &mut rotor_cmd);
-            }
-            Drive::Rotors(t) => {
-                let thrust = gather::<4>(t, b, ctx.num_envs);
-                let max = ctx.model.mixer.max_thrust;
-                for l in 0..LANES {
-                    for i in 0..4 {
-                        rotor_cmd[i][l] = (clamp(thrust[i][l], 0.0, max)
-                            * ctx.model.inv_thrust_coefficient)
-                            .sqrt();
-                    }
-                }
-            }
+        let b0 = first_block + c * CHUNK;
+        for (i, ((s, m), g)) in s.iter().zip(m.iter_mut()).zip(g).enumerate() {
+            rotor_cmd[i] = rotor_commands::<I>(s, m, g, b0 + i, drive, ctx);
         }
-        integrate_block::<I>(
-            s,
-            p,
-            &ctx.shared,
-            &rotor_cmd,
-            ctx.h,
-            ctx.substeps,
-            ctx.integrator,
-        );
+        for ((s, p), cmd) in s.iter_mut().zip(p).zip(&rotor_cmd) {
+            integrate_block::<I>(s, p, &ctx.shared, cmd, ctx.h, ctx.substeps, ctx.integrator);
+        }
     }
 }
 

@@ -33,7 +33,7 @@ pub(crate) fn allocate<I: Isa>(f: F<I>, tau: [F<I>; 3], g: &MixerGeometry) -> [F
     let dx = tau[0] * half_inv_arm;
     let dy = tau[1] * half_inv_arm;
     let spread = dx.abs().max(dy.abs());
-    let fit = ((0.5 * g.max_thrust) / spread.max(F::splat(1e-12))).min(F::splat(1.0));
+    let fit = (spread.max(F::splat(1e-12)).recip() * (0.5 * g.max_thrust)).min(F::splat(1.0));
     let (dx, dy) = (dx * fit, dy * fit);
     let a = spread * fit;
     let base = (f * 0.25).clamp(a, t_max - a);

@@ -196,7 +196,7 @@ fn stage<I: Isa>(x: &X<I>, h: f32, k: &X<I>) -> X<I> {
 #[inline(always)]
 fn normalize_quaternion<I: Isa>(x: &mut X<I>) {
     let n2 = x[9].mul_add(x[9], x[8].mul_add(x[8], x[7].mul_add(x[7], x[6] * x[6])));
-    let inv = 1.0 / n2.sqrt();
+    let inv = n2.rsqrt();
     x[6] = x[6] * inv;
     x[7] = x[7] * inv;
     x[8] = x[8] * inv;

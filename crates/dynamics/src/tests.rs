@@ -241,44 +241,30 @@ const FIELDS: [StateField; 5] = [
     StateField::RotorSpeed,
 ];
 
-#[test]
-fn avx_builds_are_bit_identical() {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f")
-        && std::arch::is_x86_feature_detected!("avx2")
-        && std::arch::is_x86_feature_detected!("fma")
-    {
-        use crate::kernel::Path;
-        let (a, b) = (run_path(Path::Auto), run_path(Path::Avx2));
-        for f in FIELDS {
-            let (x, y) = (state(&a, f), state(&b, f));
-            assert!(
-                x.iter().zip(&y).all(|(p, q)| p.to_bits() == q.to_bits()),
-                "{f:?} differs between the AVX-512 and the AVX2 build"
-            );
-        }
-    }
-}
-
-/// The AVX builds fuse multiply-adds (one rounding) where the baseline build rounds twice, so
-/// they are not bit-identical to it. Bound: 2 s of randomised vehicles, quadratic drag, yaw rates
-/// and saturating commands (200 steps of 2 substeps) end within 1e-5 of each other relative to
-/// max(1, |value|) (measured: 8e-7 worst, on the body rates; float32's epsilon is 1.2e-7).
-/// Each step's rounding differences are of the order of epsilon and the closed loop damps them;
-/// a difference that kept growing (a wrong fused term, a lane mix-up) would be far outside.
+/// The AVX builds fuse multiply-adds (one rounding) where the baseline build rounds twice, and
+/// the AVX-512 build takes square roots and reciprocals from a 14-bit estimate and a Newton step
+/// (within 1 ulp, `simd::tests`), so no two builds are bit-identical. Bound: 2 s of randomised
+/// vehicles, quadratic drag, yaw rates and saturating commands (200 steps of 2 substeps) end
+/// within 1e-5 of the baseline relative to max(1, |value|) (measured: 1.5e-6 worst, the AVX2
+/// build's body rates; 9e-7 for AVX-512; float32's epsilon is 1.2e-7). Each step's rounding differences are of
+/// the order of epsilon and the closed loop damps them; a difference that kept growing (a wrong
+/// fused term, a lane mix-up, a bad estimate) would be far outside.
 #[test]
 fn simd_builds_match_the_baseline_to_rounding() {
     use crate::kernel::Path;
-    let (a, b) = (run_path(Path::Auto), run_path(Path::Baseline));
-    for f in FIELDS {
-        let (x, y) = (state(&a, f), state(&b, f));
-        let worst = x
-            .iter()
-            .zip(&y)
-            .map(|(p, q)| (p - q).abs() / q.abs().max(1.0))
-            .fold(0.0, f32::max);
-        println!("{f:?}: worst relative difference {worst:e}");
-        assert!(worst < 1e-5, "{f:?}: SIMD vs baseline {worst:e}");
+    let base = run_path(Path::Baseline);
+    for path in [Path::Auto, Path::Avx2] {
+        let a = run_path(path);
+        for f in FIELDS {
+            let (x, y) = (state(&a, f), state(&base, f));
+            let worst = x
+                .iter()
+                .zip(&y)
+                .map(|(p, q)| (p - q).abs() / q.abs().max(1.0))
+                .fold(0.0, f32::max);
+            println!("{path:?} {f:?}: worst relative difference {worst:e}");
+            assert!(worst < 1e-5, "{path:?} {f:?}: SIMD vs baseline {worst:e}");
+        }
     }
 }
 
