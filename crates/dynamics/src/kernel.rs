@@ -171,9 +171,9 @@ pub(crate) enum Path {
 }
 
 /// Run one task's blocks with the widest SIMD the CPU has (AVX-512F, else AVX2 + FMA, else the
-/// baseline build; `ctx.path` can ask for a narrower one). The two AVX builds are bit-identical;
-/// the baseline build rounds the kernels' multiply-adds twice where the AVX builds fuse them
-/// (see `crate::simd`).
+/// baseline build; `ctx.path` can ask for a narrower one). The builds agree to rounding, not bit
+/// for bit: fused multiply-adds, and AVX-512's square-root and reciprocal estimates (see
+/// `crate::simd`).
 pub(crate) fn run_task(
     state: &mut [StateBlock],
     memory: &mut [ControlBlock],

@@ -1,18 +1,21 @@
 //! `F<I>`: [`LANES`] f32 values operated on together, in the registers of instruction set `I`.
 //!
 //! The kernels are written once on `F<I>` and compiled three times (see `crate::kernel`):
-//! - [`Avx512`]: one `__m512` per `F`, explicit AVX-512F intrinsics, fused multiply-add;
-//! - [`Avx2`]: two `__m256`, explicit AVX2 + FMA intrinsics, fused multiply-add;
+//! - [`Avx512`]: one `__m512` per `F`, explicit AVX-512F intrinsics, fused multiply-add, and
+//!   sqrt, 1 / sqrt and 1 / x from the 14-bit `rsqrt14` / `rcp14` estimates and one Newton step
+//!   (within 1 ulp, measured 0.6 ulp; `vsqrtps` / `vdivps` take 10-12 cycles of the one divider
+//!   per 16 lanes, and seventeen of them per block bounded the step);
+//! - [`Avx2`]: two `__m256`, explicit AVX2 + FMA intrinsics, fused multiply-add, IEEE sqrt and
+//!   division;
 //! - [`Scalar`]: a `[f32; LANES]` and lane loops (LLVM vectorises them for the baseline target),
 //!   with [`F::mul_add`] as a multiply then an add (a fused one would be a libm call per lane on
-//!   a CPU without FMA).
+//!   a CPU without FMA), IEEE sqrt and division.
 //!
 //! Explicit intrinsics, not lane loops, in the two AVX builds: with `f32::mul_add` in lane loops
 //! LLVM's SLP vectoriser split much of the kernel into 256-bit halves and shuffles (measured 15-38 %
-//! slower than without FMA). Every operation except `mul_add` rounds the same in every build
-//! (IEEE 754 add, sub, mul, div, sqrt; exact min, max, abs, neg, select), so the two AVX builds
-//! are bit-identical to each other and differ from the scalar build only where a fused
-//! multiply-add skips a rounding (tested in `crate::tests`).
+//! slower than without FMA). Add, sub, mul, min, max, abs, neg and select round the same in every
+//! build; fused multiply-adds (AVX builds) and the AVX-512 estimates do not, so the builds agree to
+//! rounding, not bit for bit (bounded in `crate::tests`).
 
 use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub};
 
