@@ -199,5 +199,8 @@ pub(crate) fn run_task(
             return;
         }
     }
+    // Only the x86_64 builds can be chosen; elsewhere every path is the baseline.
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = ctx.path;
     task_body::<Scalar>(state, memory, plant, gains, first_block, drive, ctx);
 }
