@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from asyncnav.cli import main
 from asyncnav.training.policy_io import load_policy
 
@@ -70,10 +72,25 @@ def test_the_pretrained_policy_ships_and_flies(tmp_path, capsys):
     assert '"trials": 2' in capsys.readouterr().out
 
 
-def test_fly_with_the_scripted_pilot(tmp_path, capsys):
-    assert main(["fly", "--pilot", "gap", "--out", str(tmp_path), "--density", "0.1"]) == 0
-    assert "scripted gap follower" in capsys.readouterr().out
+@pytest.mark.parametrize(
+    "pilot, name", [("gap", "scripted gap follower"), ("planner", "privileged forest planner")]
+)
+def test_fly_with_a_scripted_pilot(tmp_path, capsys, pilot, name):
+    assert main(["fly", "--pilot", pilot, "--out", str(tmp_path), "--density", "0.1"]) == 0
+    out = capsys.readouterr().out
+    assert name in out
     assert (tmp_path / "flight.png").stat().st_size > 0
+    if pilot == "planner":
+        assert "outcome=goal" in out
+
+
+def test_eval_the_planner_writes_the_issue_keys(tmp_path):
+    out = tmp_path / "planner.json"
+    args = ["eval", "--policy", "planner", "--trials", "4", "--seed", "3", "--json", str(out)]
+    assert main(args) == 0
+    result = json.loads(out.read_text())
+    assert result["trials"] == 4
+    assert result["success_rate"] + result["collision_rate"] + result["timeout_rate"] <= 1.0
 
 
 def test_demo_prints_the_table_and_writes_the_flights(tmp_path, capsys):

@@ -12,7 +12,7 @@ from asyncnav.cli import main
 from asyncnav.models import TEMPolicy
 from asyncnav.training import PPOConfig, PPOLearner
 from asyncnav.training.expert import GapFollower
-from asyncnav.training.imitation import ImitationConfig, behaviour_loss, imitate
+from asyncnav.training.imitation import ImitationConfig, behaviour_loss, imitate, mode_error
 from asyncnav.training.policy_io import load_policy, save_policy
 from asyncnav.training.trainer import TrainConfig, Trainer
 
@@ -129,20 +129,50 @@ def test_behaviour_loss_falls_on_fixed_labels():
     assert after < -1.0 < before, (before, after)
 
 
-def test_dagger_runs_and_its_policy_round_trips(tmp_path):
+def test_mode_error_and_the_mode_loss_use_the_beta_mode():
+    torch.manual_seed(1)
+    policy = TEMPolicy(hidden_dims=(16,)).eval()
+    image, state = torch.rand(8, 1, 13, 60) * 10, torch.randn(8, 17)
+    aoi, label = torch.zeros(8), torch.rand(8, 3) * 2 - 1
+    with torch.no_grad():
+        dist, _ = policy(policy.encode(image), state, aoi)
+        a, b = dist.concentration1, dist.concentration0
+        mode = 2 * (a - 1) / (a + b - 2) - 1  # the Beta's mode, mapped to [-1, 1]
+        nll = behaviour_loss(policy, image, state, aoi, label)
+        with_mode = behaviour_loss(policy, image, state, aoi, label, mode_weight=2.0)
+    assert mode_error(policy, image, state, aoi, label, batch=3) == pytest.approx(
+        float((mode - label).abs().mean()), rel=1e-5
+    )
+    expected = nll + 2.0 * (mode - label).pow(2).sum(-1).mean()
+    assert float(with_mode) == pytest.approx(float(expected), rel=1e-5)
+
+
+@pytest.mark.parametrize("teacher, channels", [("planner", (4, 8, 16)), ("gap", (8, 16, 32))])
+def test_dagger_runs_and_its_policy_round_trips(tmp_path, teacher, channels):
     cfg = ImitationConfig(
-        num_envs=4, iterations=2, steps_per_iteration=20, gradient_steps=5, hidden_dims=(32,)
+        num_envs=4,
+        iterations=2,
+        steps_per_iteration=20,
+        gradient_steps=5,
+        hidden_dims=(32,),
+        teacher=teacher,
+        cnn_channels=channels,
+        mode_loss_weight=1.0,
     )
     policy, history = imitate(cfg, log=lambda _: None)
     assert [h["iteration"] for h in history] == [0, 1]
     assert history[0]["p_expert"] == 1.0 and history[1]["p_expert"] == 0.5
     assert history[-1]["samples"] == 2 * 4 * 10 and history[-1]["env_steps"] == 160
+    assert all(0 <= h["fresh_mode_error"] <= 2 for h in history)
     path = save_policy(policy, tmp_path / "bc.pt", trained_env_steps=160, recipe="test")
     back = load_policy(path)
+    assert back.cnn.channels == channels
     for a, b in zip(policy.state_dict().values(), back.state_dict().values(), strict=True):
         torch.testing.assert_close(a, b)
     with pytest.raises(ValueError, match="iterations >= 1"):
         imitate(ImitationConfig(iterations=0))
+    with pytest.raises(ValueError, match="teacher in planner/gap"):
+        imitate(ImitationConfig(teacher="oracle"))
     with pytest.raises(ValueError, match="unknown imitation config keys"):
         ImitationConfig.from_dict({"iterations": 1, "typo": 3})
 

@@ -24,7 +24,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "fly", help="fly one ForestNav episode with a pilot; write flight.png and flight.gif"
     )
     fly.add_argument(
-        "--pilot", default="pretrained", help="'pretrained', 'gap' (scripted) or a policy file"
+        "--pilot",
+        default="pretrained",
+        help="'pretrained', 'gap' or 'planner' (scripted; the planner sees the true world), or a "
+        "policy file",
     )
     fly.add_argument("--seed", type=int, default=0)
     fly.add_argument("--timing", choices=["ideal", "async", "sync"], default="async")
@@ -42,7 +45,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     train.add_argument("--resume", action="store_true", help="continue from --out/checkpoint.pt")
     train.add_argument("--max-updates", type=int, help="stop after this many PPO updates")
     im = commands.add_parser(
-        "imitate", help="DAgger behaviour cloning of the gap-following pilot (PPO warm start)"
+        "imitate",
+        help="DAgger behaviour cloning of a scripted teacher (the privileged planner by default)",
     )
     im.add_argument("--out", required=True, help="policy file to write (e.g. runs/bc/policy.pt)")
     im.add_argument("--config", help="JSON or TOML file of ImitationConfig fields")
@@ -53,7 +57,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ev.add_argument(
         "--policy",
         default="pretrained",
-        help="policy file, checkpoint, 'pretrained', or 'gap' (the scripted gap follower)",
+        help="policy file, checkpoint, 'pretrained', or a scripted pilot: 'gap' (the gap "
+        "follower) or 'planner' (the privileged planner)",
     )
     ev.add_argument("--trials", type=int, default=100)
     ev.add_argument("--density", type=float, default=0.2)
@@ -189,7 +194,7 @@ def _imitate(args: argparse.Namespace) -> int:
         policy,
         args.out,
         trained_env_steps=history[-1]["env_steps"],
-        recipe=f"DAgger of the gap-following pilot: {json.dumps(dataclasses.asdict(cfg))}",
+        recipe=f"DAgger of the {cfg.teacher} teacher: {json.dumps(dataclasses.asdict(cfg))}",
     )
     Path(out).with_suffix(".history.json").write_text(json.dumps(history, indent=1))
     print(f"policy: {out}")
@@ -200,10 +205,11 @@ def _eval(args: argparse.Namespace) -> int:
     import json
 
     from asyncnav.training.evaluate import evaluate
-    from asyncnav.training.expert import GapFollower
+    from asyncnav.training.pilots import scripted_pilot
     from asyncnav.training.policy_io import load_policy
 
-    policy = GapFollower() if args.policy == "gap" else load_policy(args.policy)
+    scripted = scripted_pilot(args.policy)
+    policy = scripted[0] if scripted else load_policy(args.policy)
     result = evaluate(
         policy,
         trials=args.trials,

@@ -1,8 +1,9 @@
 """Fly ForestNav episodes with a pilot and save pictures of them.
 
-A pilot maps a batch of observations to actions (N, 3) in [-1, 1]: :class:`PolicyPilot` wraps a
-trained :class:`~asyncnav.models.TEMPolicy` (deterministic: the Beta's mode) and
-:class:`GapPilot` the scripted gap follower that teaches it (:mod:`asyncnav.training.expert`).
+A pilot maps a batch of observations and the vector env they came from to actions (N, 3) in
+[-1, 1]: :class:`PolicyPilot` wraps a trained :class:`~asyncnav.models.TEMPolicy`
+(deterministic: the Beta's mode; it ignores the env) and :class:`ScriptedPilot` one of the
+scripted pilots of :mod:`asyncnav.training.pilots`.
 """
 
 from __future__ import annotations
@@ -13,12 +14,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from asyncnav.envs.nav import OUTCOMES, ForestNavEnv
+from asyncnav.envs.nav import OUTCOMES, ForestNavEnv, ForestNavVectorEnv
 from asyncnav.envs.render import write_gif, write_png
 from asyncnav.models import TEMPolicy
-from asyncnav.training.expert import GapFollower
+from asyncnav.training.pilots import scripted_pilot
 
-Pilot = Callable[[dict[str, np.ndarray]], np.ndarray]
+Pilot = Callable[[dict[str, np.ndarray], ForestNavVectorEnv], np.ndarray]
 
 
 class PolicyPilot:
@@ -31,7 +32,7 @@ class PolicyPilot:
         self._z: torch.Tensor | None = None
 
     @torch.no_grad()
-    def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+    def __call__(self, obs: dict[str, np.ndarray], env: ForestNavVectorEnv) -> np.ndarray:
         image = obs["image"]
         if self._image is None or not np.array_equal(image, self._image):
             self._image = image.copy()
@@ -46,20 +47,22 @@ class PolicyPilot:
         return action.numpy()
 
 
-class GapPilot:
-    """The scripted gap follower as a pilot."""
+class ScriptedPilot:
+    """A scripted pilot (anything with ``act_in(env, obs)``) as a pilot."""
 
-    def __init__(self, follower: GapFollower | None = None):
-        self.follower = follower or GapFollower()
+    def __init__(self, scripted):
+        self.scripted = scripted
 
-    def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        return self.follower.act(obs["image"], obs["state"])
+    def __call__(self, obs: dict[str, np.ndarray], env: ForestNavVectorEnv) -> np.ndarray:
+        return self.scripted.act_in(env, obs)
 
 
 def make_pilot(source: str) -> tuple[Pilot, str]:
-    """("gap" | "pretrained" | a policy file or checkpoint) -> (pilot, its description)."""
-    if source == "gap":
-        return GapPilot(), "scripted gap follower"
+    """(a scripted pilot's name: "gap" | "planner" (training.pilots.SCRIPTED); "pretrained";
+    or a policy file or checkpoint) -> (pilot, its description)."""
+    scripted = scripted_pilot(source)
+    if scripted is not None:
+        return ScriptedPilot(scripted[0]), scripted[1]
     from asyncnav.training.policy_io import load_policy
 
     return PolicyPilot(load_policy(source)), f"policy {source}"
@@ -76,7 +79,7 @@ def fly(
     steps, total = 0, 0.0
     while True:
         batch = {k: v[None] for k, v in obs.items()}
-        obs, reward, terminated, truncated, info = env.step(pilot(batch)[0])
+        obs, reward, terminated, truncated, info = env.step(pilot(batch, env.vector)[0])
         steps += 1
         total += reward
         if gif and steps % 10 == 0:

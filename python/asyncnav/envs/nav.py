@@ -220,3 +220,8 @@ class ForestNavEnv(gym.Env):
 
     def render(self):
         return self._vec.render()
+
+    @property
+    def vector(self) -> ForestNavVectorEnv:
+        """The batch-of-one vector env underneath (scripted pilots read its world)."""
+        return self._vec

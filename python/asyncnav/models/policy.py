@@ -13,6 +13,9 @@ from torch.distributions import Beta
 
 from asyncnav.tem import AOI_RESOLUTION_S, TEM_DIM
 
+#: Channel widths of the CNN's three convolutions (the small, PPO-friendly default).
+CNN_CHANNELS = (8, 16, 32)
+
 #: Added after softplus + 1 so that alpha, beta > 1 strictly: a unimodal Beta (no U shape).
 BETA_EPSILON = 1e-6
 #: Length of the env's state vector (ForestNav's ``state`` observation).
@@ -31,22 +34,31 @@ class PerceptionCNN(nn.Module):
     Ranges are scaled by 1 / r_max first so that the input lies in (0, 1].
     """
 
-    def __init__(self, image_shape=(1, 13, 60), feature_dim: int = 32, r_max: float = 10.0):
+    def __init__(
+        self,
+        image_shape=(1, 13, 60),
+        feature_dim: int = 32,
+        r_max: float = 10.0,
+        channels: tuple[int, int, int] = CNN_CHANNELS,
+    ):
         super().__init__()
         if r_max <= 0:
             raise ValueError(f"r_max must be > 0, got {r_max}")
+        if len(channels) != 3 or min(channels) < 1:
+            raise ValueError(f"channels must be three positive widths, got {channels}")
         self.image_shape = tuple(image_shape)
         self.input_scale = 1.0 / r_max
-        channels = self.image_shape[0]
-        # Small on purpose: on a CPU the CNN's backward pass bounds PPO's throughput. Striding
+        c1, c2, c3 = (int(c) for c in channels)
+        self.channels = (c1, c2, c3)
+        # Small by default: on a CPU the CNN's backward pass bounds PPO's throughput. Striding
         # the azimuth at once (60 -> 30 columns) and 8/16/32 channels cost about 0.3 M
         # multiply-adds per image, a ninth of a 16/32/32 stack at full resolution.
         self.conv = nn.Sequential(
-            nn.Conv2d(channels, 8, kernel_size=3, stride=(1, 2), padding=1),
+            nn.Conv2d(self.image_shape[0], c1, kernel_size=3, stride=(1, 2), padding=1),
             nn.ELU(),
-            nn.Conv2d(8, 16, kernel_size=3, stride=2, padding=1),
+            nn.Conv2d(c1, c2, kernel_size=3, stride=2, padding=1),
             nn.ELU(),
-            nn.Conv2d(16, 32, kernel_size=3, stride=2, padding=1),
+            nn.Conv2d(c2, c3, kernel_size=3, stride=2, padding=1),
             nn.ELU(),
             nn.Flatten(),
         )
@@ -132,9 +144,10 @@ class TEMPolicy(nn.Module):
         hidden_dims=(256, 256),
         use_tem: bool = True,
         r_max: float = 10.0,
+        cnn_channels: tuple[int, int, int] = CNN_CHANNELS,
     ):
         super().__init__()
-        self.cnn = PerceptionCNN(image_shape, feature_dim, r_max)
+        self.cnn = PerceptionCNN(image_shape, feature_dim, r_max, tuple(cnn_channels))
         self.use_tem = use_tem
         self.state_dim = STATE_DIM
         layers: list[nn.Module] = []

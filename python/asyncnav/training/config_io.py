@@ -24,12 +24,14 @@ def read_config_file(path: str | Path) -> dict[str, Any]:
 
 
 def config_from_dict(cls: type[T], data: dict[str, Any], what: str) -> T:
-    """``cls(**data)`` for a config dataclass with a ``hidden_dims`` tuple and a ``validate``
-    method; unknown keys are a ValueError naming ``what`` config they are not part of."""
+    """``cls(**data)`` for a config dataclass with ``hidden_dims`` and ``cnn_channels`` tuples
+    and a ``validate`` method; unknown keys are a ValueError naming ``what`` config they are
+    not part of."""
     unknown = set(data) - {f.name for f in fields(cls)}
     if unknown:
         raise ValueError(f"unknown {what} config keys: {sorted(unknown)}")
     cfg = cls(**data)
     cfg.hidden_dims = tuple(cfg.hidden_dims)
+    cfg.cnn_channels = tuple(cfg.cnn_channels)
     cfg.validate()
     return cfg

@@ -13,11 +13,12 @@ import torch
 from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.models.policy import TEMPolicy
 from asyncnav.training.expert import GapFollower
+from asyncnav.training.planner import ForestPlanner
 
 
 @torch.no_grad()
 def evaluate(
-    policy: TEMPolicy | GapFollower,
+    policy: TEMPolicy | GapFollower | ForestPlanner,
     *,
     trials: int = 100,
     density: float = 0.2,
@@ -48,7 +49,7 @@ def evaluate(
         **env_kwargs,
     )
     obs, info = env.reset(seed=seed)
-    scripted = isinstance(policy, GapFollower)
+    scripted = not isinstance(policy, TEMPolicy)
     if not scripted:
         policy.eval()
         z = torch.zeros(envs, policy.cnn.feature_dim)
@@ -58,7 +59,7 @@ def evaluate(
     speeds, aois = [], []
     while (flown < quota).any():
         if scripted:
-            action = policy.act(obs["image"], obs["state"])
+            action = policy.act_in(env, obs)
         else:
             idx = np.flatnonzero(fresh)
             if len(idx):

@@ -46,6 +46,11 @@ class GapFollower:
     #: Action scale of the env (heading-frame m/s per unit action).
     v_max: tuple[float, float, float] = (5.0, 5.0, 2.0)
 
+    def act_in(self, env, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """Actions (N, 3) for the latest observation ``obs`` of a ForestNavVectorEnv (the env
+        is not read: the pilot sees only what the policy sees)."""
+        return self.act(obs["image"], obs["state"])
+
     def act(self, image: np.ndarray, state: np.ndarray) -> np.ndarray:
         """image (N, 1, n_phi, n_theta) ranges in m, state (N, 17) -> actions (N, 3) in [-1, 1].
 

@@ -20,9 +20,10 @@ import numpy as np
 import torch
 
 from asyncnav.envs.nav import ForestNavVectorEnv
-from asyncnav.models.policy import BetaActionHead, TEMPolicy
+from asyncnav.models.policy import CNN_CHANNELS, BetaActionHead, TEMPolicy
 from asyncnav.training.config_io import config_from_dict
 from asyncnav.training.expert import GapFollower
+from asyncnav.training.planner import ForestPlanner
 
 #: Labels are kept this far inside (-1, 1), where the Beta density is finite.
 LABEL_LIMIT = 0.995
@@ -41,7 +42,13 @@ class ImitationConfig:
     gradient_steps: int = 400
     batch_size: int = 256
     learning_rate: float = 1e-3
+    #: Weight of the squared error between the Beta's mode (the action flown at evaluation)
+    #: and the label, added to the negative log-likelihood.
+    mode_loss_weight: float = 0.0
     timing: str = "ideal"
+    #: "planner": the privileged :class:`ForestPlanner` (true world and position);
+    #: "gap": the :class:`GapFollower` (the student's own observation).
+    teacher: str = "planner"
     #: Timing of a second env that flies in lockstep and whose observation the pilot labels
     #: from (None: the student's env): "ideal" under an "async" student makes the pilot a
     #: privileged teacher that sees the current frame while the student sees the stale one.
@@ -50,6 +57,7 @@ class ImitationConfig:
     init_policy: str | None = None
     use_tem: bool = True
     hidden_dims: tuple[int, ...] = (256, 256)
+    cnn_channels: tuple[int, int, int] = CNN_CHANNELS
     torch_threads: int = 2
     env: dict[str, Any] | None = None
 
@@ -67,12 +75,17 @@ class ImitationConfig:
             "gradient_steps >= 1": self.gradient_steps >= 1,
             "batch_size >= 1": self.batch_size >= 1,
             "learning_rate > 0": self.learning_rate > 0,
+            "mode_loss_weight >= 0": self.mode_loss_weight >= 0,
             "timing in ideal/async/sync": self.timing in ("ideal", "async", "sync"),
             "teacher_timing in None/ideal/async": self.teacher_timing in (None, "ideal", "async"),
+            "teacher in planner/gap": self.teacher in ("planner", "gap"),
         }
         bad = [rule for rule, ok in rules.items() if not ok]
         if bad:
             raise ValueError(f"invalid imitation config: {', '.join(bad)}")
+
+
+_FIELDS = ("image", "state", "aoi", "label")
 
 
 class _Dataset:
@@ -95,26 +108,54 @@ class _Dataset:
         return {k: torch.from_numpy(np.concatenate(v)) for k, v in self.parts.items()}
 
 
-def behaviour_loss(policy: TEMPolicy, image, state, aoi, label) -> torch.Tensor:
-    """Mean negative log-likelihood of the labels (B, 3) in [-1, 1] under the policy."""
+def beta_mode(dist) -> torch.Tensor:
+    """The action (B, 3) in [-1, 1] at the mode of a Beta with alpha, beta > 1."""
+    a, b = dist.concentration1, dist.concentration0
+    return BetaActionHead.to_action((a - 1) / (a + b - 2))
+
+
+def behaviour_loss(
+    policy: TEMPolicy, image, state, aoi, label, mode_weight: float = 0.0
+) -> torch.Tensor:
+    """Mean negative log-likelihood of the labels (B, 3) in [-1, 1] under the policy, plus
+    ``mode_weight`` times the mean squared error (summed over action dimensions) of its mode."""
     dist, _ = policy(policy.encode(image), state, aoi)
-    return -BetaActionHead.log_prob(dist, label).mean()
+    loss = -BetaActionHead.log_prob(dist, label).mean()
+    if mode_weight > 0:
+        loss = loss + mode_weight * (beta_mode(dist) - label).pow(2).sum(-1).mean()
+    return loss
+
+
+@torch.no_grad()
+def mode_error(policy: TEMPolicy, image, state, aoi, label, batch: int = 4096) -> float:
+    """Mean absolute error (per action dimension) of the policy's mode against the labels."""
+    errors = []
+    for i in range(0, len(label), batch):
+        part = slice(i, i + batch)
+        dist, _ = policy(policy.encode(image[part].float()), state[part], aoi[part])
+        errors.append((beta_mode(dist) - label[part]).abs().mean(-1))
+    return float(torch.cat(errors).mean()) if errors else float("nan")
 
 
 def imitate(
     config: ImitationConfig,
-    expert: GapFollower | None = None,
+    expert: GapFollower | ForestPlanner | None = None,
     *,
     log=print,
 ) -> tuple[TEMPolicy, list[dict[str, float]]]:
     """Run DAgger; returns the student and one stats dict per iteration (episodes flown in it,
     their success and collision rates, the loss after training, env steps so far)."""
     config.validate()
-    expert = expert or GapFollower()
+    if expert is None:
+        expert = ForestPlanner() if config.teacher == "planner" else GapFollower()
     torch.set_num_threads(config.torch_threads)
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
-    policy = TEMPolicy(use_tem=config.use_tem, hidden_dims=tuple(config.hidden_dims))
+    policy = TEMPolicy(
+        use_tem=config.use_tem,
+        hidden_dims=tuple(config.hidden_dims),
+        cnn_channels=tuple(config.cnn_channels),
+    )
     if config.init_policy:
         from asyncnav.training.policy_io import load_policy
 
@@ -135,6 +176,7 @@ def imitate(
         teacher_obs, _ = teacher_env.reset(seed=config.seed)
     data = _Dataset()
     history = []
+    n_before = 0
     env_steps = 0
     for it in range(config.iterations):
         t0 = time.perf_counter()
@@ -142,7 +184,7 @@ def imitate(
         outcomes = np.zeros(5, dtype=np.int64)
         policy.eval()
         for step in range(config.steps_per_iteration):
-            label = expert.act(teacher_obs["image"], teacher_obs["state"])
+            label = expert.act_in(teacher_env or env, teacher_obs)
             action = label
             if p_expert < 1.0:
                 with torch.no_grad():
@@ -176,9 +218,14 @@ def imitate(
             np.add.at(outcomes, info["outcome"][ended], 1)
             env_steps += config.num_envs
         t1 = time.perf_counter()
-        policy.train()
         arrays = data.arrays()
         n = len(arrays["state"])
+        # DAgger's on-policy error: the student against the labels of states it has not
+        # been trained on yet (this iteration's), before it trains on them.
+        new = slice(n_before, n)
+        fresh_error = mode_error(policy, *(arrays[k][new] for k in _FIELDS))
+        n_before = n
+        policy.train()
         losses = []
         for _ in range(config.gradient_steps):
             idx = torch.from_numpy(rng.integers(0, n, size=min(config.batch_size, n)))
@@ -188,6 +235,7 @@ def imitate(
                 arrays["state"][idx],
                 arrays["aoi"][idx],
                 arrays["label"][idx],
+                config.mode_loss_weight,
             )
             if not torch.isfinite(loss):
                 continue
@@ -204,6 +252,7 @@ def imitate(
             "success_rate": outcomes[1] / max(episodes, 1),
             "collision_rate": outcomes[2] / max(episodes, 1),
             "loss": float(np.mean(losses[-50:])) if losses else float("nan"),
+            "fresh_mode_error": fresh_error,
             "samples": n,
             "env_steps": env_steps,
             "rollout_s": t1 - t0,
@@ -213,7 +262,8 @@ def imitate(
         log(
             f"dagger {it}: p_expert {p_expert:.3f}, {episodes} episodes, success "
             f"{stats['success_rate']:.2f}, collisions {stats['collision_rate']:.2f}, loss "
-            f"{stats['loss']:.3f}, {n} samples, {stats['rollout_s']:.0f}+{stats['train_s']:.0f} s"
+            f"{stats['loss']:.3f}, mode error on new states {fresh_error:.3f}, {n} samples, "
+            f"{stats['rollout_s']:.0f}+{stats['train_s']:.0f} s"
         )
     env.close()
     if teacher_env is not None:

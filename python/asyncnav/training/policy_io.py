@@ -9,7 +9,7 @@ from typing import Any
 import torch
 
 from asyncnav.errors import CheckpointError
-from asyncnav.models.policy import TEMPolicy
+from asyncnav.models.policy import CNN_CHANNELS, TEMPolicy
 from asyncnav.training.checkpoint import load_checkpoint, save_checkpoint
 
 PRETRAINED = "pretrained"
@@ -30,6 +30,7 @@ def save_policy(
             "model": policy.state_dict(),
             "use_tem": policy.use_tem,
             "hidden_dims": hidden,
+            "cnn_channels": list(policy.cnn.channels),
             "trained_env_steps": int(trained_env_steps),
             "recipe": recipe,
         },
@@ -46,6 +47,7 @@ def export_policy(checkpoint: str | Path, out: str | Path) -> Path:
             "model": state["model"],
             "use_tem": cfg["use_tem"],
             "hidden_dims": list(cfg["hidden_dims"]),
+            "cnn_channels": list(cfg.get("cnn_channels", CNN_CHANNELS)),
             "trained_env_steps": sum(state["stage_steps"]),
         },
     )
@@ -64,11 +66,16 @@ def load_policy(source: str | Path = PRETRAINED) -> TEMPolicy:
         path = Path(source)
     state: dict[str, Any] = load_checkpoint(path)
     if "config" in state:  # a training checkpoint
-        use_tem, hidden = state["config"]["use_tem"], state["config"]["hidden_dims"]
+        arch = state["config"]
     elif "use_tem" in state:
-        use_tem, hidden = state["use_tem"], state["hidden_dims"]
+        arch = state
     else:
         raise CheckpointError(f"{path} holds no policy")
-    policy = TEMPolicy(use_tem=bool(use_tem), hidden_dims=tuple(hidden))
+    # Files written before the CNN's widths were configurable hold the default ones.
+    policy = TEMPolicy(
+        use_tem=bool(arch["use_tem"]),
+        hidden_dims=tuple(arch["hidden_dims"]),
+        cnn_channels=tuple(arch.get("cnn_channels", CNN_CHANNELS)),
+    )
     policy.load_state_dict(state["model"])
     return policy.eval()

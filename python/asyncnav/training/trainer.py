@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from asyncnav.envs.nav import ForestNavVectorEnv
-from asyncnav.models.policy import TEMPolicy
+from asyncnav.models.policy import CNN_CHANNELS, TEMPolicy
 from asyncnav.training.checkpoint import load_checkpoint, save_checkpoint
 from asyncnav.training.config_io import config_from_dict, read_config_file
 from asyncnav.training.ppo import PPOConfig, PPOLearner
@@ -44,6 +44,7 @@ class TrainConfig:
     perception_hz: float = 10.0
     use_tem: bool = True
     hidden_dims: tuple[int, ...] = (256, 256)
+    cnn_channels: tuple[int, int, int] = CNN_CHANNELS
     torch_threads: int = 1
     checkpoint_every: int = 10
     #: A policy file (for example from ``asyncnav imitate``) whose weights start the run.
@@ -90,7 +91,11 @@ class Trainer:
         self.out.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(config.torch_threads)
         torch.manual_seed(config.seed)
-        self.policy = TEMPolicy(use_tem=config.use_tem, hidden_dims=config.hidden_dims)
+        self.policy = TEMPolicy(
+            use_tem=config.use_tem,
+            hidden_dims=tuple(config.hidden_dims),
+            cnn_channels=tuple(config.cnn_channels),
+        )
         self.learner = PPOLearner(self.policy, PPOConfig(**config.ppo))
         self.stage = 0
         self.stage_steps = [0, 0]

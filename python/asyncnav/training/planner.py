@@ -1,0 +1,165 @@
+"""A privileged planner: it knows the whole forest and flies the cheapest path to the goal.
+
+It reads the true world of each env (its prism boxes, start and goal) and the vehicle's true
+position, which no deployed policy has; that makes it a *teacher* for DAgger (the student
+learns its actions from the LiDAR image; see :mod:`asyncnav.training.imitation`), in the manner
+of the privileged experts of learned high-speed flight (Loquercio et al., 2021), and an upper
+reference for the evaluation tables.
+
+Per episode it rasterises the forest's footprint at flight height into a grid of ``cell`` m,
+computes each cell's clearance (2-D distance to the nearest prism; the prisms are vertical and
+taller than the flight corridor, so 2-D is exact there) and the cost-to-go of every cell by
+Dijkstra from the goal, where a step costs its length times a penalty that grows as the
+clearance falls below ``comfort``. Per control step it follows that path ``look_ahead`` m ahead
+and commands that direction in the heading frame at the desired speed, slower near prisms.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+#: The 8-neighbourhood as four undirected offsets (row, column), rows never negative.
+_OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1))
+
+
+def box_clearance(boxes: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """2-D distance (P,) from points (P, 2) to the nearest footprint of boxes (M, 7) =
+    (cx, cy, cz, sx, sy, sz, yaw), negative inside one; +inf with no boxes."""
+    best = np.full(len(points), np.inf)
+    for cx, cy, _, sx, sy, _, yaw in np.asarray(boxes, np.float64):
+        c, s = np.cos(yaw), np.sin(yaw)
+        dx, dy = points[:, 0] - cx, points[:, 1] - cy
+        qx = np.abs(c * dx + s * dy) - 0.5 * sx
+        qy = np.abs(-s * dx + c * dy) - 0.5 * sy
+        outside = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
+        inside = np.minimum(np.maximum(qx, qy), 0.0)
+        np.minimum(best, outside + inside, out=best)
+    return best
+
+
+@dataclass
+class _Plan:
+    origin: np.ndarray  # (2,) world x, y of cell (0, 0)'s centre
+    clearance: np.ndarray  # (H, W) m
+    next_cell: np.ndarray  # (H * W,) the neighbour one step nearer the goal (-9999 at it)
+    goal: np.ndarray  # (3,)
+
+
+@dataclass
+class ForestPlanner:
+    """Parameters (m, s). Defaults suit ForestNav's default task (20 x 10 m forests)."""
+
+    cell: float = 0.1
+    vehicle_radius: float = 0.3
+    #: Cells closer than vehicle_radius + margin to a prism cost ``tight_cost`` per m.
+    margin: float = 0.3
+    tight_cost: float = 50.0
+    #: Below this clearance a step costs up to 1 + penalty times its length.
+    comfort: float = 1.5
+    penalty: float = 6.0
+    #: Distance along the path the pilot aims at: look_ahead_s at the desired speed, >= 1 m.
+    look_ahead_s: float = 0.8
+    #: Speed falls linearly from v_des at slow_clearance to min_speed_fraction x v_des at
+    #: vehicle_radius + margin.
+    slow_clearance: float = 0.9
+    min_speed_fraction: float = 0.5
+    #: The grid covers the start-goal box plus this much in x and y in [-half_width, half_width].
+    x_margin: float = 2.0
+    half_width: float = 7.5
+    height_gain: float = 1.5
+    v_max: tuple[float, float, float] = (5.0, 5.0, 2.0)
+    _plans: dict[int, tuple[bytes, _Plan]] = field(default_factory=dict, repr=False)
+
+    def plan(self, boxes: np.ndarray, start: np.ndarray, goal: np.ndarray) -> _Plan:
+        """The cost-to-go field of one episode (boxes (M, 7), start and goal (3,) world)."""
+        x0 = min(start[0], goal[0]) - self.x_margin
+        x1 = max(start[0], goal[0]) + self.x_margin
+        width = round((x1 - x0) / self.cell) + 1
+        height = round(2 * self.half_width / self.cell) + 1
+        origin = np.array([x0, -self.half_width])
+        jj, ii = np.meshgrid(np.arange(width), np.arange(height))
+        centres = origin + self.cell * np.stack([jj.ravel(), ii.ravel()], axis=1)
+        clearance = box_clearance(boxes, centres)
+        tight = self.vehicle_radius + self.margin
+        short = np.clip((self.comfort - clearance) / self.comfort, 0.0, 1.0)
+        cost = np.where(clearance < tight, self.tight_cost, 1.0 + self.penalty * short**2)
+        cost = cost.reshape(height, width)
+        rows, cols, weights = [], [], []
+        index = np.arange(height * width).reshape(height, width)
+        for di, dj in _OFFSETS:
+            # Cell (i, j) and its neighbour (i + di, j + dj), both inside (di >= 0 always).
+            a = index[: height - di, max(0, -dj) : width - max(0, dj)]
+            b = index[di:, max(0, dj) : width + min(0, dj)]
+            step = self.cell * np.hypot(di, dj)
+            w = step * 0.5 * (cost.ravel()[a.ravel()] + cost.ravel()[b.ravel()])
+            rows.append(a.ravel())
+            cols.append(b.ravel())
+            weights.append(w)
+        graph = coo_matrix(
+            (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(height * width, height * width),
+        ).tocsr()
+        goal_cell = self._cell_of(origin, goal[:2], height, width)
+        _, predecessors = dijkstra(
+            graph, directed=False, indices=goal_cell, return_predecessors=True
+        )
+        return _Plan(origin, clearance.reshape(height, width), predecessors, np.asarray(goal))
+
+    def _cell_of(self, origin: np.ndarray, xy: np.ndarray, height: int, width: int) -> int:
+        j, i = np.clip(np.rint((xy - origin) / self.cell).astype(int), 0, [width - 1, height - 1])
+        return int(i * width + j)
+
+    def _plan_for(self, batch: Any, env: int) -> _Plan:
+        boxes = batch.boxes(env)
+        start, goal = (np.asarray(p, np.float64) for p in batch.start_goal(env))
+        key = boxes.tobytes() + start.tobytes() + goal.tobytes()
+        cached = self._plans.get(env)
+        if cached is None or cached[0] != key:
+            cached = (key, self.plan(boxes, start, goal))
+            self._plans[env] = cached
+        return cached[1]
+
+    def act_in(self, env: Any, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """Actions (N, 3) in [-1, 1] for the envs of a ForestNavVectorEnv ``env`` whose latest
+        observation is ``obs`` (only its state is read: quaternion and desired speed)."""
+        batch = env.batch
+        positions = np.asarray(batch.info()["position"], np.float64)
+        state = np.asarray(obs["state"], np.float64)
+        actions = np.zeros((len(state), 3))
+        for n in range(len(state)):
+            plan = self._plan_for(batch, n)
+            actions[n] = self._act_one(plan, positions[n], state[n])
+        return np.clip(actions / np.asarray(self.v_max), -1.0, 1.0).astype(np.float32)
+
+    def _act_one(self, plan: _Plan, position: np.ndarray, state: np.ndarray) -> np.ndarray:
+        height, width = plan.clearance.shape
+        v_des = state[16]
+        here = self._cell_of(plan.origin, position[:2], height, width)
+        steps = round(max(1.0, self.look_ahead_s * v_des) / self.cell)
+        cell = here
+        for _ in range(steps):
+            nxt = plan.next_cell[cell]
+            if nxt < 0:
+                break
+            cell = nxt
+        target = plan.origin + self.cell * np.array([cell % width, cell // width])
+        if cell == here:  # at the goal's cell
+            target = plan.goal[:2]
+        offset = target - position[:2]
+        distance = np.linalg.norm(offset)
+        direction = offset / distance if distance > 1e-6 else np.zeros(2)
+        clearance = plan.clearance.ravel()[here]
+        tight = self.vehicle_radius + self.margin
+        fraction = np.clip((clearance - tight) / (self.slow_clearance - tight), 0.0, 1.0)
+        speed = v_des * (self.min_speed_fraction + (1 - self.min_speed_fraction) * fraction)
+        w, x, y, z = state[3:7]
+        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        c, s = np.cos(yaw), np.sin(yaw)
+        vx, vy = speed * direction
+        vz = np.clip(self.height_gain * (plan.goal[2] - position[2]), -1.0, 1.0)
+        return np.array([c * vx + s * vy, -s * vx + c * vy, vz])
