@@ -6,27 +6,26 @@
 //! memory. A ray visits cells in the order it crosses them and stops at the first cell it
 //! leaves after its best hit: prisms listed only in later cells can only be entered later.
 
-use crate::prism::{Prism, PrismKernel};
+use crate::prism::{Prism, PrismKernel, fmax, fmin};
 
 /// Most cells along one axis; larger worlds get larger cells.
 const MAX_CELLS_PER_AXIS: usize = 1024;
 /// Prisms listed per cell the grid aims at.
 const ENTRIES_PER_CELL: f32 = 4.0;
 
-/// A prism in a cell list: its kernel data and its footprint's squared circumradius.
-#[derive(Debug, Clone, Copy)]
-struct GridEntry {
-    k: PrismKernel,
-    radius_sq: f32,
-}
+/// Cell lists are padded to a multiple of this many slots, so that one vector compare rejects
+/// a group of a cell's prisms at once (SSE width, baseline on x86-64).
+pub(crate) const LANES: usize = 4;
+/// Rays whose walks are set up together, lane by lane (the set-up vectorises; the walks do not).
+pub(crate) const BLOCK: usize = 16;
 
-impl From<&Prism> for GridEntry {
-    fn from(p: &Prism) -> Self {
-        let k = PrismKernel::from(p);
-        // Slightly enlarged so float32 rounding never rejects a ray that touches the box.
-        let radius_sq = (k.hx * k.hx + k.hy * k.hy) * (1.0 + 1e-4) + 1e-8;
-        Self { k, radius_sq }
-    }
+/// The slot of a padded cell list that no ray tests: its rejection radius is -inf.
+const PAD_RADIUS_SQ: f32 = f32::NEG_INFINITY;
+
+/// A prism's footprint circumradius, squared and slightly enlarged so float32 rounding never
+/// rejects a ray that touches the box.
+fn rejection_radius_sq(k: &PrismKernel) -> f32 {
+    (k.hx * k.hx + k.hy * k.hy) * (1.0 + 1e-4) + 1e-8
 }
 
 #[derive(Debug, Clone)]
@@ -37,14 +36,34 @@ pub(crate) struct UniformGrid {
     inv_cell: f32,
     nx: usize,
     ny: usize,
-    /// CSR offsets into `entries`, nx * ny + 1 of them, cell (i, j) at j * nx + i.
+    /// CSR offsets into the slot arrays, nx * ny + 1 of them, cell (i, j) at j * nx + i; every
+    /// cell's list is padded to a multiple of [`LANES`] slots.
     offsets: Vec<u32>,
-    entries: Vec<GridEntry>,
+    /// Kernel data of each slot. A padding slot repeats a real prism of its cell (harmless for
+    /// the distance search, and never tested by rays: see `radius_sq`).
+    kernels: Vec<PrismKernel>,
+    /// Structure of arrays for the rejection test of each slot: the prism's axis (x, y) and
+    /// its squared circumradius, -inf for padding.
+    axis_x: Vec<f32>,
+    axis_y: Vec<f32>,
+    radius_sq: Vec<f32>,
     /// Every prism once, for points far outside the grid.
     all: Vec<PrismKernel>,
     /// The z span of all prisms: rays outside it in z cannot hit any.
     z_min: f32,
     z_max: f32,
+}
+
+/// Walk state of a block of rays, one lane per ray, set up together.
+struct BlockSetup {
+    t0: [f32; BLOCK],
+    t1: [f32; BLOCK],
+    i: [i32; BLOCK],
+    j: [i32; BLOCK],
+    next_x: [f32; BLOCK],
+    next_y: [f32; BLOCK],
+    dt_x: [f32; BLOCK],
+    dt_y: [f32; BLOCK],
 }
 
 impl UniformGrid {
@@ -59,7 +78,10 @@ impl UniformGrid {
                 nx: 0,
                 ny: 0,
                 offsets: vec![0],
-                entries: Vec::new(),
+                kernels: Vec::new(),
+                axis_x: Vec::new(),
+                axis_y: Vec::new(),
+                radius_sq: Vec::new(),
                 all: Vec::new(),
                 z_min: f32::INFINITY,
                 z_max: f32::NEG_INFINITY,
@@ -111,34 +133,53 @@ impl UniformGrid {
             nx,
             ny,
             offsets: vec![0; nx * ny + 1],
-            entries: Vec::new(),
+            kernels: Vec::new(),
+            axis_x: Vec::new(),
+            axis_y: Vec::new(),
+            radius_sq: Vec::new(),
             all: prisms.iter().map(PrismKernel::from).collect(),
             z_min,
             z_max,
         };
         let ranges: Vec<_> = prisms.iter().map(|p| grid.cell_range(p)).collect();
+        let mut counts = vec![0u32; nx * ny];
         for &(i0, j0, i1, j1) in &ranges {
             for j in j0..=j1 {
                 for i in i0..=i1 {
-                    grid.offsets[j * nx + i + 1] += 1;
+                    counts[j * nx + i] += 1;
                 }
             }
         }
-        for k in 1..grid.offsets.len() {
-            grid.offsets[k] += grid.offsets[k - 1];
+        for (c, &n) in counts.iter().enumerate() {
+            grid.offsets[c + 1] = grid.offsets[c] + n.next_multiple_of(LANES as u32);
         }
         let total = grid.offsets[nx * ny] as usize;
-        let filler = GridEntry::from(&prisms[0]);
-        grid.entries = vec![filler; total];
+        grid.kernels = vec![PrismKernel::from(&prisms[0]); total];
+        grid.axis_x = vec![0.0; total];
+        grid.axis_y = vec![0.0; total];
+        grid.radius_sq = vec![PAD_RADIUS_SQ; total];
         let mut fill = grid.offsets.clone();
         for (p, &(i0, j0, i1, j1)) in prisms.iter().zip(&ranges) {
-            let k = GridEntry::from(p);
+            let k = PrismKernel::from(p);
             for j in j0..=j1 {
                 for i in i0..=i1 {
                     let slot = &mut fill[j * nx + i];
-                    grid.entries[*slot as usize] = k;
+                    let s = *slot as usize;
+                    grid.kernels[s] = k;
+                    grid.axis_x[s] = k.cx;
+                    grid.axis_y[s] = k.cy;
+                    grid.radius_sq[s] = rejection_radius_sq(&k);
                     *slot += 1;
                 }
+            }
+        }
+        // Padding slots repeat their cell's first prism (distance search) and keep -inf.
+        for (c, &filled) in fill.iter().enumerate().take(nx * ny) {
+            let (first, end) = (grid.offsets[c] as usize, grid.offsets[c + 1] as usize);
+            for s in filled as usize..end {
+                grid.kernels[s] = grid.kernels[first];
+                grid.axis_x[s] = grid.axis_x[first];
+                grid.axis_y[s] = grid.axis_y[first];
             }
         }
         grid
@@ -163,67 +204,142 @@ impl UniformGrid {
     }
 
     #[inline(always)]
-    fn cell_entries(&self, i: usize, j: usize) -> &[GridEntry] {
+    fn cell_kernels(&self, i: usize, j: usize) -> &[PrismKernel] {
         let c = j * self.nx + i;
-        &self.entries[self.offsets[c] as usize..self.offsets[c + 1] as usize]
+        &self.kernels[self.offsets[c] as usize..self.offsets[c + 1] as usize]
     }
 
-    /// Entry time of the unit ray into the nearest prism, if below `t_best`; else `t_best`.
-    #[inline]
-    /// `inv` is (1/dx, 1/dy, 1/dz), which the caller has already computed for the ground.
-    pub fn cast(&self, o: [f32; 3], d: [f32; 3], inv: [f32; 3], t_best: f32) -> f32 {
+    /// Cast a block of at most [`BLOCK`] unit rays: `best[k]` (the ground or the range limit,
+    /// set by the caller) becomes the entry time into the nearest prism where that is lower.
+    /// `inv[k]` is (1/dx, 1/dy, 1/dz) of ray k. The walks are set up lane by lane for the
+    /// whole block first (straight-line float code the compiler vectorises), then walked one
+    /// ray at a time.
+    pub fn cast_block(
+        &self,
+        origins: &[[f32; 3]],
+        dirs: &[[f32; 3]],
+        inv: &[[f32; 3]],
+        best: &mut [f32],
+    ) {
+        let n = best.len();
+        assert!(n <= BLOCK && origins.len() == n && dirs.len() == n && inv.len() == n);
         if self.nx == 0 {
-            return t_best;
+            return;
         }
-        // Clip the ray to the grid's slab in x, y and the prisms' span in z.
+        let mut s = BlockSetup {
+            t0: [0.0; BLOCK],
+            t1: [0.0; BLOCK],
+            i: [0; BLOCK],
+            j: [0; BLOCK],
+            next_x: [0.0; BLOCK],
+            next_y: [0.0; BLOCK],
+            dt_x: [0.0; BLOCK],
+            dt_y: [0.0; BLOCK],
+        };
+        self.set_up(origins, dirs, inv, best, &mut s);
+        for k in 0..n {
+            if s.t0[k] <= s.t1[k] {
+                best[k] = self.walk(origins[k], dirs[k], inv[k][2], best[k], &s, k);
+            }
+        }
+    }
+
+    /// The walk state of every ray of a block; branch-free so that it vectorises. The clip and
+    /// the first boundaries are computed exactly as a one-ray DDA would.
+    #[inline(always)]
+    fn set_up(
+        &self,
+        origins: &[[f32; 3]],
+        dirs: &[[f32; 3]],
+        inv: &[[f32; 3]],
+        best: &[f32],
+        s: &mut BlockSetup,
+    ) {
         let lo = [self.x0, self.y0, self.z_min];
         let hi = [
             self.x0 + self.nx as f32 * self.cell,
             self.y0 + self.ny as f32 * self.cell,
             self.z_max,
         ];
-        let mut t0 = 0.0f32;
-        let mut t1 = t_best;
-        for k in 0..3 {
-            let a = (lo[k] - o[k]) * inv[k];
-            let b = (hi[k] - o[k]) * inv[k];
-            // NaN (origin on a face, parallel ray) is dropped by max/min: the slab is passed.
-            t0 = t0.max(a.min(b));
-            t1 = t1.min(a.max(b));
+        let (max_i, max_j) = ((self.nx - 1) as f32, (self.ny - 1) as f32);
+        for k in 0..best.len() {
+            let (o, d, iv) = (origins[k], dirs[k], inv[k]);
+            // Clip the ray to the grid's slab in x, y and the prisms' span in z. A NaN slab
+            // time (origin on a face, parallel ray) is dropped by the outer select: that slab
+            // is passed.
+            let mut t0 = 0.0f32;
+            let mut t1 = best[k];
+            for a in 0..3 {
+                let ta = (lo[a] - o[a]) * iv[a];
+                let tb = (hi[a] - o[a]) * iv[a];
+                t0 = fmax(fmin(ta, tb), t0);
+                t1 = fmin(fmax(ta, tb), t1);
+            }
+            s.t0[k] = t0;
+            s.t1[k] = t1;
+            // The start cell, clamped in float (a truncation of the non-negative value is its
+            // floor); a ray that misses (t0 > t1) is never walked, whatever lands here.
+            let px = o[0] + t0 * d[0];
+            let py = o[1] + t0 * d[1];
+            let ci = fmin(fmax((px - self.x0) * self.inv_cell, 0.0), max_i) as i32;
+            let cj = fmin(fmax((py - self.y0) * self.inv_cell, 0.0), max_j) as i32;
+            s.i[k] = ci;
+            s.j[k] = cj;
+            // Time of the next cell boundary along x and y, and between boundaries.
+            let bx = self.x0 + (ci + i32::from(d[0] > 0.0)) as f32 * self.cell;
+            let by = self.y0 + (cj + i32::from(d[1] > 0.0)) as f32 * self.cell;
+            s.next_x[k] = if d[0] != 0.0 {
+                (bx - o[0]) * iv[0]
+            } else {
+                f32::INFINITY
+            };
+            s.next_y[k] = if d[1] != 0.0 {
+                (by - o[1]) * iv[1]
+            } else {
+                f32::INFINITY
+            };
+            s.dt_x[k] = self.cell * iv[0].abs();
+            s.dt_y[k] = self.cell * iv[1].abs();
         }
-        if t0 > t1 {
-            return t_best;
-        }
-        let px = o[0] + t0 * d[0];
-        let py = o[1] + t0 * d[1];
-        // Truncation is floor for the non-negative values max(0) leaves (and needs no libm
-        // call on baseline x86-64).
-        let clamp_cell = |v: f32, n: usize| ((v * self.inv_cell).max(0.0) as usize).min(n - 1);
-        let i0 = clamp_cell(px - self.x0, self.nx);
-        let j0 = clamp_cell(py - self.y0, self.ny);
-        // Time at which the ray crosses the next cell boundary along x and along y.
-        let (step_i, mut next_x, dt_x) = axis_walk(o[0], d[0], inv[0], self.x0, i0, self.cell);
-        let (step_j, mut next_y, dt_y) = axis_walk(o[1], d[1], inv[1], self.y0, j0, self.cell);
-        let (nx, ny) = (self.nx as isize, self.ny as isize);
-        let (mut i, mut j) = (i0 as isize, j0 as isize);
-        let (si, sj) = (step_i as isize, step_j as isize);
+    }
+
+    /// The DDA walk of ray `k` of a set-up block: the entry time into the nearest prism if
+    /// below `t_best`, else `t_best`.
+    #[inline(always)]
+    fn walk(
+        &self,
+        o: [f32; 3],
+        d: [f32; 3],
+        inv_z: f32,
+        t_best: f32,
+        s: &BlockSetup,
+        k: usize,
+    ) -> f32 {
+        let (nx, ny) = (self.nx, self.ny);
+        let (mut i, mut j) = (s.i[k] as usize, s.j[k] as usize);
+        let si = if d[0] > 0.0 { 1 } else { usize::MAX };
+        let sj = if d[1] > 0.0 { 1 } else { usize::MAX };
+        let (mut next_x, mut next_y) = (s.next_x[k], s.next_y[k]);
+        let (dt_x, dt_y, t1) = (s.dt_x[k], s.dt_y[k], s.t1[k]);
         let mut best = t_best;
         let horizontal_sq = d[0] * d[0] + d[1] * d[1];
         loop {
-            let c = (j * nx + i) as usize;
-            let list = &self.entries[self.offsets[c] as usize..self.offsets[c + 1] as usize];
-            for e in list {
-                // Cheap rejection: the ray's line passes farther from the prism's axis than
-                // its footprint's circumradius (no division).
-                let (vx, vy) = (e.k.cx - o[0], e.k.cy - o[1]);
-                let cross = d[0] * vy - d[1] * vx;
-                if cross * cross > e.radius_sq * horizontal_sq {
-                    continue;
+            let c = j * nx + i;
+            let (start, end) = (self.offsets[c] as usize, self.offsets[c + 1] as usize);
+            let mut g = start;
+            while g < end {
+                // Cheap rejection, LANES prisms at once: the ray's line passes farther from
+                // the prism's axis than its footprint's circumradius (no division).
+                let mut hits = self.near_axis(g, o, d, horizontal_sq);
+                while hits != 0 {
+                    let e = g + hits.trailing_zeros() as usize;
+                    hits &= hits - 1;
+                    let t = self.kernels[e].hit_upright(o, d, inv_z);
+                    if t < best {
+                        best = t;
+                    }
                 }
-                let t = e.k.hit_upright(o, d, inv[2]);
-                if t < best {
-                    best = t;
-                }
+                g += LANES;
             }
             // Step along x or y without a branch (which way is close to a coin toss).
             let along_x = next_x < next_y;
@@ -231,15 +347,32 @@ impl UniformGrid {
             if best <= t_exit || t_exit > t1 {
                 return best;
             }
-            i += if along_x { si } else { 0 };
-            j += if along_x { 0 } else { sj };
+            // A step of -1 is a wrapping add of usize::MAX: leaving the grid below 0 wraps
+            // to a huge index, caught by the bounds check like leaving it above.
+            i = i.wrapping_add(if along_x { si } else { 0 });
+            j = j.wrapping_add(if along_x { 0 } else { sj });
             next_x += if along_x { dt_x } else { 0.0 };
             next_y += if along_x { 0.0 } else { dt_y };
             // Rounding can step out a cell before t1 says so.
-            if (i as usize) >= nx as usize || (j as usize) >= ny as usize {
+            if i >= nx || j >= ny {
                 return best;
             }
         }
+    }
+
+    /// Bit l set when slot g + l may be hit by the ray (its line passes within the prism's
+    /// circumradius of its axis); padding slots never are.
+    #[inline(always)]
+    fn near_axis(&self, g: usize, o: [f32; 3], d: [f32; 3], horizontal_sq: f32) -> u32 {
+        let ax: &[f32; LANES] = self.axis_x[g..g + LANES].try_into().unwrap();
+        let ay: &[f32; LANES] = self.axis_y[g..g + LANES].try_into().unwrap();
+        let r2: &[f32; LANES] = self.radius_sq[g..g + LANES].try_into().unwrap();
+        let mut bits = 0u32;
+        for l in 0..LANES {
+            let cross = d[0] * (ay[l] - o[1]) - d[1] * (ax[l] - o[0]);
+            bits |= u32::from(cross * cross <= r2[l] * horizontal_sq) << l;
+        }
+        bits
     }
 
     /// Distance from `p` to the nearest prism if below `best`, else `best`: cells are searched
@@ -278,8 +411,8 @@ impl UniformGrid {
             if (ring - 1) as f32 * self.cell > best {
                 break;
             }
-            self.visit_ring(ci, cj, ring, |e| {
-                let d = e.k.distance(p);
+            self.visit_ring(ci, cj, ring, |k| {
+                let d = k.distance(p);
                 if d < best {
                     best = d;
                 }
@@ -292,12 +425,12 @@ impl UniformGrid {
         best
     }
 
-    fn visit_ring(&self, ci: i64, cj: i64, ring: i64, mut f: impl FnMut(&GridEntry)) {
+    fn visit_ring(&self, ci: i64, cj: i64, ring: i64, mut f: impl FnMut(&PrismKernel)) {
         let (nx, ny) = (self.nx as i64, self.ny as i64);
         let mut cell = |i: i64, j: i64| {
             if (0..nx).contains(&i) && (0..ny).contains(&j) {
-                for e in self.cell_entries(i as usize, j as usize) {
-                    f(e);
+                for k in self.cell_kernels(i as usize, j as usize) {
+                    f(k);
                 }
             }
         };
@@ -313,26 +446,5 @@ impl UniformGrid {
             cell(ci - ring, j);
             cell(ci + ring, j);
         }
-    }
-}
-
-/// DDA set-up along one axis: (step sign, time of the next boundary, time between boundaries).
-#[inline(always)]
-fn axis_walk(
-    o: f32,
-    d: f32,
-    inv: f32,
-    origin: f32,
-    cell_index: usize,
-    cell: f32,
-) -> (i32, f32, f32) {
-    if d > 0.0 {
-        let boundary = origin + (cell_index + 1) as f32 * cell;
-        (1, (boundary - o) * inv, cell * inv)
-    } else if d < 0.0 {
-        let boundary = origin + cell_index as f32 * cell;
-        (-1, (boundary - o) * inv, -cell * inv)
-    } else {
-        (0, f32::INFINITY, f32::INFINITY)
     }
 }

@@ -375,3 +375,77 @@ fn ground_and_inside_rays() {
     .unwrap();
     assert_eq!(out, [0.0, 0.0]);
 }
+
+#[test]
+fn any_origin_axis_aligned_rays_partial_blocks_and_moving_prisms() {
+    // Directions with exact zero components (the DDA's infinite steps), ray counts that leave
+    // a partial block and a partial task, and moving prisms at a non-zero time.
+    let mut w = World::from_prisms(random_world(11, 80)).unwrap();
+    w.add_moving(
+        Prism {
+            center: [5.0, 1.0, 1.0],
+            size: [1.0, 2.0, 2.0],
+            yaw: 0.4,
+        },
+        [1.0, -0.5, 0.0],
+    )
+    .unwrap();
+    w.advance(0.75).unwrap();
+    let prisms = w.prisms();
+    let mut rng = Pcg64Mcg::seed_from_u64(77);
+    let axes: [[f32; 3]; 8] = [
+        [1.0, 0.0, 0.0],
+        [-1.0, 0.0, 0.0],
+        [0.0, 2.0, 0.0],
+        [0.0, -1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [0.0, 0.0, -3.0],
+        [1.0, 1.0, 0.0],
+        [-0.0, 1.0, -0.5],
+    ];
+    for n in [1usize, 15, 17, 1003, 2061] {
+        let origins: Vec<[f32; 3]> = (0..n)
+            .map(|_| {
+                [
+                    rng.random_range(-6.0f32..30.0),
+                    rng.random_range(-12.0f32..12.0),
+                    rng.random_range(-0.5f32..8.0),
+                ]
+            })
+            .collect();
+        let dirs: Vec<[f32; 3]> = (0..n)
+            .map(|k| {
+                if k % 3 == 0 {
+                    random_dir(&mut rng)
+                } else {
+                    axes[k % axes.len()]
+                }
+            })
+            .collect();
+        let mut out = vec![0.0; n];
+        w.cast_rays(
+            Origins::PerRay(&origins),
+            &dirs,
+            30.0,
+            Backend::Kernel,
+            &mut out,
+        )
+        .unwrap();
+        assert_eq!(mismatches(&prisms, &out, &origins, &dirs, 30.0), 0, "n {n}");
+        // A bad direction in the middle of a block is an error that names it.
+        if n > 5 {
+            let mut bad = dirs.clone();
+            bad[n / 2] = [0.0; 3];
+            let err = w
+                .cast_rays(
+                    Origins::PerRay(&origins),
+                    &bad,
+                    30.0,
+                    Backend::Kernel,
+                    &mut out,
+                )
+                .unwrap_err();
+            assert!(err.to_string().contains(&format!("[{}]", n / 2)), "{err}");
+        }
+    }
+}

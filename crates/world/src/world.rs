@@ -2,7 +2,7 @@
 
 use crate::error::WorldError;
 use crate::forest::{ForestParams, forest};
-use crate::grid::UniformGrid;
+use crate::grid::{BLOCK, UniformGrid};
 use crate::par::chunked;
 use crate::parry_backend::{self, ParryPrisms};
 use crate::prism::{Prism, PrismGeometry, PrismKernel};
@@ -120,6 +120,49 @@ fn cast_chunk(
         match normalized(*d) {
             Some(u) => *r = cast(k, u),
             None => valid = false,
+        }
+    }
+    valid
+}
+
+/// Unit vectors of a block of at most [`BLOCK`] directions into `unit`, the same as
+/// [`normalized`] gives; false if one is zero or not finite (its lane gets +x). The common
+/// case (no squared norm out of float32's normal range) is straight-line code that vectorises.
+#[inline(always)]
+fn normalize_block(dirs: &[[f32; 3]], unit: &mut [[f32; 3]]) -> bool {
+    let mut plain = true;
+    for (u, d) in unit.iter_mut().zip(dirs) {
+        let n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        let inv = 1.0 / n2.sqrt();
+        *u = [d[0] * inv, d[1] * inv, d[2] * inv];
+        plain &= n2.is_finite() & (n2 >= f32::MIN_POSITIVE);
+    }
+    if plain {
+        return true;
+    }
+    let mut valid = true;
+    for (u, d) in unit.iter_mut().zip(dirs) {
+        match normalized(*d) {
+            Some(v) => *u = v,
+            None => {
+                *u = [1.0, 0.0, 0.0];
+                valid = false;
+            }
+        }
+    }
+    valid
+}
+
+/// Rays of a chunk from the index's origin, normalised a block at a time.
+#[inline(always)]
+fn cast_index_chunk(out: &mut [f32], dirs: &[[f32; 3]], ix: &SectorIndex, max_range: f32) -> bool {
+    let mut valid = true;
+    let mut unit = [[0.0f32; 3]; BLOCK];
+    for (out, ds) in out.chunks_mut(BLOCK).zip(dirs.chunks(BLOCK)) {
+        let unit = &mut unit[..out.len()];
+        valid &= normalize_block(ds, unit);
+        for (r, d) in out.iter_mut().zip(unit.iter()) {
+            *r = ix.cast(*d, max_range);
         }
     }
     valid
@@ -246,44 +289,66 @@ impl World {
         }
     }
 
+    /// One ray through parry3d's BVH and the moving prisms (`backend="parry"`).
     #[inline(always)]
-    fn cast_one(
-        &self,
-        backend: Backend,
-        moving: &[PrismKernel],
-        movp: &[Prism],
-        o: [f32; 3],
-        d: [f32; 3],
-        max_range: f32,
-    ) -> f32 {
-        let mut best;
-        match backend {
-            Backend::Kernel => {
-                let inv = [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]];
-                let ground = if o[2] <= 0.0 {
-                    0.0
-                } else if d[2] < 0.0 {
-                    -o[2] * inv[2]
-                } else {
-                    f32::INFINITY
-                };
-                best = self.grid.cast(o, d, inv, ground.min(max_range));
-                for m in moving {
-                    best = best.min(m.hit(o, d));
-                }
-            }
-            Backend::Parry => {
-                best = self.parry.cast(o, d, ground_hit(o, d).min(max_range));
-                for m in movp {
-                    best = parry_backend::cast_one(m, o, d, best);
-                }
-            }
+    fn cast_parry(&self, movp: &[Prism], o: [f32; 3], d: [f32; 3], max_range: f32) -> f32 {
+        let mut best = self.parry.cast(o, d, ground_hit(o, d).min(max_range));
+        for m in movp {
+            best = parry_backend::cast_one(m, o, d, best);
         }
         if best < max_range {
             best
         } else {
             f32::INFINITY
         }
+    }
+
+    /// Rays of many origins through the grid, a block of [`BLOCK`] at a time: the directions
+    /// are normalised and the walks set up for the whole block (vectorised), then walked.
+    /// False if a direction is zero or not finite.
+    fn cast_grid_chunk(
+        &self,
+        out: &mut [f32],
+        origins: &[[f32; 3]],
+        dirs: &[[f32; 3]],
+        moving: &[PrismKernel],
+        max_range: f32,
+    ) -> bool {
+        let mut valid = true;
+        let mut unit = [[0.0f32; 3]; BLOCK];
+        let mut inv = [[0.0f32; 3]; BLOCK];
+        let mut best = [0.0f32; BLOCK];
+        for ((out, os), ds) in out
+            .chunks_mut(BLOCK)
+            .zip(origins.chunks(BLOCK))
+            .zip(dirs.chunks(BLOCK))
+        {
+            let n = out.len();
+            valid &= normalize_block(ds, &mut unit[..n]);
+            for k in 0..n {
+                let (o, d) = (os[k], unit[k]);
+                let iv = [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]];
+                let ground = if o[2] <= 0.0 {
+                    0.0
+                } else if d[2] < 0.0 {
+                    -o[2] * iv[2]
+                } else {
+                    f32::INFINITY
+                };
+                inv[k] = iv;
+                best[k] = ground.min(max_range);
+            }
+            self.grid
+                .cast_block(os, &unit[..n], &inv[..n], &mut best[..n]);
+            for k in 0..n {
+                let mut b = best[k];
+                for m in moving {
+                    b = b.min(m.hit(os[k], unit[k]));
+                }
+                out[k] = if b < max_range { b } else { f32::INFINITY };
+            }
+        }
+        valid
     }
 
     /// Distance along each ray to the first surface (prism or ground) below `max_range`
@@ -337,18 +402,23 @@ impl World {
             RAYS_PER_TASK,
             |task, out, dirs| {
                 let first = task * RAYS_PER_TASK;
-                match (&index, origins) {
-                    (Some(ix), _) => cast_chunk(out, dirs, |_, d| ix.cast(d, max_range)),
-                    (None, Origins::Shared(o)) => cast_chunk(out, dirs, |_, d| {
-                        self.cast_one(backend, &movk, &movp, o, d, max_range)
-                    }),
-                    (None, Origins::PerRay(os)) => {
+                match (&index, origins, backend) {
+                    (Some(ix), _, _) => cast_index_chunk(out, dirs, ix, max_range),
+                    (None, Origins::Shared(o), _) => {
+                        cast_chunk(out, dirs, |_, d| self.cast_parry(&movp, o, d, max_range))
+                    }
+                    (None, Origins::PerRay(os), backend) => {
                         let os = &os[first..first + dirs.len()];
                         let finite = os.iter().all(|o| o.iter().all(|v| v.is_finite()));
                         finite
-                            && cast_chunk(out, dirs, |k, d| {
-                                self.cast_one(backend, &movk, &movp, os[k], d, max_range)
-                            })
+                            && match backend {
+                                Backend::Kernel => {
+                                    self.cast_grid_chunk(out, os, dirs, &movk, max_range)
+                                }
+                                Backend::Parry => cast_chunk(out, dirs, |k, d| {
+                                    self.cast_parry(&movp, os[k], d, max_range)
+                                }),
+                            }
                     }
                 }
             },
