@@ -92,7 +92,21 @@ impl SectorIndex {
             };
             kept.push((entry, first, count));
         }
-        kept.sort_by(|a, b| a.0.near_sq.total_cmp(&b.0.near_sq));
+        // Nearest first, ties in the order met (as a stable sort would). Sorted as (distance
+        // bits, position) keys: the squared distances are >= 0, so their bits order like the
+        // values, and sorting 8-byte keys in place took the reference frame's build from
+        // 10.6-10.9 to 9.5-9.6 us (examples/index_build.rs, minima) against a stable sort of
+        // the 52-byte entries.
+        let mut order: Vec<u64> = kept
+            .iter()
+            .enumerate()
+            .map(|(k, e)| (u64::from(e.0.near_sq.to_bits()) << 32) | k as u64)
+            .collect();
+        order.sort_unstable();
+        let kept: Vec<(Entry, usize, usize)> = order
+            .iter()
+            .map(|&key| kept[(key & 0xffff_ffff) as usize])
+            .collect();
         let mut offsets = vec![0u32; BUCKETS + 1];
         for &(_, first, count) in &kept {
             for b in 0..count {
