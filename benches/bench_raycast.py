@@ -70,10 +70,12 @@ def box_triangles(boxes: np.ndarray, ground_half: float = 500.0):
     return np.concatenate(verts).astype(np.float32), np.concatenate(tris).astype(np.uint32)
 
 
-def round_robin(paths: dict, repeats: int) -> dict:
+def round_robin(paths: dict, repeats: int, warm_switch: bool = True) -> dict:
     """Median wall and process-CPU seconds per call of every path, timed in turns (one call of
     each path per round) so that a shared machine's changing load hits all paths alike. A path
-    is (threads, fn); the pool is resized outside the timing."""
+    is (threads, fn); the pool is resized outside the timing. Resizing starts new worker
+    threads, so with `warm_switch` one untimed call follows each resize: the timed call then
+    meets the team as back-to-back calls (a rollout) do, not threads still starting."""
     wall = {name: [] for name in paths}
     cpu = {name: [] for name in paths}
     for threads, fn in paths.values():
@@ -83,6 +85,8 @@ def round_robin(paths: dict, repeats: int) -> dict:
         for name, (threads, fn) in paths.items():
             if asyncnav.get_num_threads() != threads:
                 asyncnav.set_num_threads(threads)
+                if warm_switch:
+                    fn()
             c0, t0 = time.process_time(), time.perf_counter()
             fn()
             t1, c1 = time.perf_counter(), time.process_time()
@@ -110,6 +114,12 @@ def machine() -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=200)
+    ap.add_argument(
+        "--cold-switch",
+        action="store_true",
+        help="time the first call after each thread-count change too (the pre-2026-12-14 "
+        "session-4 method: that call meets worker threads that are still starting)",
+    )
     args = ap.parse_args()
     world, dirs = reference_scene()
     n = len(dirs)
@@ -168,7 +178,8 @@ def main() -> None:
     except ImportError:
         print("# open3d not importable: no Embree reference in this run")
 
-    figures = round_robin(paths, args.repeats)
+    figures = round_robin(paths, args.repeats, warm_switch=not args.cold_switch)
+    print(f"# thread-count switch: {'cold' if args.cold_switch else 'one untimed call after each'}")
     for name, per in batch.items():
         figures[name] = tuple(v / per for v in figures[name])
 

@@ -5,6 +5,15 @@
 //! kernel data copied into the cell's list so that a cell's prisms lie next to each other in
 //! memory. A ray visits cells in the order it crosses them and stops at the first cell it
 //! leaves after its best hit: prisms listed only in later cells can only be entered later.
+//!
+//! Rays are cast a block of [`BLOCK`] at a time: their clip to the grid, start cell and first
+//! boundary times are computed for the whole block in branch-free lane loops the compiler
+//! vectorises, then each ray walks alone. Cell lists are padded to [`LANES`] slots and kept
+//! as structure of arrays for the circumradius rejection, so one vector compare rejects a
+//! group of a cell's prisms and only the survivors (about one per ray) get the slab test.
+//! Measured with `examples/profile.rs` (minima, one thread, reference frame): the one-ray
+//! walk cost 60 ns/ray, of which the per-ray set-up (branchy clip, start cell, step signs)
+//! and the per-prism rejection branches were each about a quarter; this layout 46 ns/ray.
 
 use crate::prism::{Prism, PrismKernel, fmax, fmin};
 
@@ -112,7 +121,9 @@ impl UniformGrid {
         // issue's forests, and the cheap circumradius rejection makes a listed prism cost less
         // than a cell step: measured with examples/profile.rs on the reference forest, 1.25
         // diagonals per cell cast at 85 ns/ray, 4 at 67; this rule with 2, 3, 4, 6, 8 entries
-        // per cell at 67, 65, 63, 69, 66.
+        // per cell at 67, 65, 63, 69, 66. Re-measured with the 4-lane rejection (session 4,
+        // minima of the same example): 3, 4, 6, 8 entries at 49, 46, 54, 50 ns/ray; 8 lanes
+        // with 4 or 8 entries at 49 and 51.
         let mean_diag = (diag_sum / prisms.len() as f64) as f32;
         let (w, h) = ((b[2] - b[0]).max(1e-3), (b[3] - b[1]).max(1e-3));
         let density = prisms.len() as f32 / (w * h);

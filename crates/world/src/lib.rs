@@ -19,8 +19,8 @@
 //! thread, `benches/bench_raycast.py`, 2-core shared Xeon) parry3d's BVH casts about 4-7 M
 //! rays/s, no faster than Open3D's Embree (6-8 M rays/s) and far below the 30 M rays/s
 //! per core. The kernels know the shapes are upright prisms over a plane: the per-scan index
-//! casts 23-37 M rays/s including its build (about 11 us per frame; 4.5x-4.7x Embree in the
-//! final runs), the grid walk 11-16 M rays/s from arbitrary origins. Figures and their spread in BENCHMARKS.md;
+//! casts 31-36 M rays/s including its build (about 10 us per frame; 4.7x-5.4x Embree in
+//! session 4's runs), the grid walk 16-19 M rays/s from arbitrary origins. Figures and their spread in BENCHMARKS.md;
 //! `cargo bench -p asyncnav-world` and `cargo run --release -p asyncnav-world --example
 //! profile` reproduce the Rust side. A world of other shapes would go through parry3d only.
 //!
