@@ -1,4 +1,5 @@
-"""The gap-following pilot against hand-worked scenes, DAgger, and the PPO warm start."""
+"""The gap-following pilot against hand-worked scenes, DAgger (both teachers), the mirror
+augmentation, and the PPO warm start."""
 
 from __future__ import annotations
 
@@ -12,7 +13,13 @@ from asyncnav.cli import main
 from asyncnav.models import TEMPolicy
 from asyncnav.training import PPOConfig, PPOLearner
 from asyncnav.training.expert import GapFollower
-from asyncnav.training.imitation import ImitationConfig, behaviour_loss, imitate, mode_error
+from asyncnav.training.imitation import (
+    ImitationConfig,
+    behaviour_loss,
+    imitate,
+    mirror_samples,
+    mode_error,
+)
 from asyncnav.training.policy_io import load_policy, save_policy
 from asyncnav.training.trainer import TrainConfig, Trainer
 
@@ -267,3 +274,49 @@ def test_a_privileged_teacher_sees_every_frame_while_the_async_student_flies():
     assert changed >= 50, changed
     with pytest.raises(ValueError, match="teacher_timing"):
         imitate(ImitationConfig(teacher_timing="sometimes"))
+
+
+def _rotation(q):
+    w, x, y, z = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def test_the_mirror_reflects_attitude_and_commutes_with_the_gap_follower():
+    rng = np.random.default_rng(4)
+    n = 64
+    # Open space with three trunks each: the pilot's choice is then a unique argmin (in a
+    # cluttered image equal free distances tie, and argmax keeps the first of a tie).
+    image = np.full((n, 1, 13, N_THETA), 10.0, np.float32)
+    for k in range(n):
+        for c in rng.choice(N_THETA - 1, 3, replace=False):
+            image[k, 0, :, c : c + 2] = rng.uniform(2.0, 8.0)
+    state = rng.normal(size=(n, 17)).astype(np.float32)
+    state[:, 0] = np.abs(state[:, 0]) * 5 + 1  # goals ahead
+    q = rng.normal(size=(n, 4))
+    state[:, 3:7] = q / np.linalg.norm(q, axis=1, keepdims=True)
+    state[:, 16] = rng.uniform(1, 4, n)
+    pilot = GapFollower()
+    label = torch.from_numpy(pilot.act(image, state))
+    flip = torch.ones(n, dtype=torch.bool)
+    m_image, m_state, m_label = mirror_samples(
+        torch.from_numpy(image), torch.from_numpy(state), label, flip
+    )
+    # The pilot in the mirrored world does the mirror of what it does in the world.
+    mirrored_action = pilot.act(m_image.numpy(), m_state.numpy())
+    np.testing.assert_allclose(mirrored_action, m_label.numpy(), atol=1e-6)
+    # The mirrored quaternion is the reflected rotation S R S, S = diag(1, -1, 1).
+    s = np.diag([1.0, -1.0, 1.0])
+    for k in range(4):
+        np.testing.assert_allclose(
+            _rotation(m_state[k, 3:7].numpy()), s @ _rotation(state[k, 3:7]) @ s, atol=1e-6
+        )
+    # Rows where flip is False are left as they are.
+    keep = torch.zeros(n, dtype=torch.bool)
+    same = mirror_samples(torch.from_numpy(image), torch.from_numpy(state), label, keep)
+    assert torch.equal(same[0], torch.from_numpy(image)) and torch.equal(same[2], label)

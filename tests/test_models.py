@@ -6,7 +6,7 @@ import torch
 from scipy import stats
 
 from asyncnav.models import BetaActionHead, TEMPolicy
-from asyncnav.models.policy import state_features
+from asyncnav.models.policy import body_to_heading, state_features
 
 
 def inputs(batch=8, seed=0):
@@ -89,6 +89,63 @@ def test_state_features_give_goal_direction_clipped_distance_and_scaled_rest():
     np.testing.assert_allclose(out[:2, 3], [1.0, 0.5], rtol=1e-6)
     # At the goal itself the direction is zero, not NaN.
     assert np.isfinite(state_features(torch.zeros(1, 17)).numpy()).all()
+
+
+def _yaw_matrix_t(q: np.ndarray) -> np.ndarray:
+    """R_z(-yaw) R(q) for a unit quaternion (w, x, y, z), by rotation matrices."""
+    w, x, y, z = q
+    r = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    yaw = np.arctan2(r[1, 0], r[0, 0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]]) @ r
+
+
+def test_heading_frame_features_rotate_goal_and_velocity_by_the_tilt_only():
+    rng = np.random.default_rng(2)
+    state = rng.normal(size=(32, 17)) * 3
+    q = rng.normal(size=(32, 4))
+    state[:, 3:7] = q / np.linalg.norm(q, axis=1, keepdims=True)
+    t = torch.from_numpy(state.astype(np.float32))
+    rotations = [_yaw_matrix_t(s[3:7]) for s in state]
+    p_heading = np.array([m @ s[:3] for m, s in zip(rotations, state, strict=True)])
+    v_heading = np.array([m @ s[7:10] for m, s in zip(rotations, state, strict=True)])
+    np.testing.assert_allclose(body_to_heading(t[:, 3:7], t[:, :3]), p_heading, atol=1e-4)
+    # The heading-frame features are the body-frame ones of a state whose offset and velocity
+    # were rotated: with no tilt and no yaw (identity attitude) the two frames agree.
+    rotated = state.copy()
+    rotated[:, :3], rotated[:, 7:10] = p_heading, v_heading
+    rotated[:, 3:7] = [1.0, 0.0, 0.0, 0.0]
+    heading = state_features(t, "heading").numpy()
+    body_of_rotated = state_features(torch.from_numpy(rotated.astype(np.float32))).numpy()
+    np.testing.assert_allclose(heading[:, :4], body_of_rotated[:, :4], atol=1e-4)
+    np.testing.assert_allclose(heading[:, 8:11], body_of_rotated[:, 8:11], atol=1e-4)
+    np.testing.assert_allclose(heading[:, 4:8], state[:, 3:7], atol=1e-6)  # q as it is
+    level = state.copy()
+    level[:, 3:7] = [1.0, 0.0, 0.0, 0.0]
+    lt = torch.from_numpy(level.astype(np.float32))
+    torch.testing.assert_close(state_features(lt, "heading"), state_features(lt, "body"))
+    with pytest.raises(ValueError, match="frame must be one of"):
+        state_features(t, "world")
+
+
+def test_old_policy_files_keep_body_frame_features(tmp_path):
+    from asyncnav.training.checkpoint import save_checkpoint
+    from asyncnav.training.policy_io import load_policy, load_weights_into
+
+    old = TEMPolicy(feature_frame="body")
+    path = save_checkpoint(
+        tmp_path / "old.pt",
+        {"model": old.state_dict(), "use_tem": True, "hidden_dims": [256, 256]},
+    )
+    assert load_policy(path).feature_frame == "body"
+    with pytest.raises(ValueError, match="feature_frame='body'"):
+        load_weights_into(TEMPolicy(), path)
 
 
 def test_wrong_shapes_raise():

@@ -112,14 +112,43 @@ GOAL_DISTANCE_SCALE = 10.0
 _STATE_SCALES = (1.0,) * 4 + (4.0,) * 3 + (2.0,) * 3 + (1.0,) * 3 + (4.0,)
 
 
-def state_features(state: torch.Tensor) -> torch.Tensor:
+#: Frames the policy can see the goal offset and the velocity in: "body" (as the env gives
+#: them; policy files written before the choice existed) or "heading" (yaw only, the frame of
+#: the action).
+FEATURE_FRAMES = ("body", "heading")
+
+
+def body_to_heading(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Body-frame vectors v (..., 3) in the heading frame (x forward, y left, z up, rotated by
+    yaw only) of attitudes q (..., 4) (w x y z, world-from-body): R_z(-yaw) R(q) v."""
+    w, u = q[..., :1], q[..., 1:]
+    t = 2.0 * torch.linalg.cross(u, v, dim=-1)
+    world = v + w * t + torch.linalg.cross(u, t, dim=-1)
+    qw, qx, qy, qz = q.unbind(-1)
+    yaw = torch.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    x, y = world[..., 0], world[..., 1]
+    return torch.stack([c * x + s * y, -s * x + c * y, world[..., 2]], dim=-1)
+
+
+def state_features(state: torch.Tensor, frame: str = "body") -> torch.Tensor:
     """The env's state (B, 17) -> network input (B, 18): the goal offset p_rel becomes its unit
     direction plus min(|p_rel|, 10 m) / 10 m, and the other entries are scaled to order one.
+    With ``frame="heading"`` the offset and the velocity are first rotated out of the tilted
+    body frame into the heading frame.
 
     A raw offset of up to 20 m beside unit-sized entries slowed learning; the direction is what
-    steering needs and the clipped distance what braking near the goal needs.
+    steering needs and the clipped distance what braking near the goal needs. In the body frame
+    a 10 deg pitch swings the z of a goal 20 m away by 3.5 m and a roll moves its bearing: the
+    network had to undo the tilt from the quaternion before it could steer.
     """
+    if frame not in FEATURE_FRAMES:
+        raise ValueError(f"frame must be one of {FEATURE_FRAMES}, got {frame!r}")
     p_rel, rest = state[..., :3], state[..., 3:]
+    if frame == "heading":
+        q = rest[..., :4]
+        p_rel = body_to_heading(q, p_rel)
+        rest = torch.cat([q, body_to_heading(q, rest[..., 4:7]), rest[..., 7:]], dim=-1)
     dist = p_rel.norm(dim=-1, keepdim=True)
     direction = p_rel / dist.clamp_min(1e-6)
     near = (dist / GOAL_DISTANCE_SCALE).clamp_max(1.0)
@@ -145,8 +174,14 @@ class TEMPolicy(nn.Module):
         use_tem: bool = True,
         r_max: float = 10.0,
         cnn_channels: tuple[int, int, int] = CNN_CHANNELS,
+        feature_frame: str = "heading",
     ):
         super().__init__()
+        if feature_frame not in FEATURE_FRAMES:
+            raise ValueError(
+                f"feature_frame must be one of {FEATURE_FRAMES}, got {feature_frame!r}"
+            )
+        self.feature_frame = feature_frame
         self.cnn = PerceptionCNN(image_shape, feature_dim, r_max, tuple(cnn_channels))
         self.use_tem = use_tem
         self.state_dim = STATE_DIM
@@ -166,7 +201,7 @@ class TEMPolicy(nn.Module):
     def hidden(self, z: torch.Tensor, state: torch.Tensor, aoi: torch.Tensor) -> torch.Tensor:
         if state.shape[-1] != self.state_dim:
             raise ValueError(f"state must be (B, {self.state_dim}), got {tuple(state.shape)}")
-        parts = [z, state_features(state)]
+        parts = [z, state_features(state, self.feature_frame)]
         if self.use_tem:
             parts.append(temporal_encoding_torch(aoi.reshape(-1)).to(z.dtype))
         return self.trunk(torch.cat(parts, dim=-1))

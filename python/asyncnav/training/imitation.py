@@ -1,13 +1,14 @@
-"""Behaviour cloning of the gap-following pilot with DAgger: a warm start for PPO on a CPU.
+"""Behaviour cloning of a scripted teacher with DAgger: how the shipped policy is trained.
 
-The paper trains from scratch with 4000 GPU environments. On two CPU cores PPO from scratch
-reached 15-20 % success after 2.7 M steps (54 min, BENCHMARKS.md), so stage I here starts from
-a policy that imitates :class:`~asyncnav.training.expert.GapFollower`, which reads the same
-observation as the network. DAgger (Ross et al., 2011) labels the states the *student* visits
-with the pilot's action, so the student learns to recover from its own mistakes: iteration i
-flies with the pilot's action with probability ``expert_decay ** i`` per step and the student's
-otherwise, adds every ``keep_every``-th step to the data set, and fits the student's Beta policy
-to the labels by maximum likelihood.
+The paper trains with PPO from scratch with 4000 GPU environments. On two CPU cores PPO from
+scratch reached 15-20 % success after 2.7 M steps (54 min, BENCHMARKS.md), so the policy here
+imitates a teacher: the privileged :class:`~asyncnav.training.planner.ForestPlanner` (true
+world; the default) or the :class:`~asyncnav.training.expert.GapFollower` (the policy's own
+observation). DAgger (Ross et al., 2011) labels the states the *student* visits with the
+teacher's action, so the student learns to recover from its own mistakes: iteration i flies
+with the teacher's action with probability ``expert_decay ** i`` per step and the student's
+otherwise, adds every ``keep_every``-th step to the data set, and fits the student's Beta
+policy to the labels by maximum likelihood (on each sample or its mirror image).
 """
 
 from __future__ import annotations
@@ -45,10 +46,14 @@ class ImitationConfig:
     #: Weight of the squared error between the Beta's mode (the action flown at evaluation)
     #: and the label, added to the negative log-likelihood.
     mode_loss_weight: float = 0.0
+    #: Train on each sample or its mirror image (y -> -y) at random: the task is symmetric.
+    mirror: bool = True
     timing: str = "ideal"
     #: "planner": the privileged :class:`ForestPlanner` (true world and position);
     #: "gap": the :class:`GapFollower` (the student's own observation).
     teacher: str = "planner"
+    #: Keyword arguments of the teacher's class (for example the planner's ``margin``).
+    teacher_options: dict[str, Any] | None = None
     #: Timing of a second env that flies in lockstep and whose observation the pilot labels
     #: from (None: the student's env): "ideal" under an "async" student makes the pilot a
     #: privileged teacher that sees the current frame while the student sees the stale one.
@@ -58,6 +63,8 @@ class ImitationConfig:
     use_tem: bool = True
     hidden_dims: tuple[int, ...] = (256, 256)
     cnn_channels: tuple[int, int, int] = CNN_CHANNELS
+    #: Frame of the goal offset and velocity the network sees ("heading" or "body").
+    feature_frame: str = "heading"
     torch_threads: int = 2
     env: dict[str, Any] | None = None
 
@@ -108,6 +115,26 @@ class _Dataset:
         return {k: torch.from_numpy(np.concatenate(v)) for k, v in self.parts.items()}
 
 
+#: Sign of each state entry under the mirror y -> -y (ForestNav's layout): p_rel y; the
+#: quaternion's x and z (a reflected rotation turns the other way); v y; omega x and z (a
+#: pseudo-vector); a_prev y.
+MIRROR_STATE_SIGNS = torch.tensor(
+    [1, -1, 1, 1, -1, 1, -1, 1, -1, 1, -1, 1, -1, 1, -1, 1, 1], dtype=torch.float32
+)
+MIRROR_ACTION_SIGNS = torch.tensor([1.0, -1.0, 1.0])
+
+
+def mirror_samples(image, state, label, flip):
+    """The samples where ``flip`` (B,) is True reflected across the x-z plane: image columns
+    reversed (azimuth theta -> -theta on the symmetric default grid), state and label signs
+    from :data:`MIRROR_STATE_SIGNS` and :data:`MIRROR_ACTION_SIGNS`."""
+    f = flip[:, None]
+    image = torch.where(f[:, :, None, None], image.flip(-1), image)
+    state = torch.where(f, state * MIRROR_STATE_SIGNS, state)
+    label = torch.where(f, label * MIRROR_ACTION_SIGNS, label)
+    return image, state, label
+
+
 def beta_mode(dist) -> torch.Tensor:
     """The action (B, 3) in [-1, 1] at the mode of a Beta with alpha, beta > 1."""
     a, b = dist.concentration1, dist.concentration0
@@ -147,7 +174,8 @@ def imitate(
     their success and collision rates, the loss after training, env steps so far)."""
     config.validate()
     if expert is None:
-        expert = ForestPlanner() if config.teacher == "planner" else GapFollower()
+        teacher_class = ForestPlanner if config.teacher == "planner" else GapFollower
+        expert = teacher_class(**(config.teacher_options or {}))
     torch.set_num_threads(config.torch_threads)
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
@@ -155,11 +183,12 @@ def imitate(
         use_tem=config.use_tem,
         hidden_dims=tuple(config.hidden_dims),
         cnn_channels=tuple(config.cnn_channels),
+        feature_frame=config.feature_frame,
     )
     if config.init_policy:
-        from asyncnav.training.policy_io import load_policy
+        from asyncnav.training.policy_io import load_weights_into
 
-        policy.load_state_dict(load_policy(config.init_policy).state_dict())
+        load_weights_into(policy, config.init_policy)
     optimizer = torch.optim.AdamW(policy.parameters(), lr=config.learning_rate)
 
     def make_env(timing: str) -> ForestNavVectorEnv:
@@ -229,13 +258,16 @@ def imitate(
         losses = []
         for _ in range(config.gradient_steps):
             idx = torch.from_numpy(rng.integers(0, n, size=min(config.batch_size, n)))
-            loss = behaviour_loss(
-                policy,
+            image, state, label = (
                 arrays["image"][idx].float(),
                 arrays["state"][idx],
-                arrays["aoi"][idx],
                 arrays["label"][idx],
-                config.mode_loss_weight,
+            )
+            if config.mirror:
+                flip = torch.from_numpy(rng.random(len(idx)) < 0.5)
+                image, state, label = mirror_samples(image, state, label, flip)
+            loss = behaviour_loss(
+                policy, image, state, arrays["aoi"][idx], label, config.mode_loss_weight
             )
             if not torch.isfinite(loss):
                 continue

@@ -12,6 +12,13 @@ taller than the flight corridor, so 2-D is exact there) and the cost-to-go of ev
 Dijkstra from the goal, where a step costs its length times a penalty that grows as the
 clearance falls below ``comfort``. Per control step it follows that path ``look_ahead`` m ahead
 and commands that direction in the heading frame at the desired speed, slower near prisms.
+
+Measured (BENCHMARKS.md, issue 6): with these defaults it flies 1000 of the 1000 evaluation
+worlds (density 0.2, 2.5 m/s) at 2.36 m/s. As a DAgger teacher the recipe widens it (margin
+0.6 m, comfort 2.5 m, penalty 10): a student's commands are a little off, and a wider path
+leaves room for that (66 % of the selection worlds with these defaults, 94 % wide, heading-frame
+student features). The defaults came from a sweep on seed 777: margin 0.2 m and comfort 1.2 m
+gave 96 % on 256 worlds, a look-ahead of 0.35 s 92 %.
 """
 
 from __future__ import annotations

@@ -31,6 +31,7 @@ def save_policy(
             "use_tem": policy.use_tem,
             "hidden_dims": hidden,
             "cnn_channels": list(policy.cnn.channels),
+            "feature_frame": policy.feature_frame,
             "trained_env_steps": int(trained_env_steps),
             "recipe": recipe,
         },
@@ -48,6 +49,7 @@ def export_policy(checkpoint: str | Path, out: str | Path) -> Path:
             "use_tem": cfg["use_tem"],
             "hidden_dims": list(cfg["hidden_dims"]),
             "cnn_channels": list(cfg.get("cnn_channels", CNN_CHANNELS)),
+            "feature_frame": cfg.get("feature_frame", "body"),
             "trained_env_steps": sum(state["stage_steps"]),
         },
     )
@@ -71,11 +73,30 @@ def load_policy(source: str | Path = PRETRAINED) -> TEMPolicy:
         arch = state
     else:
         raise CheckpointError(f"{path} holds no policy")
-    # Files written before the CNN's widths were configurable hold the default ones.
+    # Files written before the CNN's widths and the feature frame were choices hold the
+    # default widths and body-frame features.
     policy = TEMPolicy(
         use_tem=bool(arch["use_tem"]),
         hidden_dims=tuple(arch["hidden_dims"]),
         cnn_channels=tuple(arch.get("cnn_channels", CNN_CHANNELS)),
+        feature_frame=arch.get("feature_frame", "body"),
     )
     policy.load_state_dict(state["model"])
     return policy.eval()
+
+
+def load_weights_into(policy: TEMPolicy, source: str | Path) -> None:
+    """Copy the weights of a policy file (or checkpoint, or "pretrained") into ``policy``;
+    ValueError, naming what differs, unless both read their inputs the same way and have the
+    same layers."""
+    other = load_policy(source)
+    for name in ("use_tem", "feature_frame"):
+        if getattr(other, name) != getattr(policy, name):
+            raise ValueError(
+                f"init_policy {source} has {name}={getattr(other, name)!r}, the run "
+                f"{getattr(policy, name)!r}"
+            )
+    try:
+        policy.load_state_dict(other.state_dict())
+    except RuntimeError as e:  # other layer widths
+        raise ValueError(f"init_policy {source} does not fit this run's network: {e}") from e

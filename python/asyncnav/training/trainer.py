@@ -45,6 +45,8 @@ class TrainConfig:
     use_tem: bool = True
     hidden_dims: tuple[int, ...] = (256, 256)
     cnn_channels: tuple[int, int, int] = CNN_CHANNELS
+    #: Frame of the goal offset and velocity the network sees ("heading" or "body").
+    feature_frame: str = "heading"
     torch_threads: int = 1
     checkpoint_every: int = 10
     #: A policy file (for example from ``asyncnav imitate``) whose weights start the run.
@@ -95,6 +97,7 @@ class Trainer:
             use_tem=config.use_tem,
             hidden_dims=tuple(config.hidden_dims),
             cnn_channels=tuple(config.cnn_channels),
+            feature_frame=config.feature_frame,
         )
         self.learner = PPOLearner(self.policy, PPOConfig(**config.ppo))
         self.stage = 0
@@ -159,17 +162,9 @@ class Trainer:
         self.generator.set_state(s["generator"])
 
     def _initialise_from(self, path: str) -> None:
-        from asyncnav.training.policy_io import load_policy
+        from asyncnav.training.policy_io import load_weights_into
 
-        source = load_policy(path)
-        if source.use_tem != self.policy.use_tem:
-            raise ValueError(
-                f"init_policy {path} has use_tem={source.use_tem}, the run {self.policy.use_tem}"
-            )
-        try:
-            self.policy.load_state_dict(source.state_dict())
-        except RuntimeError as e:  # another architecture (hidden_dims)
-            raise ValueError(f"init_policy {path} does not fit this run's network: {e}") from e
+        load_weights_into(self.policy, path)
         self.policy.train()
 
     def budget(self, stage: int) -> int:
