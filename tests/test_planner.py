@@ -119,3 +119,18 @@ def test_the_planner_flies_through_forests():
     # 256 of 256 worlds of seed 777 in BENCHMARKS.md; 16 worlds leave room for one failure.
     assert result["success_rate"] >= 15 / 16
     assert result["mean_speed"] > 2.0
+
+
+class _Sideways:
+    """A scripted pilot that flies forward and to the left, whatever it sees."""
+
+    def act_in(self, env, obs):
+        return np.tile(np.float32([0.3, 0.6, 0.0]), (env.num_envs, 1))
+
+
+def test_evaluate_counts_the_flights_that_leave_the_forest():
+    empty = dict(trials=4, num_envs=4, seed=1, density=0.0, width=4.0, lateral=0.0)
+    sideways = evaluate(_Sideways(), **empty)
+    assert sideways["left_forest_rate"] == 1.0 and sideways["limit_rate"] == 1.0
+    straight = evaluate(ForestPlanner(), **empty)
+    assert straight["left_forest_rate"] == 0.0 and straight["success_rate"] == 1.0

@@ -130,12 +130,12 @@ def _demo(args: argparse.Namespace) -> int:
         f"\nthe pretrained policy on {args.trials} new forests per row "
         "(density 0.2 /m^2, 2.5 m/s, seed 12345; the paper's Table I setting):"
     )
-    print(f"| perception | success | collision | timeout | mean speed m/s |\n|{'---|' * 5}")
+    print(f"| perception | success | collision | limit | timeout | mean speed m/s |\n|{'---|' * 6}")
     for timing, label in (("async", "async 10 Hz"), ("ideal", "ideal 100 Hz")):
         r = evaluate(policy, trials=args.trials, timing=timing, seed=12345)
         print(
             f"| {label} | {r['success_rate']:.1%} | {r['collision_rate']:.1%} | "
-            f"{r['timeout_rate']:.1%} | {r['mean_speed']:.2f} |"
+            f"{r['limit_rate']:.1%} | {r['timeout_rate']:.1%} | {r['mean_speed']:.2f} |"
         )
     print(
         f"({args.trials} worlds move these rates by several points; on 1000 worlds, and beside "
