@@ -3,24 +3,14 @@
 //! One worker thread, so figures are per core.
 
 use asyncnav_lidar::{Lidar, LidarConfig};
-use asyncnav_world::{Backend, ForestParams, Origins, World};
+use asyncnav_world::{Backend, Origins};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 
-const SENSOR: [f32; 3] = [20.0, 0.0, 1.5];
-
-fn scene() -> World {
-    World::forest(&ForestParams {
-        length: 40.0,
-        width: 20.0,
-        density: 0.2,
-        side: (0.4, 0.6),
-        height: (10.0, 10.0),
-        keep_clear: vec![[SENSOR[0], SENSOR[1], 0.5]],
-        seed: 0,
-    })
-    .expect("the reference forest")
-}
+// The reference scene, shared with the examples.
+#[path = "../examples/common/mod.rs"]
+mod common;
+use common::{SENSOR, reference_forest as scene};
 
 /// The first 20k-ray frame of the Mid-360-like pattern, as the Python benchmark casts it.
 fn frame() -> Vec<[f32; 3]> {

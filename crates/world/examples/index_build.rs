@@ -1,18 +1,8 @@
 //! The per-scan index build alone, in a loop (for a profiler): minimum and median over calls.
-use asyncnav_world::{ForestParams, World};
+mod common;
 
 fn main() {
-    let s = [20.0f32, 0.0, 1.5];
-    let w = World::forest(&ForestParams {
-        length: 40.0,
-        width: 20.0,
-        density: 0.2,
-        side: (0.4, 0.6),
-        height: (10.0, 10.0),
-        keep_clear: vec![[20.0, 0.0, 0.5]],
-        seed: 0,
-    })
-    .expect("forest");
+    let (s, w) = (common::SENSOR, common::reference_forest());
     let calls: usize = std::env::args()
         .nth(1)
         .and_then(|a| a.parse().ok())

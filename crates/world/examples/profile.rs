@@ -1,20 +1,11 @@
 //! Per-ray cost of the ray kernels on the reference scene, robust to a shared machine: the
 //! minimum wall time over many repeats, one worker thread.
-use asyncnav_world::{Backend, ForestParams, Origins, World};
+mod common;
+use asyncnav_world::{Backend, Origins, World};
 
 fn main() {
     let only_any = std::env::args().any(|a| a == "--any");
-    let s = [20.0f32, 0.0, 1.5];
-    let w = World::forest(&ForestParams {
-        length: 40.0,
-        width: 20.0,
-        density: 0.2,
-        side: (0.4, 0.6),
-        height: (10.0, 10.0),
-        keep_clear: vec![[20.0, 0.0, 0.5]],
-        seed: 0,
-    })
-    .expect("forest");
+    let (s, w) = (common::SENSOR, common::reference_forest());
     let (lo, hi) = ((-7f32).to_radians(), 52f32.to_radians());
     let dirs: Vec<[f32; 3]> = (0..20000)
         .map(|k| {

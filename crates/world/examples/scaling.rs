@@ -1,20 +1,11 @@
 //! Thread scaling of `World::cast_rays` on the reference scene: wall time of 1 and 2 threads,
 //! alternating call by call, minimum and median over repeats, shared and per-ray origins.
+mod common;
 use asyncnav_lidar::{Lidar, LidarConfig};
-use asyncnav_world::{Backend, ForestParams, Origins, World};
+use asyncnav_world::{Backend, Origins};
 
 fn main() {
-    let s = [20.0f32, 0.0, 1.5];
-    let w = World::forest(&ForestParams {
-        length: 40.0,
-        width: 20.0,
-        density: 0.2,
-        side: (0.4, 0.6),
-        height: (10.0, 10.0),
-        keep_clear: vec![[20.0, 0.0, 0.5]],
-        seed: 0,
-    })
-    .expect("forest");
+    let (s, w) = (common::SENSOR, common::reference_forest());
     let frame = Lidar::new(LidarConfig::default())
         .expect("lidar")
         .directions(0.0)

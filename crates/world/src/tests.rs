@@ -89,6 +89,19 @@ fn random_world(seed: u64, n: usize) -> Vec<Prism> {
         .collect()
 }
 
+/// n origins in and around the random worlds' footprint, some below the ground.
+fn random_origins(rng: &mut Pcg64Mcg, n: usize) -> Vec<[f32; 3]> {
+    (0..n)
+        .map(|_| {
+            [
+                rng.random_range(-6.0f32..30.0),
+                rng.random_range(-12.0f32..12.0),
+                rng.random_range(-0.5f32..8.0),
+            ]
+        })
+        .collect()
+}
+
 fn random_dir(rng: &mut Pcg64Mcg) -> [f32; 3] {
     loop {
         let d = [0; 3].map(|_| rng.random_range(-1.0f32..1.0));
@@ -147,15 +160,7 @@ fn any_origin_grid_matches_brute_force() {
         let world = World::from_prisms(prisms.clone()).unwrap();
         let mut rng = Pcg64Mcg::seed_from_u64(100 + seed);
         let n = 20_000;
-        let origins: Vec<[f32; 3]> = (0..n)
-            .map(|_| {
-                [
-                    rng.random_range(-6.0f32..30.0),
-                    rng.random_range(-12.0f32..12.0),
-                    rng.random_range(-0.5f32..8.0),
-                ]
-            })
-            .collect();
+        let origins = random_origins(&mut rng, n);
         let dirs: Vec<[f32; 3]> = (0..n).map(|_| random_dir(&mut rng)).collect();
         for backend in [Backend::Kernel, Backend::Parry] {
             let mut out = vec![0.0; n];
@@ -404,15 +409,7 @@ fn any_origin_axis_aligned_rays_partial_blocks_and_moving_prisms() {
         [-0.0, 1.0, -0.5],
     ];
     for n in [1usize, 15, 17, 1003, 2061] {
-        let origins: Vec<[f32; 3]> = (0..n)
-            .map(|_| {
-                [
-                    rng.random_range(-6.0f32..30.0),
-                    rng.random_range(-12.0f32..12.0),
-                    rng.random_range(-0.5f32..8.0),
-                ]
-            })
-            .collect();
+        let origins = random_origins(&mut rng, n);
         let dirs: Vec<[f32; 3]> = (0..n)
             .map(|k| {
                 if k % 3 == 0 {

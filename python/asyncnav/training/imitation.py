@@ -100,7 +100,7 @@ class _Dataset:
     keep about 3 decimal digits, far finer than the 5 cm the pillars resolve)."""
 
     def __init__(self):
-        self.parts: dict[str, list[np.ndarray]] = {"image": [], "state": [], "aoi": [], "label": []}
+        self.parts: dict[str, list[np.ndarray]] = {k: [] for k in _FIELDS}
 
     def add(self, image, state, aoi, label) -> None:
         self.parts["image"].append(image.astype(np.float16))
