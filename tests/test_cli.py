@@ -98,7 +98,7 @@ def test_demo_prints_the_table_and_writes_the_flights(tmp_path, capsys):
     assert main(args) == 0
     out = capsys.readouterr().out
     assert "| async 10 Hz |" in out and "| ideal 100 Hz |" in out
-    assert "left the forest" in out
+    assert "| perception | success | collision | limit | timeout |" in out
     assert (tmp_path / "flights.png").stat().st_size > 0
     assert (tmp_path / "flight.gif").stat().st_size > 0
 

@@ -126,6 +126,30 @@ def test_climbing_out_of_the_corridor_is_a_limit_violation():
     assert info["reward_terms"][0, 2] < 0  # the height penalty above z_max = 3 m
 
 
+def test_flying_sideways_out_of_the_flight_area_is_a_limit_violation():
+    # The forest is 16 m wide, the flight area 10 m: leaving |y - y_goal| <= 5 m ends the
+    # episode although prisms stand beyond, so no pilot can fly round the forest.
+    venv = ForestNavVectorEnv(1, seed=0, density=0.0, lateral=0.0)
+    venv.reset(seed=0)
+    left = np.array([[0.0, 0.4, 0.0]], np.float32)
+    k, obs, r, te, tr, info = run_until_end(venv, left)
+    assert info["limit"][0] and te[0] and not info["collision"][0]
+    assert 5.0 < abs(info["position"][0, 1]) < 5.2
+    narrow = ForestNavVectorEnv(1, seed=0, density=0.0, lateral=0.0, flight_half_width=2.0)
+    narrow.reset(seed=0)
+    k, obs, r, te, tr, info = run_until_end(narrow, left)
+    assert info["limit"][0] and 2.0 < abs(info["position"][0, 1]) < 2.2
+
+
+def test_the_forest_is_wider_than_the_flight_area():
+    venv = ForestNavVectorEnv(1, seed=3)
+    venv.reset(seed=3)
+    boxes = venv.batch.boxes(0)
+    # 0.2 /m^2 over 20 x 16 m, and prisms beyond the limit on both sides.
+    assert len(boxes) == round(0.2 * 20 * 16)
+    assert boxes[:, 1].max() > 6.0 and boxes[:, 1].min() < -6.0
+
+
 def test_hovering_times_out_as_truncation():
     venv = ForestNavVectorEnv(1, seed=0, density=0.0, v_des=4.0)
     venv.reset(seed=0)
@@ -216,6 +240,8 @@ def test_bad_configuration_raises():
         ForestNavVectorEnv(0)
     with pytest.raises(ValueError, match="latency_distribution must be"):
         ForestNavVectorEnv(1, latency_distribution="poisson")
+    with pytest.raises(ValueError, match="2 lateral < flight_half_width"):
+        ForestNavVectorEnv(1, lateral=2.0, flight_half_width=3.5)
 
 
 def test_normal_latency_keeps_the_age_in_its_bounds():

@@ -320,3 +320,37 @@ def test_the_mirror_reflects_attitude_and_commutes_with_the_gap_follower():
     keep = torch.zeros(n, dtype=torch.bool)
     same = mirror_samples(torch.from_numpy(image), torch.from_numpy(state), label, keep)
     assert torch.equal(same[0], torch.from_numpy(image)) and torch.equal(same[2], label)
+
+
+def test_noise_injection_perturbs_the_flown_action_per_env_and_keeps_the_labels_clean():
+    class Constant:
+        """A teacher that always commands the same action and records the action flown."""
+
+        def act_in(self, env, obs):
+            flown.append(obs["state"][:, 13:16].copy())  # a_prev: the action flown last step
+            return np.tile(np.float32([0.3, 0.0, 0.0]), (env.num_envs, 1))
+
+    flown: list[np.ndarray] = []
+    cfg = ImitationConfig(
+        num_envs=3,
+        iterations=1,
+        steps_per_iteration=300,
+        gradient_steps=1,
+        expert_decay=1.0,
+        action_noise=0.2,
+        hidden_dims=(16,),
+        env={"density": 0.0, "v_des": 1.0},
+    )
+    imitate(cfg, Constant(), log=lambda _: None)
+    a = np.stack(flown[1:])  # (T, N, 3); the first observation holds no previous action
+    a = a[np.all(np.abs(a[:, :, 0] - 0.3) < 1, axis=1)]  # skip the resets (a_prev = 0)
+    deviation = a - np.float32([0.3, 0.0, 0.0])
+    # Env 0 has no noise, env 1 half of it, env 2 all of it (0.2 action units).
+    np.testing.assert_allclose(deviation[:, 0], 0.0, atol=1e-6)
+    spread = deviation[:, 1:].std(axis=(0, 2))
+    assert 0.04 < spread[0] < 0.16 and 0.1 < spread[1] < 0.3 and spread[1] > spread[0]
+    # Correlated from step to step (rho = 0.95), not white.
+    d = deviation[:, 2, 1]
+    assert np.corrcoef(d[:-1], d[1:])[0, 1] > 0.8
+    with pytest.raises(ValueError, match="action_noise >= 0"):
+        imitate(ImitationConfig(action_noise=-0.1))

@@ -8,7 +8,7 @@ import pytest
 
 from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.training.evaluate import evaluate
-from asyncnav.training.planner import ForestPlanner, box_clearance
+from asyncnav.training.planner import ForestPlanner, box_clearance, grid_clearance, visible_boxes
 
 
 def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -54,6 +54,69 @@ def test_clearance_equals_a_corner_and_edge_brute_force():
     np.testing.assert_allclose(box_clearance(boxes, points), reference, atol=1e-9)
     assert (reference < 0).any() and (reference > 0).any()
     assert np.isinf(box_clearance(np.zeros((0, 7)), points)).all()
+
+
+def test_grid_clearance_is_exact_below_its_reach():
+    rng = np.random.default_rng(4)
+    boxes = np.column_stack(
+        [
+            rng.uniform(0, 10, 8),
+            rng.uniform(-3, 3, 8),
+            np.full(8, 2.0),
+            rng.uniform(0.3, 0.8, 8),
+            rng.uniform(0.3, 0.8, 8),
+            np.full(8, 4.0),
+            rng.uniform(-np.pi, np.pi, 8),
+        ]
+    )
+    origin, cell, shape, reach = np.array([-1.0, -4.0]), 0.1, (81, 121), 1.2
+    jj, ii = np.meshgrid(np.arange(shape[1]), np.arange(shape[0]))
+    centres = origin + cell * np.stack([jj.ravel(), ii.ravel()], axis=1)
+    exact = box_clearance(boxes, centres).reshape(shape)
+    windowed = grid_clearance(boxes, origin, cell, shape, reach)
+    below = exact < reach
+    np.testing.assert_allclose(windowed[below], exact[below], atol=1e-12)
+    assert (windowed[~below] >= reach).all() and below.mean() > 0.2 and (~below).any()
+
+
+def _box(x, y, side=0.5):
+    return [x, y, 2.0, side, side, 4.0, 0.0]
+
+
+def test_visible_boxes_are_those_in_range_ahead_or_near():
+    boxes = np.array(
+        [
+            _box(5.0, 0.0),  # ahead, in range
+            _box(0.0, 6.0),  # beside (on the half-plane's edge), in range
+            _box(-5.0, 0.0),  # behind
+            _box(-1.0, 0.5),  # behind but within the memory radius
+            _box(12.0, 0.0),  # ahead, out of range
+        ]
+    )
+    kept = visible_boxes(boxes, np.array([0.0, 0.0, 1.5]), 0.0, 10.0, nearby=2.0)
+    np.testing.assert_array_equal(kept[:, 0], [5.0, 0.0, -1.0])
+    # Turned round (yaw pi), the vehicle sees the box behind and loses the one ahead.
+    turned = visible_boxes(boxes, np.array([0.0, 0.0, 1.5]), np.pi, 10.0)
+    np.testing.assert_array_equal(turned[:, 0], [0.0, -5.0, -1.0])
+
+
+def test_a_sensing_planner_replans_on_schedule_and_knows_only_what_is_in_view():
+    env = ForestNavVectorEnv(2, seed=5, v_des=2.5)
+    obs, _ = env.reset(seed=5)
+    planner = ForestPlanner(sensor_range=4.0, replan_s=0.05)
+    planner.act_in(env, obs)
+    first = planner._plans[0][1]
+    # A plan knows fewer prisms than the forest has: its grid is clear far ahead.
+    full = ForestPlanner().plan(env.batch.boxes(0), *map(np.asarray, env.batch.start_goal(0)))
+    assert (first.clearance < 0).sum() < (full.clearance < 0).sum()
+    plans = [first]
+    for _ in range(10):
+        obs, *_ = env.step(planner.act_in(env, obs))
+        plans.append(planner._plans[0][1])
+    # 0.05 s = 5 control steps at 100 Hz: a new plan at the 5th and the 10th call after.
+    renewed = [k for k in range(1, 11) if plans[k] is not plans[k - 1]]
+    assert renewed == [5, 10]
+    env.close()
 
 
 def _follow(planner: ForestPlanner, plan, start: np.ndarray) -> np.ndarray:
@@ -116,8 +179,9 @@ def test_act_in_gives_one_bounded_action_per_env_and_replans_each_episode():
 
 def test_the_planner_flies_through_forests():
     result = evaluate(ForestPlanner(), trials=16, seed=9, num_envs=16)
-    # 256 of 256 worlds of seed 777 in BENCHMARKS.md; 16 worlds leave room for one failure.
-    assert result["success_rate"] >= 15 / 16
+    # 97-98 % of 128 worlds of seed 777 in BENCHMARKS.md; 16 worlds leave room for two
+    # failures (at 3 % a third comes with probability about 1 %).
+    assert result["success_rate"] >= 14 / 16
     assert result["mean_speed"] > 2.0
 
 
@@ -128,9 +192,11 @@ class _Sideways:
         return np.tile(np.float32([0.3, 0.6, 0.0]), (env.num_envs, 1))
 
 
-def test_evaluate_counts_the_flights_that_leave_the_forest():
-    empty = dict(trials=4, num_envs=4, seed=1, density=0.0, width=4.0, lateral=0.0)
+def test_no_pilot_can_fly_round_the_forest():
+    # A pilot that veers off the start-goal axis ends at the flight area's edge (a limit
+    # violation), not round the prisms; the planner flies the same empty worlds to the goal.
+    empty = dict(trials=4, num_envs=4, seed=1, density=0.0, lateral=0.0)
     sideways = evaluate(_Sideways(), **empty)
-    assert sideways["left_forest_rate"] == 1.0 and sideways["limit_rate"] == 1.0
+    assert sideways["limit_rate"] == 1.0
     straight = evaluate(ForestPlanner(), **empty)
-    assert straight["left_forest_rate"] == 0.0 and straight["success_rate"] == 1.0
+    assert straight["success_rate"] == 1.0

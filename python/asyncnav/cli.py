@@ -130,22 +130,16 @@ def _demo(args: argparse.Namespace) -> int:
         f"\nthe pretrained policy on {args.trials} new forests per row "
         "(density 0.2 /m^2, 2.5 m/s, seed 12345; the paper's Table I setting):"
     )
-    print(
-        "| perception | success | collision | limit | timeout | mean speed m/s | left the forest |"
-        f"\n|{'---|' * 7}"
-    )
+    print(f"| perception | success | collision | limit | timeout | mean speed m/s |\n|{'---|' * 6}")
     for timing, label in (("async", "async 10 Hz"), ("ideal", "ideal 100 Hz")):
         r = evaluate(policy, trials=args.trials, timing=timing, seed=12345)
         print(
             f"| {label} | {r['success_rate']:.1%} | {r['collision_rate']:.1%} | "
-            f"{r['limit_rate']:.1%} | {r['timeout_rate']:.1%} | {r['mean_speed']:.2f} | "
-            f"{r['left_forest_rate']:.1%} |"
+            f"{r['limit_rate']:.1%} | {r['timeout_rate']:.1%} | {r['mean_speed']:.2f} |"
         )
     print(
         f"({args.trials} worlds move these rates by several points; on 1000 worlds, and beside "
-        "the paper's 91.08 / 93.67 %, see BENCHMARKS.md. 'left the forest': flights that went "
-        "outside the forest's width, which the env's 3 m area margin allows, so these rates "
-        "are not yet comparable to the paper's)"
+        "the paper's 91.08 / 93.67 %, see BENCHMARKS.md)"
     )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

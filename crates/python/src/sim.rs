@@ -66,10 +66,11 @@ impl PyNavBatch {
     #[new]
     #[pyo3(signature = (
         num_envs, *, seed = 0, timing = "async", control_hz = 100.0, perception_hz = 10.0,
-        latency = (0.005, 0.030), latency_distribution = "uniform", drop_prob = 0.0, path_length = 20.0, width = 10.0,
+        latency = (0.005, 0.030), latency_distribution = "uniform", drop_prob = 0.0, path_length = 20.0, width = 16.0,
         density = 0.2, side = (0.4, 0.6), height = (3.0, 6.0), v_des = (1.0, 4.0),
         lidar = "grid", range_noise_std = 0.0, dropout = 0.0, physics_dt = 0.005,
         v_max = (5.0, 5.0, 2.0), goal_radius = 1.0, vehicle_radius = 0.3, lateral = 2.0,
+        flight_half_width = 5.0,
         reward_weights = (0.1, 0.1, 0.1, 0.1), terminal_rewards = (20.0, -20.0, -10.0),
         randomize_vehicle = false,
     ))]
@@ -97,6 +98,7 @@ impl PyNavBatch {
         goal_radius: f32,
         vehicle_radius: f32,
         lateral: f32,
+        flight_half_width: f32,
         reward_weights: (f32, f32, f32, f32),
         terminal_rewards: (f32, f32, f32),
         randomize_vehicle: bool,
@@ -127,6 +129,7 @@ impl PyNavBatch {
         (t.path_length, t.width, t.density, t.side, t.height, t.v_des) =
             (path_length, width, density, side, height, v_des);
         (t.goal_radius, t.vehicle_radius, t.lateral) = (goal_radius, vehicle_radius, lateral);
+        t.flight_half_width = flight_half_width;
         t.clear_radius = t.clear_radius.max(vehicle_radius);
         let grid = cfg.lidar.image_grid;
         cfg.lidar = LidarConfig {

@@ -11,7 +11,9 @@ use crate::error::{SimError, invalid};
 pub struct TaskConfig {
     /// Path length along x: start near x = 0, goal at x = path_length (the paper: 20 m).
     pub path_length: f32,
-    /// Width of the forest across y (centred on y = 0).
+    /// Width of the forest across y (centred on y = 0). Wider than the flight area
+    /// (`flight_half_width`) so that prisms stand everywhere a pilot may fly and beyond: no
+    /// route runs round the forest, and the image near the limit looks like the forest.
     pub width: f32,
     /// Prisms per m^2 (the paper's dense field: 0.2).
     pub density: f32,
@@ -33,8 +35,14 @@ pub struct TaskConfig {
     /// The vehicle is a sphere of this radius for collisions (the Hummingbird's arm is 0.17 m;
     /// 0.3 m adds the propellers and a margin).
     pub vehicle_radius: f32,
-    /// Leaving the forest's rectangle by more than this ends the episode (a limit violation).
+    /// Flying more than this before x = 0 or beyond x = path_length ends the episode (a limit
+    /// violation).
     pub area_margin: f32,
+    /// Flying farther than this across the path from the goal (|y - y_goal| >
+    /// flight_half_width) ends the episode (a limit violation): the paper's "designated flight
+    /// area". Measured from the goal, so a policy knows where the limit is from the goal
+    /// offset it observes; from the forest's centre line it would be uncertain by `lateral`.
+    pub flight_half_width: f32,
     /// Flying above this ends the episode (a limit violation).
     pub ceiling: f32,
     /// Time limit = factor x path_length / v_des + slack (truncation, not failure).
@@ -46,7 +54,7 @@ impl Default for TaskConfig {
     fn default() -> Self {
         Self {
             path_length: 20.0,
-            width: 10.0,
+            width: 16.0,
             density: 0.2,
             side: (0.4, 0.6),
             height: (3.0, 6.0),
@@ -57,6 +65,7 @@ impl Default for TaskConfig {
             goal_radius: 1.0,
             vehicle_radius: 0.3,
             area_margin: 3.0,
+            flight_half_width: 5.0,
             ceiling: 4.0,
             time_limit_factor: 2.0,
             time_limit_slack: 2.0,
@@ -88,6 +97,10 @@ impl TaskConfig {
                 0.0 <= self.lateral && self.lateral <= self.width / 2.0,
             ),
             (
+                "2 lateral < flight_half_width",
+                2.0 * self.lateral < self.flight_half_width,
+            ),
+            (
                 "vehicle_radius < flight_height < ceiling",
                 self.vehicle_radius < self.flight_height && self.flight_height < self.ceiling,
             ),
@@ -117,6 +130,7 @@ impl TaskConfig {
             self.goal_radius,
             self.vehicle_radius,
             self.area_margin,
+            self.flight_half_width,
             self.ceiling,
             self.time_limit_factor,
             self.time_limit_slack,
@@ -181,7 +195,7 @@ impl Episode {
         let m = cfg.area_margin;
         p[0] < -m
             || p[0] > cfg.path_length + m
-            || p[1].abs() > cfg.width / 2.0 + m
+            || (p[1] - self.goal[1]).abs() > cfg.flight_half_width
             || p[2] > cfg.ceiling
     }
 
@@ -193,5 +207,50 @@ impl Episode {
             .map(|(a, b)| (a - b) * (a - b))
             .sum();
         d2 <= cfg.goal_radius * cfg.goal_radius
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn episode(cfg: &TaskConfig) -> Episode {
+        Episode::draw(cfg, &mut EnvRng::for_episode(7, 0, 0)).expect("a valid task draws")
+    }
+
+    #[test]
+    fn the_flight_area_is_narrower_than_the_forest() {
+        let cfg = TaskConfig::default();
+        let ep = episode(&cfg);
+        let (x, y, z) = (10.0, ep.goal[1], cfg.flight_height);
+        assert!(y != 0.0 && y.abs() <= cfg.lateral);
+        assert!(!ep.out_of_limits(&cfg, [x, y + 4.9, z]));
+        assert!(ep.out_of_limits(&cfg, [x, y + 5.1, z]));
+        assert!(ep.out_of_limits(&cfg, [x, y - 5.1, z]));
+        // Still inside the forest's width there: prisms stand beyond the limit.
+        assert!(cfg.lateral + 5.1 < cfg.width / 2.0);
+        assert!(ep.out_of_limits(&cfg, [-cfg.area_margin - 0.1, 0.0, z]));
+        assert!(ep.out_of_limits(&cfg, [cfg.path_length + cfg.area_margin + 0.1, 0.0, z]));
+        assert!(ep.out_of_limits(&cfg, [x, 0.0, cfg.ceiling + 0.1]));
+        assert!(!ep.out_of_limits(&cfg, [cfg.path_length + 1.0, 0.0, z]));
+    }
+
+    #[test]
+    fn starts_and_goals_lie_inside_the_flight_area() {
+        let cfg = TaskConfig {
+            lateral: 2.4,
+            ..TaskConfig::default()
+        };
+        cfg.validate().expect("valid");
+        for episode_number in 0..50 {
+            let ep = Episode::draw(&cfg, &mut EnvRng::for_episode(3, 1, episode_number)).unwrap();
+            assert!(!ep.out_of_limits(&cfg, ep.start) && !ep.out_of_limits(&cfg, ep.goal));
+        }
+        let bad = TaskConfig {
+            flight_half_width: 4.0,
+            ..cfg
+        };
+        let err = bad.validate().unwrap_err().to_string();
+        assert!(err.contains("2 lateral < flight_half_width"), "{err}");
     }
 }

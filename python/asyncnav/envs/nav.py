@@ -120,7 +120,9 @@ class ForestNavVectorEnv(VectorEnv):
     Keyword arguments configure the task and timing (see ``asyncnav._core.NavBatch``):
     ``timing`` ("ideal" | "async" | "sync"), ``perception_hz``, ``control_hz``, ``latency``
     (min, max) s, ``latency_distribution`` ("uniform" | "normal": truncated to the range),
-    ``drop_prob``, ``density``, ``path_length``, ``width``, ``side``, ``height``,
+    ``drop_prob``, ``density``, ``path_length``, ``width`` (of the forest, 16 m),
+    ``flight_half_width`` (|y - y_goal| beyond it, 5 m, is a limit violation: the forest is
+    wider than the flight area, so no route runs round it), ``side``, ``height``,
     ``v_des`` (lo, hi) m/s or a fixed float, ``lidar`` ("grid" | "mid360"), ``range_noise_std``,
     ``dropout``, ``physics_dt``, ``v_max``, ``goal_radius``, ``vehicle_radius``, ``lateral``
     (start and goal y drawn in [-lateral, lateral] m), ``reward_weights`` (static safety,

@@ -33,9 +33,7 @@ def evaluate(
     """Fly ``trials`` episodes with a policy (the Beta's mode unless not ``deterministic``) or
     the scripted :class:`GapFollower`; returns success_rate, collision_rate, timeout_rate (limit
     violations count as neither and are reported as limit_rate), mean_speed (m/s, over all
-    episodes), mean_aoi (s), left_forest_rate (episodes whose flight left the forest's width,
-    |y| > width / 2, at some point: the area limit lies ``area_margin`` beyond it, so a pilot
-    can fly round the prisms instead of through them) and trials."""
+    episodes), mean_aoi (s) and trials."""
     if trials < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
     envs = min(trials, num_envs or 64)
@@ -50,16 +48,12 @@ def evaluate(
         v_des=float(speed),
         **env_kwargs,
     )
-    obs, info = env.reset(seed=seed)
+    obs, _ = env.reset(seed=seed)
     scripted = not isinstance(policy, TEMPolicy)
     if not scripted:
         policy.eval()
         z = torch.zeros(envs, policy.cnn.feature_dim)
     fresh = np.ones(envs, dtype=bool)
-    half_width = 0.5 * float(env_kwargs.get("width", 10.0))
-    widest = np.abs(info["position"][:, 1])  # (E,) largest |y| of each env's episode so far
-    left_forest = 0
-    restarting = np.zeros(envs, dtype=bool)
     flown = np.zeros(envs, dtype=np.int64)
     counts = {1: 0, 2: 0, 3: 0, 4: 0}
     speeds, aois = [], []
@@ -78,13 +72,8 @@ def evaluate(
             )[0].numpy()
         obs, _, term, trunc, info = env.step(action)
         fresh = info["new_frame"]
-        # After an episode ended the next step only resets it (NEXT_STEP): start afresh there.
-        widest = np.where(restarting, 0.0, widest)
-        widest = np.maximum(widest, np.abs(info["position"][:, 1]))
-        restarting = term | trunc
         for k in np.flatnonzero(term | trunc):
             if flown[k] < quota[k]:
-                left_forest += bool(widest[k] > half_width)
                 counts[int(info["outcome"][k])] += 1
                 speeds.append(float(info["mean_speed"][k]))
                 aois.append(float(info["mean_aoi"][k]))
@@ -97,6 +86,5 @@ def evaluate(
         "timeout_rate": counts[4] / trials,
         "mean_speed": float(np.mean(speeds)),
         "mean_aoi": float(np.mean(aois)),
-        "left_forest_rate": left_forest / trials,
         "trials": trials,
     }

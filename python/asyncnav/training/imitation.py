@@ -8,7 +8,10 @@ observation). DAgger (Ross et al., 2011) labels the states the *student* visits 
 teacher's action, so the student learns to recover from its own mistakes: iteration i flies
 with the teacher's action with probability ``expert_decay ** i`` per step and the student's
 otherwise, adds every ``keep_every``-th step to the data set, and fits the student's Beta
-policy to the labels by maximum likelihood (on each sample or its mirror image).
+policy to the labels by maximum likelihood (on each sample or its mirror image). With
+``expert_decay=1`` and ``action_noise`` it is DART instead (Laskey et al., 2017): the teacher
+always flies, its actions perturbed by noise, and the labels are its clean actions; through the
+forest that gave the better students here (BENCHMARKS.md, issue 6).
 """
 
 from __future__ import annotations
@@ -48,6 +51,13 @@ class ImitationConfig:
     mode_loss_weight: float = 0.0
     #: Train on each sample or its mirror image (y -> -y) at random: the task is symmetric.
     mirror: bool = True
+    #: Noise injection (DART, Laskey et al. 2017): the action flown is the chosen one plus a
+    #: per-env noise process whose standard deviation (action units) is spread evenly over
+    #: the envs from 0 to ``action_noise``; its step-to-step correlation is
+    #: ``noise_correlation`` (0.95 at 100 Hz: about 0.2 s). The labels stay clean, so the
+    #: data shows the teacher recovering from the deviations a student makes.
+    action_noise: float = 0.0
+    noise_correlation: float = 0.95
     timing: str = "ideal"
     #: "planner": the privileged :class:`ForestPlanner` (true world and position);
     #: "gap": the :class:`GapFollower` (the student's own observation).
@@ -83,6 +93,8 @@ class ImitationConfig:
             "batch_size >= 1": self.batch_size >= 1,
             "learning_rate > 0": self.learning_rate > 0,
             "mode_loss_weight >= 0": self.mode_loss_weight >= 0,
+            "action_noise >= 0": self.action_noise >= 0,
+            "0 <= noise_correlation < 1": 0 <= self.noise_correlation < 1,
             "timing in ideal/async/sync": self.timing in ("ideal", "async", "sync"),
             "teacher_timing in None/ideal/async": self.teacher_timing in (None, "ideal", "async"),
             "teacher in planner/gap": self.teacher in ("planner", "gap"),
@@ -203,6 +215,9 @@ def imitate(
         # Same seed, same actions: the same worlds and flights, only the perception differs.
         teacher_env = make_env(config.teacher_timing)
         teacher_obs, _ = teacher_env.reset(seed=config.seed)
+    noise_scale = np.linspace(0.0, config.action_noise, config.num_envs)[:, None]
+    noise = np.zeros((config.num_envs, 3))
+    rho = config.noise_correlation
     data = _Dataset()
     history = []
     n_before = 0
@@ -226,6 +241,10 @@ def imitate(
                     )
                 use_expert = rng.random(config.num_envs) < p_expert
                 action = np.where(use_expert[:, None], label, student.numpy())
+            if config.action_noise > 0:
+                shock = rng.standard_normal(noise.shape)
+                noise = rho * noise + np.sqrt(1 - rho**2) * noise_scale * shock
+                action = np.clip(action + noise, -1.0, 1.0).astype(np.float32)
             if step % config.keep_every == 0:
                 data.add(
                     obs["image"],

@@ -13,12 +13,15 @@ Dijkstra from the goal, where a step costs its length times a penalty that grows
 clearance falls below ``comfort``. Per control step it follows that path ``look_ahead`` m ahead
 and commands that direction in the heading frame at the desired speed, slower near prisms.
 
-Measured (BENCHMARKS.md, issue 6): with these defaults it flies 1000 of the 1000 evaluation
-worlds (density 0.2, 2.5 m/s) at 2.36 m/s. As a DAgger teacher the recipe widens it (margin
-0.6 m, comfort 2.5 m, penalty 10): a student's commands are a little off, and a wider path
-leaves room for that (66 % of the selection worlds with these defaults, 94 % wide, heading-frame
-student features). The defaults came from a sweep on seed 777: margin 0.2 m and comfort 1.2 m
-gave 96 % on 256 worlds, a look-ahead of 0.35 s 92 %.
+With ``sensor_range`` set it knows only the prisms in view (the front half-plane within that
+range, plus those within ``memory_radius``) and replans every ``replan_s``, so that its choice
+of way depends on what the student's image shows; the forest's grid clearance is computed per
+box in a window (:func:`grid_clearance`), which makes a replan a few milliseconds.
+
+Measured (BENCHMARKS.md, issue 6; 128 worlds of seed 777, density 0.2, 2.5 m/s, through the
+forest inside the flight area): 98.4 % with these defaults, 96.1 % with the wider margins of
+the recipe's teacher (margin 0.45 m, comfort 2.0 m, penalty 8); knowing only what is in view
+(10 m): 95.3 % (0.1 m cells), 94.5 % (0.15 m).
 """
 
 from __future__ import annotations
@@ -49,17 +52,46 @@ def box_clearance(boxes: np.ndarray, points: np.ndarray) -> np.ndarray:
     return best
 
 
+def grid_clearance(
+    boxes: np.ndarray, origin: np.ndarray, cell: float, shape: tuple[int, int], reach: float
+) -> np.ndarray:
+    """:func:`box_clearance` at the centres of a grid (H, W) = ``shape`` whose cell (0, 0) is
+    centred on ``origin`` (x, y) and row i, column j lie at origin + cell (j, i), computed only
+    in each box's window of ``reach`` (m): exact wherever it is below reach, >= reach (or +inf)
+    elsewhere. The planner needs no more, and a box touches a few hundred cells, not all."""
+    height, width = shape
+    best = np.full(shape, np.inf)
+    for box in np.asarray(boxes, np.float64):
+        extent = 0.5 * np.hypot(box[3], box[4]) + reach
+        (j0, i0), (j1, i1) = (
+            np.clip(
+                np.rint((box[:2] + sign * extent - origin) / cell).astype(int),
+                0,
+                [width - 1, height - 1],
+            )
+            for sign in (-1, 1)
+        )
+        if j1 < j0 or i1 < i0:
+            continue
+        jj, ii = np.meshgrid(np.arange(j0, j1 + 1), np.arange(i0, i1 + 1))
+        centres = origin + cell * np.stack([jj.ravel(), ii.ravel()], axis=1)
+        window = best[i0 : i1 + 1, j0 : j1 + 1]
+        np.minimum(window, box_clearance(box[None], centres).reshape(window.shape), out=window)
+    return best
+
+
 @dataclass
 class _Plan:
     origin: np.ndarray  # (2,) world x, y of cell (0, 0)'s centre
     clearance: np.ndarray  # (H, W) m
     next_cell: np.ndarray  # (H * W,) the neighbour one step nearer the goal (-9999 at it)
+    cost_to_go: np.ndarray  # (H * W,) Dijkstra's cost from each cell to the goal
     goal: np.ndarray  # (3,)
 
 
 @dataclass
 class ForestPlanner:
-    """Parameters (m, s). Defaults suit ForestNav's default task (20 x 10 m forests)."""
+    """Parameters (m, s). Defaults suit ForestNav's default task (20 m, |y - y_goal| <= 5 m)."""
 
     cell: float = 0.1
     vehicle_radius: float = 0.3
@@ -75,12 +107,27 @@ class ForestPlanner:
     #: vehicle_radius + margin.
     slow_clearance: float = 0.9
     min_speed_fraction: float = 0.5
-    #: The grid covers the start-goal box plus this much in x and y in [-half_width, half_width].
+    #: The grid covers the start-goal box plus this much in x, and y within half_width of the
+    #: goal's: inside ForestNav's flight area (|y - y_goal| <= 5 m), with room for overshoot.
     x_margin: float = 2.0
-    half_width: float = 7.5
+    half_width: float = 4.5
     height_gain: float = 1.5
     v_max: tuple[float, float, float] = (5.0, 5.0, 2.0)
-    _plans: dict[int, tuple[bytes, _Plan]] = field(default_factory=dict, repr=False)
+    #: None: the planner knows the whole forest. A range (m): it knows only the prisms that a
+    #: sensor of that range looking along the vehicle's heading could see from where the
+    #: vehicle is (footprints reaching into the front half-plane within the range; occlusion
+    #: ignored), and replans every ``replan_s``: its choice of way then depends on what the
+    #: student's image shows, not on prisms beyond its reach.
+    sensor_range: float | None = None
+    replan_s: float = 0.1
+    #: Prisms this close are known in every direction: the ones just passed, which left the
+    #: field of view a moment ago (a student remembers them through its velocity and its
+    #: previous action; a planner that forgot them would cut corners into them).
+    memory_radius: float = 2.0
+    fan_directions: int = 48
+    turn_cost: float = 1.0
+    #: Per env: (episode key, plan[, control steps since the plan was made]).
+    _plans: dict[int, tuple] = field(default_factory=dict, repr=False)
 
     def plan(self, boxes: np.ndarray, start: np.ndarray, goal: np.ndarray) -> _Plan:
         """The cost-to-go field of one episode (boxes (M, 7), start and goal (3,) world)."""
@@ -88,10 +135,9 @@ class ForestPlanner:
         x1 = max(start[0], goal[0]) + self.x_margin
         width = round((x1 - x0) / self.cell) + 1
         height = round(2 * self.half_width / self.cell) + 1
-        origin = np.array([x0, -self.half_width])
-        jj, ii = np.meshgrid(np.arange(width), np.arange(height))
-        centres = origin + self.cell * np.stack([jj.ravel(), ii.ravel()], axis=1)
-        clearance = box_clearance(boxes, centres)
+        origin = np.array([x0, goal[1] - self.half_width])
+        reach = max(self.comfort, self.slow_clearance, self.vehicle_radius + self.margin)
+        clearance = grid_clearance(boxes, origin, self.cell, (height, width), reach).ravel()
         tight = self.vehicle_radius + self.margin
         short = np.clip((self.comfort - clearance) / self.comfort, 0.0, 1.0)
         cost = np.where(clearance < tight, self.tight_cost, 1.0 + self.penalty * short**2)
@@ -112,10 +158,12 @@ class ForestPlanner:
             shape=(height * width, height * width),
         ).tocsr()
         goal_cell = self._cell_of(origin, goal[:2], height, width)
-        _, predecessors = dijkstra(
+        cost_to_go, predecessors = dijkstra(
             graph, directed=False, indices=goal_cell, return_predecessors=True
         )
-        return _Plan(origin, clearance.reshape(height, width), predecessors, np.asarray(goal))
+        return _Plan(
+            origin, clearance.reshape(height, width), predecessors, cost_to_go, np.asarray(goal)
+        )
 
     def _cell_of(self, origin: np.ndarray, xy: np.ndarray, height: int, width: int) -> int:
         j, i = np.clip(np.rint((xy - origin) / self.cell).astype(int), 0, [width - 1, height - 1])
@@ -131,15 +179,36 @@ class ForestPlanner:
             self._plans[env] = cached
         return cached[1]
 
+    def _local_plan_for(
+        self, batch: Any, env: int, position: np.ndarray, state: np.ndarray
+    ) -> _Plan:
+        """The plan over the prisms in view (``sensor_range``), renewed every ``replan_s`` and
+        at each new episode."""
+        boxes = batch.boxes(env)
+        start, goal = (np.asarray(p, np.float64) for p in batch.start_goal(env))
+        key = start.tobytes() + goal.tobytes() + boxes.tobytes()
+        cached = self._plans.get(env)
+        period = max(1, round(self.replan_s / batch.control_dt))
+        if cached is not None and cached[0] == key and cached[2] < period:
+            self._plans[env] = (key, cached[1], cached[2] + 1)
+            return cached[1]
+        known = visible_boxes(boxes, position, _yaw(state), self.sensor_range, self.memory_radius)
+        plan = self.plan(known, start, goal)
+        self._plans[env] = (key, plan, 1)
+        return plan
+
     def act_in(self, env: Any, obs: dict[str, np.ndarray]) -> np.ndarray:
         """Actions (N, 3) in [-1, 1] for the envs of a ForestNavVectorEnv ``env`` whose latest
-        observation is ``obs`` (only its state is read: quaternion and desired speed)."""
+        observation is ``obs`` (only its state is read: attitude, velocity, desired speed)."""
         batch = env.batch
         positions = np.asarray(batch.info()["position"], np.float64)
         state = np.asarray(obs["state"], np.float64)
         actions = np.zeros((len(state), 3))
         for n in range(len(state)):
-            plan = self._plan_for(batch, n)
+            if self.sensor_range is None:
+                plan = self._plan_for(batch, n)
+            else:
+                plan = self._local_plan_for(batch, n, positions[n], state[n])
             actions[n] = self._act_one(plan, positions[n], state[n])
         return np.clip(actions / np.asarray(self.v_max), -1.0, 1.0).astype(np.float32)
 
@@ -147,6 +216,7 @@ class ForestPlanner:
         height, width = plan.clearance.shape
         v_des = state[16]
         here = self._cell_of(plan.origin, position[:2], height, width)
+        clearance = plan.clearance.ravel()[here]
         steps = round(max(1.0, self.look_ahead_s * v_des) / self.cell)
         cell = here
         for _ in range(steps):
@@ -160,13 +230,32 @@ class ForestPlanner:
         offset = target - position[:2]
         distance = np.linalg.norm(offset)
         direction = offset / distance if distance > 1e-6 else np.zeros(2)
-        clearance = plan.clearance.ravel()[here]
         tight = self.vehicle_radius + self.margin
         fraction = np.clip((clearance - tight) / (self.slow_clearance - tight), 0.0, 1.0)
         speed = v_des * (self.min_speed_fraction + (1 - self.min_speed_fraction) * fraction)
-        w, x, y, z = state[3:7]
-        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        yaw = _yaw(state)
         c, s = np.cos(yaw), np.sin(yaw)
         vx, vy = speed * direction
         vz = np.clip(self.height_gain * (plan.goal[2] - position[2]), -1.0, 1.0)
         return np.array([c * vx + s * vy, -s * vx + c * vy, vz])
+
+
+def visible_boxes(
+    boxes: np.ndarray, position: np.ndarray, yaw: float, sensor_range: float, nearby: float = 0.0
+) -> np.ndarray:
+    """The boxes (M', 7) of boxes (M, 7) whose footprint reaches within ``sensor_range`` of
+    ``position`` (3,) into the half-plane ahead of heading ``yaw`` (rad), or within ``nearby``
+    in any direction; a footprint is taken as the disc round its half-diagonal, so a box is
+    kept if any part might be in view."""
+    boxes = np.asarray(boxes, np.float64)
+    rel = boxes[:, :2] - position[:2]
+    reach = 0.5 * np.hypot(boxes[:, 3], boxes[:, 4])
+    ahead = rel @ np.array([np.cos(yaw), np.sin(yaw)])
+    gap = np.linalg.norm(rel, axis=1) - reach
+    return boxes[((gap <= sensor_range) & (ahead >= -reach)) | (gap <= nearby)]
+
+
+def _yaw(state: np.ndarray) -> float:
+    """Heading (rad) of ForestNav's state quaternion (3:7, w x y z)."""
+    w, x, y, z = state[3:7]
+    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
