@@ -341,6 +341,7 @@ def test_noise_injection_perturbs_the_flown_action_per_env_and_keeps_the_labels_
         hidden_dims=(16,),
         env={"density": 0.0, "v_des": 1.0},
     )
+    assert cfg.method() == "DART" and ImitationConfig().method() == "DAgger"
     imitate(cfg, Constant(), log=lambda _: None)
     a = np.stack(flown[1:])  # (T, N, 3); the first observation holds no previous action
     a = a[np.all(np.abs(a[:, :, 0] - 0.3) < 1, axis=1)]  # skip the resets (a_prev = 0)

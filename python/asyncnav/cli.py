@@ -194,7 +194,8 @@ def _imitate(args: argparse.Namespace) -> int:
         policy,
         args.out,
         trained_env_steps=history[-1]["env_steps"],
-        recipe=f"DAgger of the {cfg.teacher} teacher: {json.dumps(dataclasses.asdict(cfg))}",
+        recipe=f"{cfg.method()} of the {cfg.teacher} teacher: "
+        f"{json.dumps(dataclasses.asdict(cfg))}",
     )
     Path(out).with_suffix(".history.json").write_text(json.dumps(history, indent=1))
     print(f"policy: {out}")

@@ -82,6 +82,10 @@ class ImitationConfig:
     def from_dict(cls, data: dict[str, Any]) -> ImitationConfig:
         return config_from_dict(cls, data, "imitation")
 
+    def method(self) -> str:
+        """ "DART" when the teacher always flies with noise, else "DAgger"."""
+        return "DART" if self.expert_decay == 1.0 and self.action_noise > 0 else "DAgger"
+
     def validate(self) -> None:
         rules = {
             "num_envs >= 1": self.num_envs >= 1,
