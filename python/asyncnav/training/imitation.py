@@ -83,7 +83,7 @@ class ImitationConfig:
         return config_from_dict(cls, data, "imitation")
 
     def method(self) -> str:
-        """ "DART" when the teacher always flies with noise, else "DAgger"."""
+        """The recipe's name: DART when the teacher always flies with noise, else DAgger."""
         return "DART" if self.expert_decay == 1.0 and self.action_noise > 0 else "DAgger"
 
     def validate(self) -> None:

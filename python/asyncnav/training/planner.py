@@ -85,7 +85,6 @@ class _Plan:
     origin: np.ndarray  # (2,) world x, y of cell (0, 0)'s centre
     clearance: np.ndarray  # (H, W) m
     next_cell: np.ndarray  # (H * W,) the neighbour one step nearer the goal (-9999 at it)
-    cost_to_go: np.ndarray  # (H * W,) Dijkstra's cost from each cell to the goal
     goal: np.ndarray  # (3,)
 
 
@@ -124,8 +123,6 @@ class ForestPlanner:
     #: field of view a moment ago (a student remembers them through its velocity and its
     #: previous action; a planner that forgot them would cut corners into them).
     memory_radius: float = 2.0
-    fan_directions: int = 48
-    turn_cost: float = 1.0
     #: Per env: (episode key, plan[, control steps since the plan was made]).
     _plans: dict[int, tuple] = field(default_factory=dict, repr=False)
 
@@ -158,12 +155,10 @@ class ForestPlanner:
             shape=(height * width, height * width),
         ).tocsr()
         goal_cell = self._cell_of(origin, goal[:2], height, width)
-        cost_to_go, predecessors = dijkstra(
+        _, predecessors = dijkstra(
             graph, directed=False, indices=goal_cell, return_predecessors=True
         )
-        return _Plan(
-            origin, clearance.reshape(height, width), predecessors, cost_to_go, np.asarray(goal)
-        )
+        return _Plan(origin, clearance.reshape(height, width), predecessors, np.asarray(goal))
 
     def _cell_of(self, origin: np.ndarray, xy: np.ndarray, height: int, width: int) -> int:
         j, i = np.clip(np.rint((xy - origin) / self.cell).astype(int), 0, [width - 1, height - 1])
