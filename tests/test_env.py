@@ -145,9 +145,10 @@ def test_the_forest_is_wider_than_the_flight_area():
     venv = ForestNavVectorEnv(1, seed=3)
     venv.reset(seed=3)
     boxes = venv.batch.boxes(0)
-    # 0.2 /m^2 over 20 x 16 m, and prisms beyond the limit on both sides.
+    goal_y = venv.batch.start_goal(0)[1][1]
+    # 0.2 /m^2 over 20 x 16 m, and prisms beyond the band's limits (goal y +- 5 m) on both sides.
     assert len(boxes) == round(0.2 * 20 * 16)
-    assert boxes[:, 1].max() > 6.0 and boxes[:, 1].min() < -6.0
+    assert boxes[:, 1].max() > goal_y + 5.3 and boxes[:, 1].min() < goal_y - 5.3
 
 
 def test_hovering_times_out_as_truncation():

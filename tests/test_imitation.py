@@ -344,7 +344,7 @@ def test_noise_injection_perturbs_the_flown_action_per_env_and_keeps_the_labels_
     assert cfg.method() == "DART" and ImitationConfig().method() == "DAgger"
     imitate(cfg, Constant(), log=lambda _: None)
     a = np.stack(flown[1:])  # (T, N, 3); the first observation holds no previous action
-    a = a[np.all(np.abs(a[:, :, 0] - 0.3) < 1, axis=1)]  # skip the resets (a_prev = 0)
+    a = a[np.all(np.abs(a).sum(axis=2) > 0, axis=1)]  # skip resets (a_prev = 0 exactly)
     deviation = a - np.float32([0.3, 0.0, 0.0])
     # Env 0 has no noise, env 1 half of it, env 2 all of it (0.2 action units).
     np.testing.assert_allclose(deviation[:, 0], 0.0, atol=1e-6)

@@ -105,14 +105,14 @@ def test_a_sensing_planner_replans_on_schedule_and_knows_only_what_is_in_view():
     obs, _ = env.reset(seed=5)
     planner = ForestPlanner(sensor_range=4.0, replan_s=0.05)
     planner.act_in(env, obs)
-    first = planner._plans[0][1]
+    first = planner._views[0][1]
     # A plan knows fewer prisms than the forest has: its grid is clear far ahead.
     full = ForestPlanner().plan(env.batch.boxes(0), *map(np.asarray, env.batch.start_goal(0)))
     assert (first.clearance < 0).sum() < (full.clearance < 0).sum()
     plans = [first]
     for _ in range(10):
         obs, *_ = env.step(planner.act_in(env, obs))
-        plans.append(planner._plans[0][1])
+        plans.append(planner._views[0][1])
     # 0.05 s = 5 control steps at 100 Hz: a new plan at the 5th and the 10th call after.
     renewed = [k for k in range(1, 11) if plans[k] is not plans[k - 1]]
     assert renewed == [5, 10]
@@ -179,8 +179,8 @@ def test_act_in_gives_one_bounded_action_per_env_and_replans_each_episode():
 
 def test_the_planner_flies_through_forests():
     result = evaluate(ForestPlanner(), trials=16, seed=9, num_envs=16)
-    # 97-98 % of 128 worlds of seed 777 in BENCHMARKS.md; 16 worlds leave room for two
-    # failures (at 3 % a third comes with probability about 1 %).
+    # 98.4 % of 128 worlds of seed 777 and 98.9 % of the 1000 test worlds (BENCHMARKS.md); 16
+    # worlds leave room for two failures (at 2 % a third comes with probability under 1 %).
     assert result["success_rate"] >= 14 / 16
     assert result["mean_speed"] > 2.0
 

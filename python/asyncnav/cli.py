@@ -46,7 +46,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     train.add_argument("--max-updates", type=int, help="stop after this many PPO updates")
     im = commands.add_parser(
         "imitate",
-        help="DAgger behaviour cloning of a scripted teacher (the privileged planner by default)",
+        help="behaviour cloning (DAgger or DART) of a scripted teacher (the privileged planner)",
     )
     im.add_argument("--out", required=True, help="policy file to write (e.g. runs/bc/policy.pt)")
     im.add_argument("--config", help="JSON or TOML file of ImitationConfig fields")

@@ -24,7 +24,8 @@ pub struct TaskConfig {
     /// Desired speed per episode, uniform in [lo, hi] (the paper's training: [1, 4]); fixed
     /// when lo == hi (the paper's evaluation: 2.5).
     pub v_des: (f32, f32),
-    /// Start and goal y are uniform in [-lateral, lateral].
+    /// Start and goal y are uniform in [-lateral, lateral] (2 lateral < flight_half_width, so
+    /// the start lies inside the goal's band).
     pub lateral: f32,
     /// Flight height of start and goal.
     pub flight_height: f32,
@@ -42,6 +43,8 @@ pub struct TaskConfig {
     /// flight_half_width) ends the episode (a limit violation): the paper's "designated flight
     /// area". Measured from the goal, so a policy knows where the limit is from the goal
     /// offset it observes; from the forest's centre line it would be uncertain by `lateral`.
+    /// Keep lateral + flight_half_width <= width / 2, or the band reaches past the prisms (a
+    /// narrow forest with no prisms, as in some tests, needs no such care).
     pub flight_half_width: f32,
     /// Flying above this ends the episode (a limit violation).
     pub ceiling: f32,

@@ -125,9 +125,10 @@ class ForestNavVectorEnv(VectorEnv):
     wider than the flight area, so no route runs round it), ``side``, ``height``,
     ``v_des`` (lo, hi) m/s or a fixed float, ``lidar`` ("grid" | "mid360"), ``range_noise_std``,
     ``dropout``, ``physics_dt``, ``v_max``, ``goal_radius``, ``vehicle_radius``, ``lateral``
-    (start and goal y drawn in [-lateral, lateral] m), ``reward_weights`` (static safety,
-    velocity, height, attitude), ``terminal_rewards`` (goal, collision, limit),
-    ``randomize_vehicle``, ``seed``.
+    (start and goal y drawn in [-lateral, lateral] m; 2 lateral < flight_half_width, and
+    lateral + flight_half_width <= width / 2 keeps prisms all over the band),
+    ``reward_weights`` (static safety, velocity, height, attitude), ``terminal_rewards``
+    (goal, collision, limit), ``randomize_vehicle``, ``seed``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}

@@ -1,4 +1,4 @@
-"""Behaviour cloning of a scripted teacher with DAgger: how the shipped policy is trained.
+"""Behaviour cloning of a scripted teacher (DAgger or DART): how the shipped policy is trained.
 
 The paper trains with PPO from scratch with 4000 GPU environments. On two CPU cores PPO from
 scratch reached 15-20 % success after 2.7 M steps (54 min, BENCHMARKS.md), so the policy here
@@ -35,7 +35,8 @@ LABEL_LIMIT = 0.995
 
 @dataclass
 class ImitationConfig:
-    """One DAgger run. ``env`` holds extra ForestNav keyword arguments."""
+    """One imitation run (DAgger, or DART: see ``action_noise``). ``env`` holds extra ForestNav
+    keyword arguments."""
 
     seed: int = 0
     num_envs: int = 64
@@ -186,8 +187,8 @@ def imitate(
     *,
     log=print,
 ) -> tuple[TEMPolicy, list[dict[str, float]]]:
-    """Run DAgger; returns the student and one stats dict per iteration (episodes flown in it,
-    their success and collision rates, the loss after training, env steps so far)."""
+    """Run DAgger (or DART); returns the student and one stats dict per iteration (episodes
+    flown in it, their success and collision rates, the loss after training, env steps)."""
     config.validate()
     if expert is None:
         teacher_class = ForestPlanner if config.teacher == "planner" else GapFollower

@@ -1,7 +1,7 @@
 """A privileged planner: it knows the whole forest and flies the cheapest path to the goal.
 
 It reads the true world of each env (its prism boxes, start and goal) and the vehicle's true
-position, which no deployed policy has; that makes it a *teacher* for DAgger (the student
+position, which no deployed policy has; that makes it a *teacher* for imitation (the student
 learns its actions from the LiDAR image; see :mod:`asyncnav.training.imitation`), in the manner
 of the privileged experts of learned high-speed flight (Loquercio et al., 2021), and an upper
 reference for the evaluation tables.
@@ -19,9 +19,11 @@ of way depends on what the student's image shows; the forest's grid clearance is
 box in a window (:func:`grid_clearance`), which makes a replan a few milliseconds.
 
 Measured (BENCHMARKS.md, issue 6; 128 worlds of seed 777, density 0.2, 2.5 m/s, through the
-forest inside the flight area): 98.4 % with these defaults, 96.1 % with the wider margins of
-the recipe's teacher (margin 0.45 m, comfort 2.0 m, penalty 8); knowing only what is in view
-(10 m): 95.3 % (0.1 m cells), 94.5 % (0.15 m).
+forest inside the flight area): 98.4 % with these defaults (98.9 % of the 1000 test worlds),
+96.1 % with wider margins (margin 0.45 m, comfort 2.0 m, penalty 8; run F2's teacher); knowing
+only what is in view (10 m): 95.3 % (0.1 m cells), 94.5 % (0.15 m). The grid's half_width is
+4.5 m round the goal's y, inside the env's default band of 5 m: set it to suit another
+``flight_half_width`` (and keep ``lateral`` <= half_width / 2, or the start lies off the grid).
 """
 
 from __future__ import annotations
@@ -64,15 +66,11 @@ def grid_clearance(
     for box in np.asarray(boxes, np.float64):
         extent = 0.5 * np.hypot(box[3], box[4]) + reach
         (j0, i0), (j1, i1) = (
-            np.clip(
-                np.rint((box[:2] + sign * extent - origin) / cell).astype(int),
-                0,
-                [width - 1, height - 1],
-            )
-            for sign in (-1, 1)
+            np.rint((box[:2] + sign * extent - origin) / cell).astype(int) for sign in (-1, 1)
         )
-        if j1 < j0 or i1 < i0:
-            continue
+        if j1 < 0 or i1 < 0 or j0 >= width or i0 >= height:
+            continue  # the box's window lies outside the grid
+        j0, i0, j1, i1 = max(j0, 0), max(i0, 0), min(j1, width - 1), min(i1, height - 1)
         jj, ii = np.meshgrid(np.arange(j0, j1 + 1), np.arange(i0, i1 + 1))
         centres = origin + cell * np.stack([jj.ravel(), ii.ravel()], axis=1)
         window = best[i0 : i1 + 1, j0 : j1 + 1]
@@ -123,8 +121,10 @@ class ForestPlanner:
     #: field of view a moment ago (a student remembers them through its velocity and its
     #: previous action; a planner that forgot them would cut corners into them).
     memory_radius: float = 2.0
-    #: Per env: (episode key, plan[, control steps since the plan was made]).
+    #: Per env: (episode key, plan) of the whole forest; and with ``sensor_range`` (episode
+    #: key, plan, control steps since it was made).
     _plans: dict[int, tuple] = field(default_factory=dict, repr=False)
+    _views: dict[int, tuple] = field(default_factory=dict, repr=False)
 
     def plan(self, boxes: np.ndarray, start: np.ndarray, goal: np.ndarray) -> _Plan:
         """The cost-to-go field of one episode (boxes (M, 7), start and goal (3,) world)."""
@@ -182,14 +182,14 @@ class ForestPlanner:
         boxes = batch.boxes(env)
         start, goal = (np.asarray(p, np.float64) for p in batch.start_goal(env))
         key = start.tobytes() + goal.tobytes() + boxes.tobytes()
-        cached = self._plans.get(env)
+        cached = self._views.get(env)
         period = max(1, round(self.replan_s / batch.control_dt))
         if cached is not None and cached[0] == key and cached[2] < period:
-            self._plans[env] = (key, cached[1], cached[2] + 1)
+            self._views[env] = (key, cached[1], cached[2] + 1)
             return cached[1]
         known = visible_boxes(boxes, position, _yaw(state), self.sensor_range, self.memory_radius)
         plan = self.plan(known, start, goal)
-        self._plans[env] = (key, plan, 1)
+        self._views[env] = (key, plan, 1)
         return plan
 
     def act_in(self, env: Any, obs: dict[str, np.ndarray]) -> np.ndarray:
