@@ -85,17 +85,21 @@ def surface_normal(boxes, point) -> np.ndarray:
     return np.array([0.0, 0.0, 1.0])
 
 
-def quat_rotate(q, v) -> np.ndarray:
-    """Rotate vectors (..., 3) by the unit quaternion q = (w, x, y, z)."""
+def rotation_matrix(q) -> np.ndarray:
+    """The rotation matrix (3, 3) of the quaternion q = (w, x, y, z), normalised first."""
     w, x, y, z = np.asarray(q, np.float64) / np.linalg.norm(q)
-    r = np.array(
+    return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
             [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
         ]
     )
-    return np.asarray(v, np.float64) @ r.T
+
+
+def quat_rotate(q, v) -> np.ndarray:
+    """Rotate vectors (..., 3) by the unit quaternion q = (w, x, y, z)."""
+    return np.asarray(v, np.float64) @ rotation_matrix(q).T
 
 
 def random_boxes(rng: np.random.Generator, m: int) -> np.ndarray:

@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 import torch
+from reference import rotation_matrix
 
 from asyncnav.cli import main
 from asyncnav.models import TEMPolicy
@@ -16,6 +17,7 @@ from asyncnav.training.expert import GapFollower
 from asyncnav.training.imitation import (
     ImitationConfig,
     behaviour_loss,
+    fit,
     imitate,
     mirror_samples,
     mode_error,
@@ -178,6 +180,8 @@ def test_dagger_runs_and_its_policy_round_trips(tmp_path, teacher, channels):
         torch.testing.assert_close(a, b)
     with pytest.raises(ValueError, match="iterations >= 1"):
         imitate(ImitationConfig(iterations=0))
+    with pytest.raises(ValueError, match="final_gradient_steps >= 0"):
+        imitate(ImitationConfig(final_gradient_steps=-1))
     with pytest.raises(ValueError, match="teacher in planner/gap"):
         imitate(ImitationConfig(teacher="oracle"))
     with pytest.raises(ValueError, match="unknown imitation config keys"):
@@ -276,17 +280,6 @@ def test_a_privileged_teacher_sees_every_frame_while_the_async_student_flies():
         imitate(ImitationConfig(teacher_timing="sometimes"))
 
 
-def _rotation(q):
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def test_the_mirror_reflects_attitude_and_commutes_with_the_gap_follower():
     rng = np.random.default_rng(4)
     n = 64
@@ -314,7 +307,9 @@ def test_the_mirror_reflects_attitude_and_commutes_with_the_gap_follower():
     s = np.diag([1.0, -1.0, 1.0])
     for k in range(4):
         np.testing.assert_allclose(
-            _rotation(m_state[k, 3:7].numpy()), s @ _rotation(state[k, 3:7]) @ s, atol=1e-6
+            rotation_matrix(m_state[k, 3:7].numpy()),
+            s @ rotation_matrix(state[k, 3:7]) @ s,
+            atol=1e-6,
         )
     # Rows where flip is False are left as they are.
     keep = torch.zeros(n, dtype=torch.bool)
@@ -355,3 +350,35 @@ def test_noise_injection_perturbs_the_flown_action_per_env_and_keeps_the_labels_
     assert np.corrcoef(d[:-1], d[1:])[0, 1] > 0.8
     with pytest.raises(ValueError, match="action_noise >= 0"):
         imitate(ImitationConfig(action_noise=-0.1))
+
+
+def test_the_final_fit_decays_the_learning_rate_to_zero_and_keeps_the_policy_finite():
+    cfg = ImitationConfig(
+        num_envs=4,
+        iterations=1,
+        steps_per_iteration=20,
+        gradient_steps=0,
+        final_gradient_steps=30,
+        hidden_dims=(16,),
+        cnn_channels=(4, 8, 8),
+        feature_frame="heading_offset",
+        learning_rate=3e-3,
+    )
+    seen = []
+    policy, history = imitate(cfg, log=seen.append)
+    assert history[-1]["loss"] != history[-1]["loss"]  # no per-iteration steps: NaN
+    assert np.isfinite(history[-1]["final_loss"]) and history[-1]["final_train_s"] >= 0
+    assert any(line.startswith("final fit: 30 steps") for line in seen)
+    assert all(torch.isfinite(p).all() for p in policy.parameters())
+    # fit() with a cosine schedule ends at a learning rate of zero.
+    arrays = {
+        "image": torch.full((8, 1, 13, 60), 5.0, dtype=torch.float16),
+        "state": torch.zeros(8, 17),
+        "aoi": torch.zeros(8),
+        "label": torch.zeros(8, 3),
+    }
+    arrays["state"][:, 3] = 1.0
+    opt = torch.optim.AdamW(policy.parameters(), lr=1e-3)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=10)
+    losses = fit(policy, opt, arrays, 10, cfg, np.random.default_rng(0), sched)
+    assert len(losses) == 10 and opt.param_groups[0]["lr"] == pytest.approx(0.0, abs=1e-12)

@@ -3,10 +3,16 @@
 import numpy as np
 import pytest
 import torch
+from reference import rotation_matrix
 from scipy import stats
 
 from asyncnav.models import BetaActionHead, TEMPolicy
-from asyncnav.models.policy import body_to_heading, state_features
+from asyncnav.models.policy import (
+    WORLD_OFFSET_SCALES,
+    body_to_heading,
+    feature_width,
+    state_features,
+)
 
 
 def inputs(batch=8, seed=0):
@@ -93,14 +99,7 @@ def test_state_features_give_goal_direction_clipped_distance_and_scaled_rest():
 
 def _yaw_matrix_t(q: np.ndarray) -> np.ndarray:
     """R_z(-yaw) R(q) for a unit quaternion (w, x, y, z), by rotation matrices."""
-    w, x, y, z = q
-    r = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    r = rotation_matrix(q)
     yaw = np.arctan2(r[1, 0], r[0, 0])
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]]) @ r
@@ -132,6 +131,26 @@ def test_heading_frame_features_rotate_goal_and_velocity_by_the_tilt_only():
     torch.testing.assert_close(state_features(lt, "heading"), state_features(lt, "body"))
     with pytest.raises(ValueError, match="frame must be one of"):
         state_features(t, "world")
+
+
+def test_heading_offset_features_append_the_scaled_world_goal_offset():
+    rng = np.random.default_rng(5)
+    state = rng.normal(size=(64, 17)) * 6
+    q = rng.normal(size=(64, 4))
+    state[:, 3:7] = q / np.linalg.norm(q, axis=1, keepdims=True)
+    t = torch.from_numpy(state.astype(np.float32))
+    feats = state_features(t, "heading_offset").numpy()
+    assert feats.shape == (64, feature_width("heading_offset")) == (64, 20)
+    assert feature_width("heading") == feature_width("body") == 18
+    # The first 18 are the heading frame's; the last two the world offset, scaled and clipped.
+    np.testing.assert_allclose(feats[:, :18], state_features(t, "heading").numpy(), atol=1e-6)
+    world = np.array([rotation_matrix(s[3:7]) @ s[:3] for s in state])
+    expected = np.clip(world[:, :2] / np.array(WORLD_OFFSET_SCALES), -2.0, 2.0)
+    np.testing.assert_allclose(feats[:, 18:], expected, atol=1e-4)
+    assert (np.abs(expected) == 2.0).any() and (np.abs(expected) < 2.0).any()
+    policy = TEMPolicy(feature_frame="heading_offset")
+    dist, value = policy(torch.zeros(64, 32), t, torch.zeros(64))
+    assert dist.concentration1.shape == (64, 3) and value.shape == (64,)
 
 
 def test_old_policy_files_keep_body_frame_features(tmp_path):

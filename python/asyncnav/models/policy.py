@@ -113,17 +113,33 @@ _STATE_SCALES = (1.0,) * 4 + (4.0,) * 3 + (2.0,) * 3 + (1.0,) * 3 + (4.0,)
 
 
 #: Frames the policy can see the goal offset and the velocity in: "body" (as the env gives
-#: them; policy files written before the choice existed) or "heading" (yaw only, the frame of
-#: the action).
-FEATURE_FRAMES = ("body", "heading")
+#: them; policy files written before the choice existed), "heading" (yaw only, the frame of
+#: the action) or "heading_offset" (heading, plus the goal offset in the world frame in
+#: metres, scaled by :data:`WORLD_OFFSET_SCALES`: how far the flight is from the goal's y is
+#: how far it is from the flight area's edges, which the clipped direction cannot tell
+#: beyond 10 m).
+FEATURE_FRAMES = ("body", "heading", "heading_offset")
+#: Divisors of the world-frame goal offset (x, y) of ``"heading_offset"``, m: the default
+#: task's length and flight-area half-width. The scaled values are clipped to +-2.
+WORLD_OFFSET_SCALES = (20.0, 5.0)
+
+
+def feature_width(frame: str) -> int:
+    """Length of :func:`state_features`' output for ``frame``."""
+    return STATE_DIM + 1 + (2 if frame == "heading_offset" else 0)
+
+
+def body_to_world(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Body-frame vectors v (..., 3) in the world frame, attitudes q (..., 4) w x y z."""
+    w, u = q[..., :1], q[..., 1:]
+    t = 2.0 * torch.linalg.cross(u, v, dim=-1)
+    return v + w * t + torch.linalg.cross(u, t, dim=-1)
 
 
 def body_to_heading(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     """Body-frame vectors v (..., 3) in the heading frame (x forward, y left, z up, rotated by
     yaw only) of attitudes q (..., 4) (w x y z, world-from-body): R_z(-yaw) R(q) v."""
-    w, u = q[..., :1], q[..., 1:]
-    t = 2.0 * torch.linalg.cross(u, v, dim=-1)
-    world = v + w * t + torch.linalg.cross(u, t, dim=-1)
+    world = body_to_world(q, v)
     qw, qx, qy, qz = q.unbind(-1)
     yaw = torch.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
     c, s = torch.cos(yaw), torch.sin(yaw)
@@ -132,10 +148,12 @@ def body_to_heading(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
 
 
 def state_features(state: torch.Tensor, frame: str = "body") -> torch.Tensor:
-    """The env's state (B, 17) -> network input (B, 18): the goal offset p_rel becomes its unit
-    direction plus min(|p_rel|, 10 m) / 10 m, and the other entries are scaled to order one.
-    With ``frame="heading"`` the offset and the velocity are first rotated out of the tilted
-    body frame into the heading frame.
+    """The env's state (B, 17) -> network input (B, :func:`feature_width`: 18, or 20 for
+    ``"heading_offset"``): the goal offset p_rel becomes its unit direction plus
+    min(|p_rel|, 10 m) / 10 m, and the other entries are scaled to order one. With
+    ``frame="heading"`` (or ``"heading_offset"``) the offset and the velocity are first rotated
+    out of the tilted body frame into the heading frame; ``"heading_offset"`` appends the
+    world-frame goal offset (x, y) / :data:`WORLD_OFFSET_SCALES`, clipped to +-2.
 
     A raw offset of up to 20 m beside unit-sized entries slowed learning; the direction is what
     steering needs and the clipped distance what braking near the goal needs. In the body frame
@@ -144,16 +162,20 @@ def state_features(state: torch.Tensor, frame: str = "body") -> torch.Tensor:
     """
     if frame not in FEATURE_FRAMES:
         raise ValueError(f"frame must be one of {FEATURE_FRAMES}, got {frame!r}")
-    p_rel, rest = state[..., :3], state[..., 3:]
-    if frame == "heading":
-        q = rest[..., :4]
-        p_rel = body_to_heading(q, p_rel)
+    p_body, rest = state[..., :3], state[..., 3:]
+    p_rel, q = p_body, rest[..., :4]
+    if frame != "body":
+        p_rel = body_to_heading(q, p_body)
         rest = torch.cat([q, body_to_heading(q, rest[..., 4:7]), rest[..., 7:]], dim=-1)
     dist = p_rel.norm(dim=-1, keepdim=True)
     direction = p_rel / dist.clamp_min(1e-6)
     near = (dist / GOAL_DISTANCE_SCALE).clamp_max(1.0)
     scales = rest.new_tensor(_STATE_SCALES)
-    return torch.cat([direction, near, rest / scales], dim=-1)
+    parts = [direction, near, rest / scales]
+    if frame == "heading_offset":
+        offset = body_to_world(q, p_body)[..., :2] / rest.new_tensor(WORLD_OFFSET_SCALES)
+        parts.append(offset.clamp(-2.0, 2.0))
+    return torch.cat(parts, dim=-1)
 
 
 class TEMPolicy(nn.Module):
@@ -186,7 +208,7 @@ class TEMPolicy(nn.Module):
         self.use_tem = use_tem
         self.state_dim = STATE_DIM
         layers: list[nn.Module] = []
-        width = feature_dim + STATE_DIM + 1 + (TEM_DIM if use_tem else 0)
+        width = feature_dim + feature_width(feature_frame) + (TEM_DIM if use_tem else 0)
         for h in hidden_dims:
             layers += [nn.Linear(width, h), nn.ELU()]
             width = h

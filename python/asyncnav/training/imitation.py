@@ -45,6 +45,10 @@ class ImitationConfig:
     keep_every: int = 2
     expert_decay: float = 0.5
     gradient_steps: int = 400
+    #: Gradient steps of a last fit over the whole data set after the last iteration, the
+    #: learning rate decayed from ``learning_rate`` to zero on a cosine (0: none). Under DART
+    #: the data do not depend on the student, so this is where most fitting can go.
+    final_gradient_steps: int = 0
     batch_size: int = 256
     learning_rate: float = 1e-3
     #: Weight of the squared error between the Beta's mode (the action flown at evaluation)
@@ -94,7 +98,8 @@ class ImitationConfig:
             "steps_per_iteration >= 1": self.steps_per_iteration >= 1,
             "keep_every >= 1": self.keep_every >= 1,
             "0 <= expert_decay <= 1": 0 <= self.expert_decay <= 1,
-            "gradient_steps >= 1": self.gradient_steps >= 1,
+            "gradient_steps >= 0": self.gradient_steps >= 0,
+            "final_gradient_steps >= 0": self.final_gradient_steps >= 0,
             "batch_size >= 1": self.batch_size >= 1,
             "learning_rate > 0": self.learning_rate > 0,
             "mode_loss_weight >= 0": self.mode_loss_weight >= 0,
@@ -181,21 +186,127 @@ def mode_error(policy: TEMPolicy, image, state, aoi, label, batch: int = 4096) -
     return float(torch.cat(errors).mean()) if errors else float("nan")
 
 
-def imitate(
+class _Rollout:
+    """The envs the data is flown in (the student's, and the teacher's lockstep twin when its
+    timing differs) and the per-env DART noise process."""
+
+    def __init__(self, config: ImitationConfig, rng: np.random.Generator):
+        self.config, self.rng = config, rng
+        self.env = self._make_env(config.timing)
+        self.obs, _ = self.env.reset(seed=config.seed)
+        self.teacher_env, self.teacher_obs = None, self.obs
+        if config.teacher_timing not in (None, config.timing):
+            # Same seed, same actions: the same worlds and flights, only the perception differs.
+            self.teacher_env = self._make_env(config.teacher_timing)
+            self.teacher_obs, _ = self.teacher_env.reset(seed=config.seed)
+        self.noise_scale = np.linspace(0.0, config.action_noise, config.num_envs)[:, None]
+        self.noise = np.zeros((config.num_envs, 3))
+
+    def _make_env(self, timing: str) -> ForestNavVectorEnv:
+        cfg = self.config
+        return ForestNavVectorEnv(cfg.num_envs, seed=cfg.seed, timing=timing, **(cfg.env or {}))
+
+    def _student_action(self, policy: TEMPolicy) -> np.ndarray:
+        obs = self.obs
+        with torch.no_grad():
+            z = policy.encode(torch.from_numpy(obs["image"]))
+            action, _, _ = policy.act(
+                z,
+                torch.from_numpy(obs["state"]),
+                torch.from_numpy(obs["aoi"][:, 0]),
+                deterministic=True,
+            )
+        return action.numpy()
+
+    def run(
+        self, steps: int, expert, policy: TEMPolicy, p_expert: float, data: _Dataset
+    ) -> np.ndarray:
+        """Fly ``steps`` batch steps (the teacher's action with probability ``p_expert`` per
+        env and step, the student's otherwise, plus the noise), labelling every
+        ``keep_every``-th into ``data``; returns the count of episodes per outcome code."""
+        cfg, rng = self.config, self.rng
+        rho = cfg.noise_correlation
+        outcomes = np.zeros(5, dtype=np.int64)
+        for step in range(steps):
+            label = expert.act_in(self.teacher_env or self.env, self.teacher_obs)
+            action = label
+            if p_expert < 1.0:
+                use_expert = rng.random(cfg.num_envs) < p_expert
+                action = np.where(use_expert[:, None], label, self._student_action(policy))
+            if cfg.action_noise > 0:
+                shock = rng.standard_normal(self.noise.shape)
+                self.noise = rho * self.noise + np.sqrt(1 - rho**2) * self.noise_scale * shock
+                action = np.clip(action + self.noise, -1.0, 1.0).astype(np.float32)
+            if step % cfg.keep_every == 0:
+                obs = self.obs
+                data.add(
+                    obs["image"],
+                    obs["state"],
+                    obs["aoi"][:, 0],
+                    np.clip(label, -LABEL_LIMIT, LABEL_LIMIT),
+                )
+            self.obs, _, term, trunc, info = self.env.step(action)
+            if self.teacher_env is None:
+                self.teacher_obs = self.obs
+            else:
+                self.teacher_obs, _, t_term, _, t_info = self.teacher_env.step(action)
+                if not (
+                    np.array_equal(term, t_term)
+                    and np.allclose(info["position"], t_info["position"], atol=1e-4)
+                ):
+                    raise RuntimeError("the teacher's env left the student's lockstep")
+            ended = term | trunc
+            np.add.at(outcomes, info["outcome"][ended], 1)
+        return outcomes
+
+    def close(self) -> None:
+        self.env.close()
+        if self.teacher_env is not None:
+            self.teacher_env.close()
+
+
+def fit(
+    policy: TEMPolicy,
+    optimizer: torch.optim.Optimizer,
+    arrays: dict[str, torch.Tensor],
+    steps: int,
     config: ImitationConfig,
-    expert: GapFollower | ForestPlanner | None = None,
-    *,
-    log=print,
-) -> tuple[TEMPolicy, list[dict[str, float]]]:
-    """Run DAgger (or DART); returns the student and one stats dict per iteration (episodes
-    flown in it, their success and collision rates, the loss after training, env steps)."""
-    config.validate()
-    if expert is None:
-        teacher_class = ForestPlanner if config.teacher == "planner" else GapFollower
-        expert = teacher_class(**(config.teacher_options or {}))
-    torch.set_num_threads(config.torch_threads)
-    torch.manual_seed(config.seed)
-    rng = np.random.default_rng(config.seed)
+    rng: np.random.Generator,
+    scheduler: torch.optim.lr_scheduler.LRScheduler | None = None,
+) -> list[float]:
+    """``steps`` minibatch steps of :func:`behaviour_loss` on samples drawn with replacement
+    from ``arrays`` (mirrored at random with ``config.mirror``); non-finite losses are
+    skipped. Returns the losses of the steps taken."""
+    n = len(arrays["state"])
+    policy.train()
+    losses = []
+    for _ in range(steps):
+        idx = torch.from_numpy(rng.integers(0, n, size=min(config.batch_size, n)))
+        image, state, label = (
+            arrays["image"][idx].float(),
+            arrays["state"][idx],
+            arrays["label"][idx],
+        )
+        if config.mirror:
+            flip = torch.from_numpy(rng.random(len(idx)) < 0.5)
+            image, state, label = mirror_samples(image, state, label, flip)
+        loss = behaviour_loss(
+            policy, image, state, arrays["aoi"][idx], label, config.mode_loss_weight
+        )
+        if torch.isfinite(loss):
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(policy.parameters(), 5.0)
+            optimizer.step()
+            losses.append(float(loss.detach()))
+        if scheduler is not None:
+            scheduler.step()
+    policy.eval()
+    return losses
+
+
+def make_student(config: ImitationConfig) -> TEMPolicy:
+    """The untrained student of ``config`` (or the weights of ``config.init_policy``)."""
     policy = TEMPolicy(
         use_tem=config.use_tem,
         hidden_dims=tuple(config.hidden_dims),
@@ -206,70 +317,37 @@ def imitate(
         from asyncnav.training.policy_io import load_weights_into
 
         load_weights_into(policy, config.init_policy)
+    return policy
+
+
+def imitate(
+    config: ImitationConfig,
+    expert: GapFollower | ForestPlanner | None = None,
+    *,
+    log=print,
+) -> tuple[TEMPolicy, list[dict[str, float]]]:
+    """Run DAgger (or DART); returns the student and one stats dict per iteration (episodes
+    flown in it, their success and collision rates, the loss after training, env steps), the
+    last one also holding the final fit's loss and time when ``final_gradient_steps`` > 0."""
+    config.validate()
+    if expert is None:
+        teacher_class = ForestPlanner if config.teacher == "planner" else GapFollower
+        expert = teacher_class(**(config.teacher_options or {}))
+    torch.set_num_threads(config.torch_threads)
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    policy = make_student(config).eval()
     optimizer = torch.optim.AdamW(policy.parameters(), lr=config.learning_rate)
-
-    def make_env(timing: str) -> ForestNavVectorEnv:
-        return ForestNavVectorEnv(
-            config.num_envs, seed=config.seed, timing=timing, **(config.env or {})
-        )
-
-    env = make_env(config.timing)
-    obs, _ = env.reset(seed=config.seed)
-    teacher_env, teacher_obs = None, obs
-    if config.teacher_timing not in (None, config.timing):
-        # Same seed, same actions: the same worlds and flights, only the perception differs.
-        teacher_env = make_env(config.teacher_timing)
-        teacher_obs, _ = teacher_env.reset(seed=config.seed)
-    noise_scale = np.linspace(0.0, config.action_noise, config.num_envs)[:, None]
-    noise = np.zeros((config.num_envs, 3))
-    rho = config.noise_correlation
+    rollout = _Rollout(config, rng)
     data = _Dataset()
-    history = []
+    history: list[dict[str, float]] = []
     n_before = 0
     env_steps = 0
     for it in range(config.iterations):
         t0 = time.perf_counter()
         p_expert = config.expert_decay**it
-        outcomes = np.zeros(5, dtype=np.int64)
-        policy.eval()
-        for step in range(config.steps_per_iteration):
-            label = expert.act_in(teacher_env or env, teacher_obs)
-            action = label
-            if p_expert < 1.0:
-                with torch.no_grad():
-                    z = policy.encode(torch.from_numpy(obs["image"]))
-                    student, _, _ = policy.act(
-                        z,
-                        torch.from_numpy(obs["state"]),
-                        torch.from_numpy(obs["aoi"][:, 0]),
-                        deterministic=True,
-                    )
-                use_expert = rng.random(config.num_envs) < p_expert
-                action = np.where(use_expert[:, None], label, student.numpy())
-            if config.action_noise > 0:
-                shock = rng.standard_normal(noise.shape)
-                noise = rho * noise + np.sqrt(1 - rho**2) * noise_scale * shock
-                action = np.clip(action + noise, -1.0, 1.0).astype(np.float32)
-            if step % config.keep_every == 0:
-                data.add(
-                    obs["image"],
-                    obs["state"],
-                    obs["aoi"][:, 0],
-                    np.clip(label, -LABEL_LIMIT, LABEL_LIMIT),
-                )
-            obs, _, term, trunc, info = env.step(action)
-            if teacher_env is None:
-                teacher_obs = obs
-            else:
-                teacher_obs, _, t_term, t_trunc, t_info = teacher_env.step(action)
-                if not (
-                    np.array_equal(term, t_term)
-                    and np.allclose(info["position"], t_info["position"], atol=1e-4)
-                ):
-                    raise RuntimeError("the teacher's env left the student's lockstep")
-            ended = term | trunc
-            np.add.at(outcomes, info["outcome"][ended], 1)
-            env_steps += config.num_envs
+        outcomes = rollout.run(config.steps_per_iteration, expert, policy, p_expert, data)
+        env_steps += config.num_envs * config.steps_per_iteration
         t1 = time.perf_counter()
         arrays = data.arrays()
         n = len(arrays["state"])
@@ -278,28 +356,7 @@ def imitate(
         new = slice(n_before, n)
         fresh_error = mode_error(policy, *(arrays[k][new] for k in _FIELDS))
         n_before = n
-        policy.train()
-        losses = []
-        for _ in range(config.gradient_steps):
-            idx = torch.from_numpy(rng.integers(0, n, size=min(config.batch_size, n)))
-            image, state, label = (
-                arrays["image"][idx].float(),
-                arrays["state"][idx],
-                arrays["label"][idx],
-            )
-            if config.mirror:
-                flip = torch.from_numpy(rng.random(len(idx)) < 0.5)
-                image, state, label = mirror_samples(image, state, label, flip)
-            loss = behaviour_loss(
-                policy, image, state, arrays["aoi"][idx], label, config.mode_loss_weight
-            )
-            if not torch.isfinite(loss):
-                continue
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(policy.parameters(), 5.0)
-            optimizer.step()
-            losses.append(float(loss.detach()))
+        losses = fit(policy, optimizer, arrays, config.gradient_steps, config, rng)
         episodes = int(outcomes[1:].sum())
         stats = {
             "iteration": it,
@@ -316,12 +373,24 @@ def imitate(
         }
         history.append(stats)
         log(
-            f"dagger {it}: p_expert {p_expert:.3f}, {episodes} episodes, success "
+            f"{config.method()} {it}: p_expert {p_expert:.3f}, {episodes} episodes, success "
             f"{stats['success_rate']:.2f}, collisions {stats['collision_rate']:.2f}, loss "
             f"{stats['loss']:.3f}, mode error on new states {fresh_error:.3f}, {n} samples, "
             f"{stats['rollout_s']:.0f}+{stats['train_s']:.0f} s"
         )
-    env.close()
-    if teacher_env is not None:
-        teacher_env.close()
+    rollout.close()
+    if config.final_gradient_steps > 0:
+        t0 = time.perf_counter()
+        # The last fit over everything, its learning rate decayed to zero on a cosine.
+        scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(
+            optimizer, T_max=config.final_gradient_steps
+        )
+        losses = fit(policy, optimizer, arrays, config.final_gradient_steps, config, rng, scheduler)
+        final = history[-1]
+        final["final_loss"] = float(np.mean(losses[-200:])) if losses else float("nan")
+        final["final_train_s"] = time.perf_counter() - t0
+        log(
+            f"final fit: {config.final_gradient_steps} steps, loss {final['final_loss']:.3f}, "
+            f"{final['final_train_s']:.0f} s"
+        )
     return policy.eval(), history
