@@ -366,7 +366,7 @@ def test_the_final_fit_decays_the_learning_rate_to_zero_and_keeps_the_policy_fin
     )
     seen = []
     policy, history = imitate(cfg, log=seen.append)
-    assert history[-1]["loss"] != history[-1]["loss"]  # no per-iteration steps: NaN
+    assert history[-1]["loss"] is None  # no per-iteration gradient steps
     assert np.isfinite(history[-1]["final_loss"]) and history[-1]["final_train_s"] >= 0
     assert any(line.startswith("final fit: 30 steps") for line in seen)
     assert all(torch.isfinite(p).all() for p in policy.parameters())

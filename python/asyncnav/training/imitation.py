@@ -133,8 +133,13 @@ class _Dataset:
     def __len__(self) -> int:
         return sum(len(a) for a in self.parts["state"])
 
-    def arrays(self) -> dict[str, torch.Tensor]:
-        return {k: torch.from_numpy(np.concatenate(v)) for k, v in self.parts.items()}
+    def parts_added(self) -> int:
+        """How many ``add`` calls the data set holds (a mark for :meth:`arrays`)."""
+        return len(self.parts["state"])
+
+    def arrays(self, since: int = 0) -> dict[str, torch.Tensor]:
+        """The samples of the ``add`` calls from mark ``since`` on, concatenated (a copy)."""
+        return {k: torch.from_numpy(np.concatenate(v[since:])) for k, v in self.parts.items()}
 
 
 #: Sign of each state entry under the mirror y -> -y (ForestNav's layout): p_rel y; the
@@ -320,12 +325,16 @@ def make_student(config: ImitationConfig) -> TEMPolicy:
     return policy
 
 
+def _loss_text(loss: float | None) -> str:
+    return "-" if loss is None else f"{loss:.3f}"
+
+
 def imitate(
     config: ImitationConfig,
     expert: GapFollower | ForestPlanner | None = None,
     *,
     log=print,
-) -> tuple[TEMPolicy, list[dict[str, float]]]:
+) -> tuple[TEMPolicy, list[dict[str, float | None]]]:
     """Run DAgger (or DART); returns the student and one stats dict per iteration (episodes
     flown in it, their success and collision rates, the loss after training, env steps), the
     last one also holding the final fit's loss and time when ``final_gradient_steps`` > 0."""
@@ -340,8 +349,8 @@ def imitate(
     optimizer = torch.optim.AdamW(policy.parameters(), lr=config.learning_rate)
     rollout = _Rollout(config, rng)
     data = _Dataset()
-    history: list[dict[str, float]] = []
-    n_before = 0
+    history: list[dict[str, float | None]] = []
+    mark = 0  # the data set's size (in add calls) before this iteration
     env_steps = 0
     for it in range(config.iterations):
         t0 = time.perf_counter()
@@ -349,14 +358,16 @@ def imitate(
         outcomes = rollout.run(config.steps_per_iteration, expert, policy, p_expert, data)
         env_steps += config.num_envs * config.steps_per_iteration
         t1 = time.perf_counter()
-        arrays = data.arrays()
-        n = len(arrays["state"])
         # DAgger's on-policy error: the student against the labels of states it has not
         # been trained on yet (this iteration's), before it trains on them.
-        new = slice(n_before, n)
-        fresh_error = mode_error(policy, *(arrays[k][new] for k in _FIELDS))
-        n_before = n
-        losses = fit(policy, optimizer, arrays, config.gradient_steps, config, rng)
+        fresh = data.arrays(since=mark)
+        fresh_error = mode_error(policy, *(fresh[k] for k in _FIELDS))
+        mark = data.parts_added()
+        n = len(data)
+        losses = []
+        if config.gradient_steps > 0:  # the whole set is copied only when it is fitted
+            arrays = data.arrays()
+            losses = fit(policy, optimizer, arrays, config.gradient_steps, config, rng)
         episodes = int(outcomes[1:].sum())
         stats = {
             "iteration": it,
@@ -364,7 +375,8 @@ def imitate(
             "episodes": episodes,
             "success_rate": outcomes[1] / max(episodes, 1),
             "collision_rate": outcomes[2] / max(episodes, 1),
-            "loss": float(np.mean(losses[-50:])) if losses else float("nan"),
+            # None (null in the history file) when the iteration took no gradient steps.
+            "loss": float(np.mean(losses[-50:])) if losses else None,
             "fresh_mode_error": fresh_error,
             "samples": n,
             "env_steps": env_steps,
@@ -375,22 +387,24 @@ def imitate(
         log(
             f"{config.method()} {it}: p_expert {p_expert:.3f}, {episodes} episodes, success "
             f"{stats['success_rate']:.2f}, collisions {stats['collision_rate']:.2f}, loss "
-            f"{stats['loss']:.3f}, mode error on new states {fresh_error:.3f}, {n} samples, "
-            f"{stats['rollout_s']:.0f}+{stats['train_s']:.0f} s"
+            f"{_loss_text(stats['loss'])}, mode error on new states {fresh_error:.3f}, {n} "
+            f"samples, {stats['rollout_s']:.0f}+{stats['train_s']:.0f} s"
         )
     rollout.close()
     if config.final_gradient_steps > 0:
         t0 = time.perf_counter()
+        arrays = data.arrays()
+        del data  # the parts: only the concatenated copy is needed from here on
         # The last fit over everything, its learning rate decayed to zero on a cosine.
         scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(
             optimizer, T_max=config.final_gradient_steps
         )
         losses = fit(policy, optimizer, arrays, config.final_gradient_steps, config, rng, scheduler)
         final = history[-1]
-        final["final_loss"] = float(np.mean(losses[-200:])) if losses else float("nan")
+        final["final_loss"] = float(np.mean(losses[-200:])) if losses else None
         final["final_train_s"] = time.perf_counter() - t0
         log(
-            f"final fit: {config.final_gradient_steps} steps, loss {final['final_loss']:.3f}, "
-            f"{final['final_train_s']:.0f} s"
+            f"final fit: {config.final_gradient_steps} steps, loss "
+            f"{_loss_text(final['final_loss'])}, {final['final_train_s']:.0f} s"
         )
     return policy.eval(), history
