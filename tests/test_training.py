@@ -91,6 +91,12 @@ def test_the_curriculum_moves_from_ideal_to_async(tmp_path):
         timings.append(int(stats["stage"]))
     assert timings[0] == 0 and timings[-1] == 1
     assert trainer.stage_steps == [64, 64]
+    # With no stage I budget (a warm start straight into async) no ideal update runs at all.
+    trainer = Trainer(tiny_config(tmp_path / "b", stage1_env_steps=0), log=False)
+    timings = []
+    while not trainer.done():
+        timings.append(int(trainer.update_once()["stage"]))
+    assert set(timings) == {1} and trainer.stage_steps == [0, 64]
 
 
 def test_bad_configs_raise(tmp_path):

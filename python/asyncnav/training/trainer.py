@@ -176,6 +176,8 @@ class Trainer:
     def update_once(self) -> dict[str, float]:
         """One rollout and one PPO update; advances the curriculum when stage I converges."""
         cfg, ppo = self.config, self.learner.config
+        if self.stage == 0 and self.stage_steps[0] >= self.budget(0):
+            self._advance()  # a stage I budget of 0 (or one spent before a resume): skip it
         t0 = time.perf_counter()
         sim0, pol0 = self.collector.sim_seconds, self.collector.policy_seconds
         batch, episodes = self.collector.collect(
@@ -213,10 +215,14 @@ class Trainer:
             )
         )
         if advance:
-            self.stage = 1
-            self.recent.clear()
-            self.collector = self._collector()
+            self._advance()
         return stats
+
+    def _advance(self) -> None:
+        """Stage I -> II: async timing, a fresh collector and success window."""
+        self.stage = 1
+        self.recent.clear()
+        self.collector = self._collector()
 
     def run(self, progress: bool = True, max_updates: int | None = None) -> None:
         from tqdm import tqdm
