@@ -224,11 +224,12 @@ class _Rollout:
         return action.numpy()
 
     def run(
-        self, steps: int, expert, policy: TEMPolicy, p_expert: float, data: _Dataset
+        self, steps: int, expert, policy: TEMPolicy | None, p_expert: float, data: _Dataset
     ) -> np.ndarray:
         """Fly ``steps`` batch steps (the teacher's action with probability ``p_expert`` per
         env and step, the student's otherwise, plus the noise), labelling every
-        ``keep_every``-th into ``data``; returns the count of episodes per outcome code."""
+        ``keep_every``-th into ``data``; returns the count of episodes per outcome code.
+        ``policy`` may be None when ``p_expert`` is 1 (the student never flies)."""
         cfg, rng = self.config, self.rng
         rho = cfg.noise_correlation
         outcomes = np.zeros(5, dtype=np.int64)
