@@ -78,7 +78,7 @@ class ImitationConfig:
     use_tem: bool = True
     hidden_dims: tuple[int, ...] = (256, 256)
     cnn_channels: tuple[int, int, int] = CNN_CHANNELS
-    #: Frame of the goal offset and velocity the network sees ("heading" or "body").
+    #: Frame of the goal offset and velocity the network sees (models.policy.FEATURE_FRAMES).
     feature_frame: str = "heading"
     torch_threads: int = 2
     env: dict[str, Any] | None = None

@@ -45,7 +45,7 @@ class TrainConfig:
     use_tem: bool = True
     hidden_dims: tuple[int, ...] = (256, 256)
     cnn_channels: tuple[int, int, int] = CNN_CHANNELS
-    #: Frame of the goal offset and velocity the network sees ("heading" or "body").
+    #: Frame of the goal offset and velocity the network sees (models.policy.FEATURE_FRAMES).
     feature_frame: str = "heading"
     torch_threads: int = 1
     checkpoint_every: int = 10
