@@ -326,8 +326,9 @@ def make_student(config: ImitationConfig) -> TEMPolicy:
     return policy
 
 
-def _loss_text(loss: float | None) -> str:
-    return "-" if loss is None else f"{loss:.3f}"
+def _loss_text(value: float | None) -> str:
+    """A loss or error for the log: three decimals, or "-" where none was computed."""
+    return "-" if value is None else f"{value:.3f}"
 
 
 def imitate(
@@ -360,9 +361,12 @@ def imitate(
         env_steps += config.num_envs * config.steps_per_iteration
         t1 = time.perf_counter()
         # DAgger's on-policy error: the student against the labels of states it has not
-        # been trained on yet (this iteration's), before it trains on them.
-        fresh = data.arrays(since=mark)
-        fresh_error = mode_error(policy, *(fresh[k] for k in _FIELDS))
+        # been trained on yet (this iteration's), before it trains on them. Without
+        # per-iteration fitting the student is still untrained: None, and no CNN pass.
+        fresh_error = None
+        if config.gradient_steps > 0:
+            fresh = data.arrays(since=mark)
+            fresh_error = mode_error(policy, *(fresh[k] for k in _FIELDS))
         mark = data.parts_added()
         n = len(data)
         losses = []
@@ -388,7 +392,7 @@ def imitate(
         log(
             f"{config.method()} {it}: p_expert {p_expert:.3f}, {episodes} episodes, success "
             f"{stats['success_rate']:.2f}, collisions {stats['collision_rate']:.2f}, loss "
-            f"{_loss_text(stats['loss'])}, mode error on new states {fresh_error:.3f}, {n} "
+            f"{_loss_text(stats['loss'])}, mode error on new states {_loss_text(fresh_error)}, {n} "
             f"samples, {stats['rollout_s']:.0f}+{stats['train_s']:.0f} s"
         )
     rollout.close()
