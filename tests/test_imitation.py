@@ -3,6 +3,7 @@ augmentation, and the PPO warm start."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -16,9 +17,13 @@ from asyncnav.training import PPOConfig, PPOLearner
 from asyncnav.training.expert import GapFollower
 from asyncnav.training.imitation import (
     ImitationConfig,
+    _collect_in_workers,
+    _Dataset,
+    _Rollout,
     behaviour_loss,
     fit,
     imitate,
+    make_teacher,
     mirror_samples,
     mode_error,
 )
@@ -382,3 +387,57 @@ def test_the_final_fit_decays_the_learning_rate_to_zero_and_keeps_the_policy_fin
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=10)
     losses = fit(policy, opt, arrays, 10, cfg, np.random.default_rng(0), sched)
     assert len(losses) == 10 and opt.param_groups[0]["lr"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_parallel_collection_joins_the_data_of_one_worker_per_seed():
+    cfg = ImitationConfig(
+        seed=5,
+        num_envs=3,
+        iterations=2,
+        steps_per_iteration=12,
+        keep_every=4,
+        expert_decay=1.0,
+        action_noise=0.2,
+        gradient_steps=0,
+        collect_workers=2,
+        env={"density": 0.2, "v_des": 2.0},
+    )
+    arrays, history = _collect_in_workers(cfg, make_teacher(cfg), log=lambda _: None)
+    # The reference: each worker's flights flown here, one after the other, with seed + k.
+    expected, episodes = [], np.zeros(2, dtype=np.int64)
+    for k in range(2):
+        worker_cfg = dataclasses.replace(cfg, seed=cfg.seed + k, collect_workers=1)
+        rollout, data = _Rollout(worker_cfg, np.random.default_rng(worker_cfg.seed)), _Dataset()
+        for it in range(cfg.iterations):
+            episodes[it] += rollout.run(12, make_teacher(cfg), None, 1.0, data)[1:].sum()
+        expected.append(data.arrays())
+    for key in ("image", "state", "aoi", "label"):
+        torch.testing.assert_close(arrays[key], torch.cat([e[key] for e in expected]))
+    assert len(arrays["state"]) == 2 * 2 * 3 * 3  # workers x iterations x envs x kept steps
+    assert [h["episodes"] for h in history] == episodes.tolist()
+    assert [h["env_steps"] for h in history] == [72, 144]  # 2 workers x 3 envs x 12 steps
+
+
+def test_parallel_collection_trains_a_student_and_refuses_per_iteration_fitting():
+    cfg = ImitationConfig(
+        num_envs=2,
+        iterations=1,
+        steps_per_iteration=8,
+        expert_decay=1.0,
+        action_noise=0.1,
+        gradient_steps=0,
+        final_gradient_steps=5,
+        collect_workers=2,
+        hidden_dims=(16,),
+        cnn_channels=(4, 8, 8),
+    )
+    seen = []
+    policy, history = imitate(cfg, log=seen.append)
+    assert any(line.startswith("worker 1: iteration 0") for line in seen)
+    # 2 workers x 2 envs x 4 of the 8 steps (keep_every 2, the default).
+    assert history[-1]["samples"] == 2 * 2 * 4 and np.isfinite(history[-1]["final_loss"])
+    assert all(torch.isfinite(p).all() for p in policy.parameters())
+    with pytest.raises(ValueError, match="collect_workers > 1 needs expert_decay 1"):
+        imitate(dataclasses.replace(cfg, gradient_steps=10))
+    with pytest.raises(ValueError, match="collect_workers >= 1"):
+        imitate(dataclasses.replace(cfg, collect_workers=0))

@@ -53,6 +53,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     im.add_argument("--iterations", type=int)
     im.add_argument("--envs", type=int)
     im.add_argument("--seed", type=int)
+    im.add_argument("--workers", type=int, help="processes that fly the DART data (one core each)")
     ev = commands.add_parser("eval", help="success/collision/timeout rates of a policy")
     ev.add_argument(
         "--policy",
@@ -187,7 +188,12 @@ def _imitate(args: argparse.Namespace) -> int:
     cfg = ImitationConfig()
     if args.config:
         cfg = ImitationConfig.from_dict(read_config_file(args.config))
-    overrides = {"iterations": args.iterations, "num_envs": args.envs, "seed": args.seed}
+    overrides = {
+        "iterations": args.iterations,
+        "num_envs": args.envs,
+        "seed": args.seed,
+        "collect_workers": args.workers,
+    }
     cfg = dataclasses.replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
     policy, history = imitate(cfg, log=lambda line: print(line, flush=True))
     out = save_policy(

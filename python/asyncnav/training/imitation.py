@@ -16,8 +16,11 @@ forest that gave the better students here (BENCHMARKS.md, issue 6).
 
 from __future__ import annotations
 
+import dataclasses
+import queue
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -81,6 +84,11 @@ class ImitationConfig:
     #: Frame of the goal offset and velocity the network sees (models.policy.FEATURE_FRAMES).
     feature_frame: str = "heading"
     torch_threads: int = 2
+    #: Processes that fly the data in parallel (one core each). Worker k flies its own
+    #: ``num_envs`` envs with seed ``seed + k``; the data sets are joined in worker order.
+    #: Only for DART with no per-iteration fitting (``expert_decay`` 1, ``gradient_steps``
+    #: 0): then the student never flies and nothing is fitted until every flight is in.
+    collect_workers: int = 1
     env: dict[str, Any] | None = None
 
     @classmethod
@@ -108,6 +116,10 @@ class ImitationConfig:
             "timing in ideal/async/sync": self.timing in ("ideal", "async", "sync"),
             "teacher_timing in None/ideal/async": self.teacher_timing in (None, "ideal", "async"),
             "teacher in planner/gap": self.teacher in ("planner", "gap"),
+            "collect_workers >= 1": self.collect_workers >= 1,
+            "collect_workers > 1 needs expert_decay 1 and gradient_steps 0": (
+                self.collect_workers == 1 or (self.expert_decay == 1 and self.gradient_steps == 0)
+            ),
         }
         bad = [rule for rule, ok in rules.items() if not ok]
         if bad:
@@ -331,6 +343,125 @@ def _loss_text(value: float | None) -> str:
     return "-" if value is None else f"{value:.3f}"
 
 
+def make_teacher(config: ImitationConfig) -> GapFollower | ForestPlanner:
+    """The teacher ``config.teacher`` names, with ``config.teacher_options``."""
+    teacher_class = ForestPlanner if config.teacher == "planner" else GapFollower
+    return teacher_class(**(config.teacher_options or {}))
+
+
+def _iteration_stats(
+    config: ImitationConfig,
+    it: int,
+    p_expert: float,
+    outcomes: np.ndarray,
+    samples: int,
+    rollout_s: float,
+    train_s: float,
+    losses: list[float],
+    fresh_error: float | None,
+) -> dict[str, float | None]:
+    """One history entry: iteration ``it``'s episodes by outcome code, its fit, its cost."""
+    episodes = int(outcomes[1:].sum())
+    return {
+        "iteration": it,
+        "p_expert": p_expert,
+        "episodes": episodes,
+        "success_rate": outcomes[1] / max(episodes, 1),
+        "collision_rate": outcomes[2] / max(episodes, 1),
+        # None (null in the history file) when the iteration took no gradient steps.
+        "loss": float(np.mean(losses[-50:])) if losses else None,
+        "fresh_mode_error": fresh_error,
+        "samples": samples,
+        "env_steps": (it + 1)
+        * config.num_envs
+        * config.collect_workers
+        * config.steps_per_iteration,
+        "rollout_s": rollout_s,
+        "train_s": train_s,
+    }
+
+
+def _log_iteration(config: ImitationConfig, stats: dict[str, float | None], log) -> None:
+    log(
+        f"{config.method()} {stats['iteration']}: p_expert {stats['p_expert']:.3f}, "
+        f"{stats['episodes']} episodes, success {stats['success_rate']:.2f}, collisions "
+        f"{stats['collision_rate']:.2f}, loss {_loss_text(stats['loss'])}, mode error on new "
+        f"states {_loss_text(stats['fresh_mode_error'])}, {stats['samples']} samples, "
+        f"{stats['rollout_s']:.0f}+{stats['train_s']:.0f} s"
+    )
+
+
+def _collect_worker(config: ImitationConfig, expert, worker: int, out_dir: str, progress):
+    """Worker ``worker`` of :func:`_collect_in_workers` (in its own process): flies every
+    iteration with the teacher, saves its data set as ``{worker}_{field}.npy`` in
+    ``out_dir`` and returns, per iteration, the outcome counts and the seconds it took."""
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(config.seed)
+    rollout = _Rollout(config, rng)
+    data = _Dataset()
+    runs = []
+    for it in range(config.iterations):
+        t0 = time.perf_counter()
+        outcomes = rollout.run(config.steps_per_iteration, expert, None, 1.0, data)
+        runs.append((outcomes, time.perf_counter() - t0))
+        progress.put(f"worker {worker}: iteration {it} flown in {runs[-1][1]:.0f} s")
+    rollout.close()
+    for key in _FIELDS:  # one field at a time, its parts freed once saved
+        np.save(Path(out_dir) / f"{worker}_{key}.npy", np.concatenate(data.parts.pop(key)))
+    return runs
+
+
+def _collect_in_workers(config: ImitationConfig, expert, log):
+    """DART data flown by ``config.collect_workers`` processes (worker k: seed + k); returns
+    the joined data set (worker order) and one history entry per iteration, its episodes
+    summed over the workers and its time the slowest worker's."""
+    import multiprocessing
+    import tempfile
+    from concurrent.futures import ProcessPoolExecutor
+
+    workers = config.collect_workers
+    context = multiprocessing.get_context("spawn")  # no forked copy of torch's thread pools
+    with tempfile.TemporaryDirectory(prefix="asyncnav-dart-") as out_dir, context.Manager() as m:
+        progress = m.Queue()
+        with ProcessPoolExecutor(workers, mp_context=context) as pool:
+            jobs = [
+                pool.submit(
+                    _collect_worker,
+                    dataclasses.replace(config, seed=config.seed + k, collect_workers=1),
+                    expert,
+                    k,
+                    out_dir,
+                    progress,
+                )
+                for k in range(workers)
+            ]
+            while not all(job.done() for job in jobs):
+                try:
+                    log(progress.get(timeout=1.0))
+                except queue.Empty:
+                    pass
+            runs = [job.result() for job in jobs]  # raises a worker's exception
+        while not progress.empty():
+            log(progress.get())
+        arrays = {
+            key: torch.from_numpy(
+                np.concatenate([np.load(Path(out_dir) / f"{k}_{key}.npy") for k in range(workers)])
+            )
+            for key in _FIELDS
+        }
+    per_iteration = len(arrays["state"]) // config.iterations
+    history = []
+    for it in range(config.iterations):
+        outcomes = sum(worker_runs[it][0] for worker_runs in runs)
+        seconds = max(worker_runs[it][1] for worker_runs in runs)
+        history.append(
+            _iteration_stats(
+                config, it, 1.0, outcomes, per_iteration * (it + 1), seconds, 0.0, [], None
+            )
+        )
+    return arrays, history
+
+
 def imitate(
     config: ImitationConfig,
     expert: GapFollower | ForestPlanner | None = None,
@@ -342,64 +473,20 @@ def imitate(
     last one also holding the final fit's loss and time when ``final_gradient_steps`` > 0."""
     config.validate()
     if expert is None:
-        teacher_class = ForestPlanner if config.teacher == "planner" else GapFollower
-        expert = teacher_class(**(config.teacher_options or {}))
+        expert = make_teacher(config)
     torch.set_num_threads(config.torch_threads)
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     policy = make_student(config).eval()
     optimizer = torch.optim.AdamW(policy.parameters(), lr=config.learning_rate)
-    rollout = _Rollout(config, rng)
-    data = _Dataset()
-    history: list[dict[str, float | None]] = []
-    mark = 0  # the data set's size (in add calls) before this iteration
-    env_steps = 0
-    for it in range(config.iterations):
-        t0 = time.perf_counter()
-        p_expert = config.expert_decay**it
-        outcomes = rollout.run(config.steps_per_iteration, expert, policy, p_expert, data)
-        env_steps += config.num_envs * config.steps_per_iteration
-        t1 = time.perf_counter()
-        # DAgger's on-policy error: the student against the labels of states it has not
-        # been trained on yet (this iteration's), before it trains on them. Without
-        # per-iteration fitting the student is still untrained: None, and no CNN pass.
-        fresh_error = None
-        if config.gradient_steps > 0:
-            fresh = data.arrays(since=mark)
-            fresh_error = mode_error(policy, *(fresh[k] for k in _FIELDS))
-        mark = data.parts_added()
-        n = len(data)
-        losses = []
-        if config.gradient_steps > 0:  # the whole set is copied only when it is fitted
-            arrays = data.arrays()
-            losses = fit(policy, optimizer, arrays, config.gradient_steps, config, rng)
-        episodes = int(outcomes[1:].sum())
-        stats = {
-            "iteration": it,
-            "p_expert": p_expert,
-            "episodes": episodes,
-            "success_rate": outcomes[1] / max(episodes, 1),
-            "collision_rate": outcomes[2] / max(episodes, 1),
-            # None (null in the history file) when the iteration took no gradient steps.
-            "loss": float(np.mean(losses[-50:])) if losses else None,
-            "fresh_mode_error": fresh_error,
-            "samples": n,
-            "env_steps": env_steps,
-            "rollout_s": t1 - t0,
-            "train_s": time.perf_counter() - t1,
-        }
-        history.append(stats)
-        log(
-            f"{config.method()} {it}: p_expert {p_expert:.3f}, {episodes} episodes, success "
-            f"{stats['success_rate']:.2f}, collisions {stats['collision_rate']:.2f}, loss "
-            f"{_loss_text(stats['loss'])}, mode error on new states {_loss_text(fresh_error)}, {n} "
-            f"samples, {stats['rollout_s']:.0f}+{stats['train_s']:.0f} s"
-        )
-    rollout.close()
+    if config.collect_workers > 1:
+        arrays, history = _collect_in_workers(config, expert, log)
+        for stats in history:
+            _log_iteration(config, stats, log)
+    else:
+        arrays, history = _collect_and_fit(config, expert, policy, optimizer, rng, log)
     if config.final_gradient_steps > 0:
         t0 = time.perf_counter()
-        arrays = data.arrays()
-        del data  # the parts: only the concatenated copy is needed from here on
         # The last fit over everything, its learning rate decayed to zero on a cosine.
         scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(
             optimizer, T_max=config.final_gradient_steps
@@ -413,3 +500,45 @@ def imitate(
             f"{_loss_text(final['final_loss'])}, {final['final_train_s']:.0f} s"
         )
     return policy.eval(), history
+
+
+def _collect_and_fit(config, expert, policy, optimizer, rng, log):
+    """DAgger or DART in this process: each iteration flies (the student with probability
+    1 - ``expert_decay ** i``), adds its samples and fits ``gradient_steps``. Returns the
+    whole data set (concatenated; None when no final fit needs it) and the history."""
+    rollout = _Rollout(config, rng)
+    data = _Dataset()
+    history: list[dict[str, float | None]] = []
+    mark = 0  # the data set's size (in add calls) before this iteration
+    for it in range(config.iterations):
+        t0 = time.perf_counter()
+        p_expert = config.expert_decay**it
+        outcomes = rollout.run(config.steps_per_iteration, expert, policy, p_expert, data)
+        t1 = time.perf_counter()
+        # DAgger's on-policy error: the student against the labels of states it has not
+        # been trained on yet (this iteration's), before it trains on them. Without
+        # per-iteration fitting the student is still untrained: None, and no CNN pass.
+        fresh_error = None
+        if config.gradient_steps > 0:
+            fresh = data.arrays(since=mark)
+            fresh_error = mode_error(policy, *(fresh[k] for k in _FIELDS))
+        mark = data.parts_added()
+        losses = []
+        if config.gradient_steps > 0:  # the whole set is copied only when it is fitted
+            losses = fit(policy, optimizer, data.arrays(), config.gradient_steps, config, rng)
+        stats = _iteration_stats(
+            config,
+            it,
+            p_expert,
+            outcomes,
+            len(data),
+            t1 - t0,
+            time.perf_counter() - t1,
+            losses,
+            fresh_error,
+        )
+        history.append(stats)
+        _log_iteration(config, stats, log)
+    rollout.close()
+    arrays = data.arrays() if config.final_gradient_steps > 0 else None
+    return arrays, history
