@@ -443,9 +443,15 @@ def _collect_in_workers(config: ImitationConfig, expert, log):
             runs = [job.result() for job in jobs]  # raises a worker's exception
         while not progress.empty():
             log(progress.get())
+        # Memory-mapped, so that only the joined copy is ever in memory (3 M samples: 5 GB).
         arrays = {
             key: torch.from_numpy(
-                np.concatenate([np.load(Path(out_dir) / f"{k}_{key}.npy") for k in range(workers)])
+                np.concatenate(
+                    [
+                        np.load(Path(out_dir) / f"{k}_{key}.npy", mmap_mode="r")
+                        for k in range(workers)
+                    ]
+                )
             )
             for key in _FIELDS
         }
