@@ -11,7 +11,9 @@ otherwise, adds every ``keep_every``-th step to the data set, and fits the stude
 policy to the labels by maximum likelihood (on each sample or its mirror image). With
 ``expert_decay=1`` and ``action_noise`` it is DART instead (Laskey et al., 2017): the teacher
 always flies, its actions perturbed by noise, and the labels are its clean actions; through the
-forest that gave the better students here (BENCHMARKS.md, issue 6).
+forest that gave the better students here (BENCHMARKS.md, issue 6). DART data do not depend
+on the student, so ``collect_workers`` processes can fly them in parallel and the student is
+fitted once at the end (``final_gradient_steps``).
 """
 
 from __future__ import annotations
