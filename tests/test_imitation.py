@@ -394,28 +394,33 @@ def test_parallel_collection_joins_the_data_of_one_worker_per_seed():
         seed=5,
         num_envs=3,
         iterations=2,
-        steps_per_iteration=12,
+        steps_per_iteration=40,
         keep_every=4,
         expert_decay=1.0,
         action_noise=0.2,
         gradient_steps=0,
+        final_gradient_steps=1,
         collect_workers=2,
-        env={"density": 0.2, "v_des": 2.0},
+        # A 1 m flight, so that episodes end within an iteration.
+        env={"density": 0.2, "v_des": 2.0, "path_length": 1.0},
     )
     arrays, history = _collect_in_workers(cfg, make_teacher(cfg), log=lambda _: None)
-    # The reference: each worker's flights flown here, one after the other, with seed + k.
+    # The reference: each worker's flights flown here, one after the other, with seed + k
+    # and one teacher per worker.
     expected, episodes = [], np.zeros(2, dtype=np.int64)
     for k in range(2):
         worker_cfg = dataclasses.replace(cfg, seed=cfg.seed + k, collect_workers=1)
         rollout, data = _Rollout(worker_cfg, np.random.default_rng(worker_cfg.seed)), _Dataset()
+        teacher = make_teacher(cfg)
         for it in range(cfg.iterations):
-            episodes[it] += rollout.run(12, make_teacher(cfg), None, 1.0, data)[1:].sum()
+            episodes[it] += rollout.run(40, teacher, None, 1.0, data)[1:].sum()
         expected.append(data.arrays())
     for key in ("image", "state", "aoi", "label"):
         torch.testing.assert_close(arrays[key], torch.cat([e[key] for e in expected]))
-    assert len(arrays["state"]) == 2 * 2 * 3 * 3  # workers x iterations x envs x kept steps
-    assert [h["episodes"] for h in history] == episodes.tolist()
-    assert [h["env_steps"] for h in history] == [72, 144]  # 2 workers x 3 envs x 12 steps
+    assert len(arrays["state"]) == 2 * 2 * 3 * 10  # workers x iterations x envs x kept steps
+    assert episodes.min() > 0 and [h["episodes"] for h in history] == episodes.tolist()
+    assert [h["samples"] for h in history] == [60, 120]  # running totals over both workers
+    assert [h["env_steps"] for h in history] == [240, 480]  # 2 workers x 3 envs x 40 steps
 
 
 def test_parallel_collection_trains_a_student_and_refuses_per_iteration_fitting():
@@ -437,7 +442,8 @@ def test_parallel_collection_trains_a_student_and_refuses_per_iteration_fitting(
     # 2 workers x 2 envs x 4 of the 8 steps (keep_every 2, the default).
     assert history[-1]["samples"] == 2 * 2 * 4 and np.isfinite(history[-1]["final_loss"])
     assert all(torch.isfinite(p).all() for p in policy.parameters())
-    with pytest.raises(ValueError, match="collect_workers > 1 needs expert_decay 1"):
-        imitate(dataclasses.replace(cfg, gradient_steps=10))
+    for change in ({"gradient_steps": 10}, {"expert_decay": 0.5}, {"final_gradient_steps": 0}):
+        with pytest.raises(ValueError, match="collect_workers > 1 needs expert_decay 1"):
+            imitate(dataclasses.replace(cfg, **change))
     with pytest.raises(ValueError, match="collect_workers >= 1"):
         imitate(dataclasses.replace(cfg, collect_workers=0))

@@ -89,7 +89,11 @@ class ImitationConfig:
     #: Processes that fly the data in parallel (one core each). Worker k flies its own
     #: ``num_envs`` envs with seed ``seed + k``; the data sets are joined in worker order.
     #: Only for DART with no per-iteration fitting (``expert_decay`` 1, ``gradient_steps``
-    #: 0): then the student never flies and nothing is fitted until every flight is in.
+    #: 0, ``final_gradient_steps`` > 0): then the student never flies and is fitted once every
+    #: flight is in. More workers means more data (each flies ``num_envs``), not only speed.
+    #: Workers are spawned processes: a script that calls :func:`imitate` with them needs the
+    #: ``if __name__ == "__main__":`` guard. Memory: each worker holds about twice its data
+    #: while it saves it (4 x 768,000 samples: about 10 GB), then the joined copy (5 GB).
     collect_workers: int = 1
     env: dict[str, Any] | None = None
 
@@ -119,8 +123,14 @@ class ImitationConfig:
             "teacher_timing in None/ideal/async": self.teacher_timing in (None, "ideal", "async"),
             "teacher in planner/gap": self.teacher in ("planner", "gap"),
             "collect_workers >= 1": self.collect_workers >= 1,
-            "collect_workers > 1 needs expert_decay 1 and gradient_steps 0": (
-                self.collect_workers == 1 or (self.expert_decay == 1 and self.gradient_steps == 0)
+            "collect_workers > 1 needs expert_decay 1, gradient_steps 0, final_gradient_steps"
+            " > 0": (
+                self.collect_workers == 1
+                or (
+                    self.expert_decay == 1
+                    and self.gradient_steps == 0
+                    and self.final_gradient_steps > 0
+                )
             ),
         }
         bad = [rule for rule, ok in rules.items() if not ok]
@@ -442,7 +452,8 @@ def _collect_in_workers(config: ImitationConfig, expert, log):
                     log(progress.get(timeout=1.0))
                 except queue.Empty:
                     pass
-            runs = [job.result() for job in jobs]  # raises a worker's exception
+            # Raises a worker's exception, once the others have finished.
+            runs = [job.result() for job in jobs]
         while not progress.empty():
             log(progress.get())
         # Memory-mapped, so that only the joined copy is ever in memory (3 M samples: 5 GB).
