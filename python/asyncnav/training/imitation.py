@@ -534,17 +534,16 @@ def _collect_and_fit(config, expert, policy, optimizer, rng, log):
         p_expert = config.expert_decay**it
         outcomes = rollout.run(config.steps_per_iteration, expert, policy, p_expert, data)
         t1 = time.perf_counter()
-        # DAgger's on-policy error: the student against the labels of states it has not
-        # been trained on yet (this iteration's), before it trains on them. Without
-        # per-iteration fitting the student is still untrained: None, and no CNN pass.
-        fresh_error = None
+        # Without per-iteration fitting the student is still untrained: no error (None), no
+        # CNN pass, and the whole set is not copied.
+        fresh_error, losses = None, []
         if config.gradient_steps > 0:
+            # DAgger's on-policy error: the student against the labels of states it has not
+            # been trained on yet (this iteration's), before it trains on them.
             fresh = data.arrays(since=mark)
             fresh_error = mode_error(policy, *(fresh[k] for k in _FIELDS))
-        mark = data.parts_added()
-        losses = []
-        if config.gradient_steps > 0:  # the whole set is copied only when it is fitted
             losses = fit(policy, optimizer, data.arrays(), config.gradient_steps, config, rng)
+        mark = data.parts_added()
         stats = _iteration_stats(
             config,
             it,
