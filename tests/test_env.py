@@ -10,6 +10,7 @@ from gymnasium.vector import AutoresetMode
 
 import asyncnav
 from asyncnav.envs.nav import REWARD_TERM_NAMES, ForestNavEnv, ForestNavVectorEnv
+from asyncnav.envs.render import BAND
 
 ENV_ID = "asyncnav/ForestNav-v0"
 
@@ -228,6 +229,10 @@ def test_rgb_array_render():
     frame = env.render()
     assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
     assert len(np.unique(frame.reshape(-1, 3), axis=0)) >= 4  # background, prisms, vehicle, path
+    # The picture spans the whole forest (16 m wide: 9 m either side at 20 px/m) and draws the
+    # flight area's edges, 5 m either side of the goal's y.
+    assert frame.shape[0] == 2 * 9 * 20
+    assert (frame == BAND).all(-1).any(axis=1).sum() >= 2
 
 
 def test_bad_configuration_raises():

@@ -18,6 +18,7 @@ from asyncnav.training.expert import GapFollower
 from asyncnav.training.imitation import (
     ImitationConfig,
     _collect_in_workers,
+    _collect_worker,
     _Dataset,
     _Rollout,
     behaviour_loss,
@@ -421,6 +422,37 @@ def test_parallel_collection_joins_the_data_of_one_worker_per_seed():
     assert episodes.min() > 0 and [h["episodes"] for h in history] == episodes.tolist()
     assert [h["samples"] for h in history] == [60, 120]  # running totals over both workers
     assert [h["env_steps"] for h in history] == [240, 480]  # 2 workers x 3 envs x 40 steps
+
+
+class FailingTeacher:
+    """A teacher whose every call fails: a worker's error must reach the caller."""
+
+    def act_in(self, env, obs):
+        raise RuntimeError("this teacher fails on purpose")
+
+
+def test_a_failing_collection_worker_raises_its_error_and_stops_the_others(tmp_path):
+    cfg = ImitationConfig(
+        num_envs=2,
+        iterations=2,
+        steps_per_iteration=8,
+        expert_decay=1.0,
+        gradient_steps=0,
+        final_gradient_steps=1,
+        collect_workers=3,
+    )
+    with pytest.raises(RuntimeError, match="this teacher fails on purpose"):
+        _collect_in_workers(cfg, FailingTeacher(), log=lambda _: None)
+
+    class SetEvent:
+        def is_set(self):
+            return True
+
+    # A worker told to stop flies nothing more and saves nothing.
+    worker_cfg = dataclasses.replace(cfg, collect_workers=1)
+    stopped = _collect_worker(worker_cfg, make_teacher(cfg), 0, str(tmp_path), None, SetEvent())
+    assert stopped is None
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_parallel_collection_trains_a_student_and_refuses_per_iteration_fitting():

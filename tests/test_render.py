@@ -6,6 +6,7 @@ from PIL import Image
 
 from asyncnav.envs.render import (
     BACKGROUND,
+    BAND,
     GOAL,
     OBSTACLE,
     SCAN,
@@ -44,8 +45,11 @@ def test_vehicle_goal_trajectory_and_scan_are_drawn():
         goal=[19.0, 0.0],
         goal_radius=0.5,
         scan=[[15.0, 4.0, 1.0]],
+        band=(-4.0, 3.5),
     )
     assert pixel(img, 3.0, -2.0) == VEHICLE
+    assert pixel(img, 8.0, -4.0) == BAND and pixel(img, 12.0, 3.5) == BAND
+    assert pixel(img, 8.0, -3.5) == BACKGROUND
     assert pixel(img, 1.25, -0.5) == TRAJECTORY
     assert pixel(img, 19.5, 0.0) == GOAL and pixel(img, 19.0, 0.0) == BACKGROUND
     assert pixel(img, 15.0, 4.0) == SCAN

@@ -56,8 +56,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     im.add_argument(
         "--workers",
         type=int,
-        help="processes that fly the DART data, one core each; each flies --envs envs of its own, "
-        "so more workers fly more data",
+        help="processes that fly the DART data, one core each and at most one per core at a "
+        "time; each flies --envs envs of its own, so more workers fly more data",
     )
     ev = commands.add_parser("eval", help="success/collision/timeout rates of a policy")
     ev.add_argument(

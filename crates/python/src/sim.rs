@@ -184,6 +184,18 @@ impl PyNavBatch {
         self.inner.config().timing.control_dt()
     }
 
+    /// Width of the forest across y, m (centred on y = 0).
+    #[getter]
+    fn forest_width(&self) -> f32 {
+        self.inner.config().task.width
+    }
+
+    /// Half-width of the flight area, m: |y - y_goal| beyond it is a limit violation.
+    #[getter]
+    fn flight_half_width(&self) -> f32 {
+        self.inner.config().task.flight_half_width
+    }
+
     /// Velocity scale of the actions, m/s (x, y, z of the heading frame).
     #[getter]
     fn v_max(&self) -> (f32, f32, f32) {

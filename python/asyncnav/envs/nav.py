@@ -104,13 +104,15 @@ def _render(batch: Any, trace: _Trace, obs: dict[str, np.ndarray] | None, env: i
     scan = None
     if obs is not None:
         scan = scan_points_world(obs["image"][env, 0], position, obs["state"][env, 3:7])
+    half = batch.forest_width / 2 + 1.0  # every prism, which may stand on the forest's edge
     return render_topdown(
         boxes=batch.boxes(env),
-        bounds=(-2.0, goal[0] + 2.0, -7.0, 7.0),
+        bounds=(-2.0, goal[0] + 2.0, -half, half),
         position=position,
         trajectory=np.asarray(trace.points) if trace.points else None,
         goal=goal,
         scan=scan,
+        band=(goal[1] - batch.flight_half_width, goal[1] + batch.flight_half_width),
     )
 
 

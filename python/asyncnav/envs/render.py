@@ -18,6 +18,7 @@ TRAJECTORY = (30, 110, 220)
 VEHICLE = (220, 60, 40)
 GOAL = (40, 170, 60)
 SCAN = (250, 170, 0)
+BAND = (190, 70, 170)
 
 
 class Canvas:
@@ -89,16 +90,22 @@ def render_topdown(
     goal: Sequence[float] | None = None,
     goal_radius: float = 1.0,
     scan: npt.ArrayLike | None = None,
+    band: Sequence[float] | None = None,
     pixels_per_meter: float = 20.0,
 ) -> npt.NDArray[np.uint8]:
     """A (H, W, 3) uint8 top-down picture.
 
     boxes (M, 7) prisms; position (>= 2,) and yaw (rad) of the vehicle; trajectory (T, >= 2)
     world positions flown; goal (>= 2,) with its radius; scan (K, >= 2) LiDAR hits in the world
-    frame. Lengths in metres.
+    frame; band (y_low, y_high): the flight area's edges, drawn as lines along x. Lengths in
+    metres.
     """
     canvas = Canvas(bounds, pixels_per_meter)
     canvas.boxes(boxes)
+    if band is not None:
+        x0, x1 = float(bounds[0]), float(bounds[1])
+        for y in band:
+            canvas.polyline([(x0, y), (x1, y)], BAND, width_m=0.04)
     if goal is not None:
         canvas.disc(goal[:2], goal_radius, GOAL, ring=True)
     if trajectory is not None and len(trajectory):

@@ -19,6 +19,7 @@ fitted once at the end (``final_gradient_steps``).
 from __future__ import annotations
 
 import dataclasses
+import os
 import queue
 import time
 from dataclasses import dataclass
@@ -92,8 +93,10 @@ class ImitationConfig:
     #: 0, ``final_gradient_steps`` > 0): then the student never flies and is fitted once every
     #: flight is in. More workers means more data (each flies ``num_envs``), not only speed.
     #: Workers are spawned processes: a script that calls :func:`imitate` with them needs the
-    #: ``if __name__ == "__main__":`` guard. Memory: each worker holds about twice its data
-    #: while it saves it (4 x 768,000 samples: about 10 GB), then the joined copy (5 GB).
+    #: ``if __name__ == "__main__":`` guard. At most one worker per core runs at a time (the
+    #: others wait their turn). Memory: a worker holds about twice its data while it saves it
+    #: (768,000 samples: about 2.4 GB), then the main process the joined copy (4 x 768,000
+    #: samples: 5 GB).
     collect_workers: int = 1
     env: dict[str, Any] | None = None
 
@@ -403,16 +406,23 @@ def _log_iteration(config: ImitationConfig, stats: dict[str, float | None], log)
     )
 
 
-def _collect_worker(config: ImitationConfig, expert, worker: int, out_dir: str, progress):
+def _collect_worker(
+    config: ImitationConfig, expert, worker: int, out_dir: str, progress, stop
+) -> list | None:
     """Worker ``worker`` of :func:`_collect_in_workers` (in its own process): flies every
     iteration with the teacher, saves its data set as ``{worker}_{field}.npy`` in
-    ``out_dir`` and returns, per iteration, the outcome counts and the seconds it took."""
+    ``out_dir`` and returns, per iteration, the outcome counts and the seconds it took; or
+    returns None, having saved nothing, once ``stop`` (an Event) is set by another worker's
+    failure."""
     torch.set_num_threads(1)
     rng = np.random.default_rng(config.seed)
     rollout = _Rollout(config, rng)
     data = _Dataset()
     runs = []
     for it in range(config.iterations):
+        if stop.is_set():
+            rollout.close()
+            return None
         t0 = time.perf_counter()
         outcomes = rollout.run(config.steps_per_iteration, expert, None, 1.0, data)
         runs.append((outcomes, time.perf_counter() - t0))
@@ -423,19 +433,31 @@ def _collect_worker(config: ImitationConfig, expert, worker: int, out_dir: str, 
     return runs
 
 
+def _failed(job) -> bool:
+    """Whether a future of :func:`_collect_in_workers` ended in an exception."""
+    return job.done() and not job.cancelled() and job.exception() is not None
+
+
 def _collect_in_workers(config: ImitationConfig, expert, log):
-    """DART data flown by ``config.collect_workers`` processes (worker k: seed + k); returns
-    the joined data set (worker order) and one history entry per iteration, its episodes
-    summed over the workers and its time the slowest worker's."""
+    """DART data flown by ``config.collect_workers`` workers (worker k: seed + k), at most
+    one process per core at a time; returns the joined data set (worker order) and one
+    history entry per iteration, its episodes summed over the workers and its time the
+    slowest worker's.
+
+    The first worker to fail stops the rest (those running end after their current
+    iteration, those waiting never start) and its exception is raised here.
+    """
     import multiprocessing
     import tempfile
     from concurrent.futures import ProcessPoolExecutor
 
     workers = config.collect_workers
+    # More processes than cores would not fly faster, and each holds its data in memory.
+    processes = min(workers, os.cpu_count() or 1)
     context = multiprocessing.get_context("spawn")  # no forked copy of torch's thread pools
     with tempfile.TemporaryDirectory(prefix="asyncnav-dart-") as out_dir, context.Manager() as m:
-        progress = m.Queue()
-        with ProcessPoolExecutor(workers, mp_context=context) as pool:
+        progress, stop = m.Queue(), m.Event()
+        with ProcessPoolExecutor(processes, mp_context=context) as pool:
             jobs = [
                 pool.submit(
                     _collect_worker,
@@ -444,18 +466,26 @@ def _collect_in_workers(config: ImitationConfig, expert, log):
                     k,
                     out_dir,
                     progress,
+                    stop,
                 )
                 for k in range(workers)
             ]
-            while not all(job.done() for job in jobs):
+            failed = None
+            while failed is None and not all(job.done() for job in jobs):
                 try:
                     log(progress.get(timeout=1.0))
                 except queue.Empty:
                     pass
-            # Raises a worker's exception, once the others have finished.
-            runs = [job.result() for job in jobs]
+                failed = next((job for job in jobs if _failed(job)), None)
+            if failed is not None:
+                stop.set()
+                for job in jobs:
+                    job.cancel()  # those not yet started
         while not progress.empty():
             log(progress.get())
+        if failed is not None:
+            failed.result()  # raises the worker's exception
+        runs = [job.result() for job in jobs]
         # Memory-mapped, so that only the joined copy is ever in memory (3 M samples: 5 GB).
         arrays = {
             key: torch.from_numpy(
