@@ -401,7 +401,8 @@ def test_parallel_collection_joins_the_data_of_one_worker_per_seed():
         action_noise=0.2,
         gradient_steps=0,
         final_gradient_steps=1,
-        collect_workers=2,
+        # More workers than the 2 cores of CI: the third waits its turn; the order holds.
+        collect_workers=3,
         # A 1 m flight, so that episodes end within an iteration.
         env={"density": 0.2, "v_des": 2.0, "path_length": 1.0},
     )
@@ -409,7 +410,7 @@ def test_parallel_collection_joins_the_data_of_one_worker_per_seed():
     # The reference: each worker's flights flown here, one after the other, with seed + k
     # and one teacher per worker.
     expected, episodes = [], np.zeros(2, dtype=np.int64)
-    for k in range(2):
+    for k in range(3):
         worker_cfg = dataclasses.replace(cfg, seed=cfg.seed + k, collect_workers=1)
         rollout, data = _Rollout(worker_cfg, np.random.default_rng(worker_cfg.seed)), _Dataset()
         teacher = make_teacher(cfg)
@@ -418,10 +419,10 @@ def test_parallel_collection_joins_the_data_of_one_worker_per_seed():
         expected.append(data.arrays())
     for key in ("image", "state", "aoi", "label"):
         torch.testing.assert_close(arrays[key], torch.cat([e[key] for e in expected]))
-    assert len(arrays["state"]) == 2 * 2 * 3 * 10  # workers x iterations x envs x kept steps
+    assert len(arrays["state"]) == 3 * 2 * 3 * 10  # workers x iterations x envs x kept steps
     assert episodes.min() > 0 and [h["episodes"] for h in history] == episodes.tolist()
-    assert [h["samples"] for h in history] == [60, 120]  # running totals over both workers
-    assert [h["env_steps"] for h in history] == [240, 480]  # 2 workers x 3 envs x 40 steps
+    assert [h["samples"] for h in history] == [90, 180]  # running totals over the workers
+    assert [h["env_steps"] for h in history] == [360, 720]  # 3 workers x 3 envs x 40 steps
 
 
 class FailingTeacher:
