@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import threading
 
 import numpy as np
 import pytest
@@ -445,13 +446,11 @@ def test_a_failing_collection_worker_raises_its_error_and_stops_the_others(tmp_p
     with pytest.raises(RuntimeError, match="this teacher fails on purpose"):
         _collect_in_workers(cfg, FailingTeacher(), log=lambda _: None)
 
-    class SetEvent:
-        def is_set(self):
-            return True
-
     # A worker told to stop flies nothing more and saves nothing.
+    stop = threading.Event()
+    stop.set()
     worker_cfg = dataclasses.replace(cfg, collect_workers=1)
-    stopped = _collect_worker(worker_cfg, make_teacher(cfg), 0, str(tmp_path), None, SetEvent())
+    stopped = _collect_worker(worker_cfg, make_teacher(cfg), 0, str(tmp_path), None, stop)
     assert stopped is None
     assert list(tmp_path.iterdir()) == []
 

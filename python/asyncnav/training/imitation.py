@@ -419,15 +419,16 @@ def _collect_worker(
     rollout = _Rollout(config, rng)
     data = _Dataset()
     runs = []
-    for it in range(config.iterations):
-        if stop.is_set():
-            rollout.close()
-            return None
-        t0 = time.perf_counter()
-        outcomes = rollout.run(config.steps_per_iteration, expert, None, 1.0, data)
-        runs.append((outcomes, time.perf_counter() - t0))
-        progress.put(f"worker {worker}: iteration {it} flown in {runs[-1][1]:.0f} s")
-    rollout.close()
+    try:
+        for it in range(config.iterations):
+            if stop.is_set():
+                return None
+            t0 = time.perf_counter()
+            outcomes = rollout.run(config.steps_per_iteration, expert, None, 1.0, data)
+            runs.append((outcomes, time.perf_counter() - t0))
+            progress.put(f"worker {worker}: iteration {it} flown in {runs[-1][1]:.0f} s")
+    finally:
+        rollout.close()
     for key in _FIELDS:  # one field at a time, its parts freed once saved
         np.save(Path(out_dir) / f"{worker}_{key}.npy", np.concatenate(data.parts.pop(key)))
     return runs
