@@ -17,6 +17,24 @@ from asyncnav.training.planner import ForestPlanner
 
 
 @torch.no_grad()
+def policy_action(
+    policy: TEMPolicy, z: torch.Tensor, fresh: np.ndarray, obs: dict, deterministic: bool = True
+) -> np.ndarray:
+    """The policy's actions (N, 3) on a vector env's ``obs``, re-encoding the feature z (N, F)
+    in place only for the envs whose frame is ``fresh`` (N,) (the CNN runs once per
+    perception frame, as on the vehicle; the others reuse their stale feature)."""
+    idx = np.flatnonzero(fresh)
+    if len(idx):
+        z[idx] = policy.encode(torch.from_numpy(obs["image"][idx]))
+    return policy.act(
+        z,
+        torch.from_numpy(obs["state"]),
+        torch.from_numpy(obs["aoi"][:, 0]),
+        deterministic=deterministic,
+    )[0].numpy()
+
+
+@torch.no_grad()
 def evaluate(
     policy: TEMPolicy | GapFollower | ForestPlanner,
     *,
@@ -61,15 +79,7 @@ def evaluate(
         if scripted:
             action = policy.act_in(env, obs)
         else:
-            idx = np.flatnonzero(fresh)
-            if len(idx):
-                z[idx] = policy.encode(torch.from_numpy(obs["image"][idx]))
-            action = policy.act(
-                z,
-                torch.from_numpy(obs["state"]),
-                torch.from_numpy(obs["aoi"][:, 0]),
-                deterministic=deterministic,
-            )[0].numpy()
+            action = policy_action(policy, z, fresh, obs, deterministic)
         obs, _, term, trunc, info = env.step(action)
         fresh = info["new_frame"]
         for k in np.flatnonzero(term | trunc):
