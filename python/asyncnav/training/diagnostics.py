@@ -3,9 +3,9 @@
 Imitation fits the teacher's actions on the teacher's states; what decides a student's
 success is how it acts on the states it reaches itself. :func:`disagreement` flies the
 student and asks the teacher, at every control step, what it would have commanded there
-(BENCHMARKS.md, issue 6: S8 is 0.096 action units off on average on its own flights against
-about 0.02 on held-out teacher states, and most large gaps are the teacher wanting the other
-way round a prism).
+(BENCHMARKS.md, issue 6: on this measure S8 is 0.096 action units off on average on its own
+flights against 0.040 on held-out teacher states, and 11 % of its steps are off by more than
+0.3 against 0.6 %; most of those are the teacher wanting the other way round a prism).
 """
 
 from __future__ import annotations
