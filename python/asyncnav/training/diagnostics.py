@@ -15,9 +15,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.models.policy import TEMPolicy
-from asyncnav.training.evaluate import policy_action
+from asyncnav.training.evaluate import make_eval_env, policy_action
 
 
 @torch.no_grad()
@@ -56,13 +55,13 @@ def disagreement(
             f"threshold and before_collision_s must be >= 0, got {threshold} and "
             f"{before_collision_s}"
         )
-    env = ForestNavVectorEnv(
+    env = make_eval_env(
         num_envs,
         seed=seed,
         timing=timing,
         perception_hz=perception_hz,
         density=density,
-        v_des=float(speed),
+        speed=speed,
         **env_kwargs,
     )
     window = max(0, round(before_collision_s / env.batch.control_dt))

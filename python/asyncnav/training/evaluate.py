@@ -16,6 +16,29 @@ from asyncnav.training.expert import GapFollower
 from asyncnav.training.planner import ForestPlanner
 
 
+def make_eval_env(
+    num_envs: int,
+    *,
+    seed: int,
+    timing: str,
+    perception_hz: float,
+    density: float,
+    speed: float,
+    **env_kwargs,
+) -> ForestNavVectorEnv:
+    """The vector env an evaluation flies: ``num_envs`` envs of the worlds of ``seed`` at
+    ``density`` (prisms per m^2) and the fixed desired speed ``speed`` (m/s)."""
+    return ForestNavVectorEnv(
+        num_envs,
+        seed=seed,
+        timing=timing,
+        perception_hz=perception_hz,
+        density=density,
+        v_des=float(speed),
+        **env_kwargs,
+    )
+
+
 @torch.no_grad()
 def policy_action(
     policy: TEMPolicy, z: torch.Tensor, fresh: np.ndarray, obs: dict, deterministic: bool = True
@@ -57,13 +80,13 @@ def evaluate(
     envs = min(trials, num_envs or 64)
     quota = np.full(envs, trials // envs)
     quota[: trials % envs] += 1
-    env = ForestNavVectorEnv(
+    env = make_eval_env(
         envs,
         seed=seed,
         timing=timing,
         perception_hz=perception_hz,
         density=density,
-        v_des=float(speed),
+        speed=speed,
         **env_kwargs,
     )
     obs, _ = env.reset(seed=seed)
