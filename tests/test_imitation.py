@@ -249,6 +249,10 @@ def test_cli_imitate_writes_a_loadable_policy_and_its_history(tmp_path, capsys):
     history = json.loads(out.with_suffix(".history.json").read_text())
     assert len(history) == 1 and history[0]["samples"] == 2 * 5
     assert main(["imitate", "--config", str(config), "--out", str(out), "--iterations", "0"]) == 2
+    work = tmp_path / "work"
+    args = ["imitate", "--config", str(config), "--out", str(out), "--iterations", "1"]
+    assert main([*args, "--work-dir", str(work)]) == 0
+    assert json.loads((work / "config.json").read_text())["num_envs"] == 2
 
 
 def test_the_packaged_recipes_parse():
@@ -479,3 +483,66 @@ def test_parallel_collection_trains_a_student_and_refuses_per_iteration_fitting(
             imitate(dataclasses.replace(cfg, **change))
     with pytest.raises(ValueError, match="collect_workers >= 1"):
         imitate(dataclasses.replace(cfg, collect_workers=0))
+
+
+class StopAfter(Exception):
+    """Raised by a log callback to stop a run the way a killed session would."""
+
+
+def _stop_at(line_start: str):
+    def log(line: str) -> None:
+        if line.startswith(line_start):
+            raise StopAfter(line)
+
+    return log
+
+
+def _weights_equal(a: TEMPolicy, b: TEMPolicy) -> bool:
+    sa, sb = a.state_dict(), b.state_dict()
+    return all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
+def _tiny_dart(**fields) -> ImitationConfig:
+    """A DART run of seconds: one short iteration, fitted only at the end."""
+    base = dict(num_envs=2, iterations=1, steps_per_iteration=8, expert_decay=1.0)
+    base.update(action_noise=0.1, gradient_steps=0, hidden_dims=(16,), cnn_channels=(4, 8, 8))
+    return ImitationConfig(**{**base, **fields})
+
+
+def test_a_stopped_final_fit_resumes_from_its_work_dir_exactly(tmp_path):
+    cfg = _tiny_dart(final_gradient_steps=6)
+    reference, _ = imitate(cfg, log=lambda _: None)
+    with pytest.raises(StopAfter):
+        imitate(cfg, log=_stop_at("final fit: 4 of 6"), work_dir=tmp_path, checkpoint_every=2)
+    seen = []
+    resumed, history = imitate(cfg, log=seen.append, work_dir=tmp_path, checkpoint_every=2)
+    assert "final fit: resumed at step 4 of 6" in seen
+    assert _weights_equal(resumed, reference)
+    assert np.isfinite(history[-1]["final_loss"])
+    # The same directory refuses another config, naming the field.
+    with pytest.raises(ValueError, match="differs in final_gradient_steps"):
+        imitate(dataclasses.replace(cfg, final_gradient_steps=7), work_dir=tmp_path)
+    with pytest.raises(ValueError, match="checkpoint_every must be >= 1"):
+        imitate(cfg, work_dir=tmp_path, checkpoint_every=0)
+
+
+def test_finished_collection_workers_are_not_flown_again(tmp_path):
+    cfg = _tiny_dart(final_gradient_steps=3, collect_workers=2)
+    reference, ref_history = imitate(cfg, log=lambda _: None, work_dir=tmp_path)
+    data = tmp_path / "data"
+    assert sorted(p.name for p in data.glob("*_runs.json")) == ["0_runs.json", "1_runs.json"]
+    # Worker 1's data lost (a run stopped before it saved): only it flies again, the
+    # final fit starts over, and the student is the same.
+    for p in data.glob("1_*"):
+        p.unlink()
+    (tmp_path / "final_fit.ckpt").unlink()
+    seen = []
+    again, history = imitate(cfg, log=seen.append, work_dir=tmp_path)
+    assert "workers [0]: data already flown in " + str(data) in seen
+    assert not any(line.startswith("worker 0:") for line in seen)
+    assert any(line.startswith("worker 1: iteration 0") for line in seen)
+    assert _weights_equal(again, reference)
+    assert [h["episodes"] for h in history] == [h["episodes"] for h in ref_history]
+    # Everything done: a teacher that would fail is never asked, the fit is not redone.
+    done, _ = imitate(cfg, FailingTeacher(), log=lambda _: None, work_dir=tmp_path)
+    assert _weights_equal(done, reference)

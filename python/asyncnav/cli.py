@@ -59,6 +59,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="processes that fly the DART data, one core each and at most one per core at a "
         "time; each flies --envs envs of its own, so more workers fly more data",
     )
+    im.add_argument(
+        "--work-dir",
+        help="keep the run's flown data and the final fit's checkpoints here, so that the same "
+        "command resumes a stopped run; delete it once the policy is written (it holds the "
+        "whole data set)",
+    )
     ev = commands.add_parser("eval", help="success/collision/timeout rates of a policy")
     ev.add_argument(
         "--policy",
@@ -200,7 +206,7 @@ def _imitate(args: argparse.Namespace) -> int:
         "collect_workers": args.workers,
     }
     cfg = dataclasses.replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
-    policy, history = imitate(cfg, log=lambda line: print(line, flush=True))
+    policy, history = imitate(cfg, log=lambda line: print(line, flush=True), work_dir=args.work_dir)
     out = save_policy(
         policy,
         args.out,

@@ -19,6 +19,7 @@ fitted once at the end (``final_gradient_steps``).
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import queue
 import time
@@ -31,6 +32,7 @@ import torch
 
 from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.models.policy import CNN_CHANNELS, BetaActionHead, TEMPolicy
+from asyncnav.training.checkpoint import load_checkpoint, save_checkpoint
 from asyncnav.training.config_io import config_from_dict
 from asyncnav.training.expert import GapFollower
 from asyncnav.training.planner import ForestPlanner
@@ -430,8 +432,32 @@ def _collect_worker(
     finally:
         rollout.close()
     for key in _FIELDS:  # one field at a time, its parts freed once saved
-        np.save(Path(out_dir) / f"{worker}_{key}.npy", np.concatenate(data.parts.pop(key)))
+        path = Path(out_dir) / f"{worker}_{key}.npy"
+        with open(path.with_name(path.name + ".tmp"), "wb") as f:
+            np.save(f, np.concatenate(data.parts.pop(key)))
+        os.replace(path.with_name(path.name + ".tmp"), path)
+    # Written last: a worker whose marker exists has saved everything (a resumed run skips it).
+    marker = _worker_marker(out_dir, worker)
+    marker.with_name(marker.name + ".tmp").write_text(
+        json.dumps([[outcomes.tolist(), seconds] for outcomes, seconds in runs])
+    )
+    os.replace(marker.with_name(marker.name + ".tmp"), marker)
     return runs
+
+
+def _worker_marker(out_dir: str | Path, worker: int) -> Path:
+    return Path(out_dir) / f"{worker}_runs.json"
+
+
+def _finished_workers(out_dir: str | Path, workers: int) -> dict[int, list]:
+    """The runs of the workers whose data sets in ``out_dir`` are complete (by their marker)."""
+    finished = {}
+    for k in range(workers):
+        marker = _worker_marker(out_dir, k)
+        if marker.is_file():
+            runs = json.loads(marker.read_text())
+            finished[k] = [(np.asarray(outcomes), seconds) for outcomes, seconds in runs]
+    return finished
 
 
 def _failed(job) -> bool:
@@ -439,15 +465,19 @@ def _failed(job) -> bool:
     return job.done() and not job.cancelled() and job.exception() is not None
 
 
-def _collect_in_workers(config: ImitationConfig, expert, log):
+def _collect_in_workers(config: ImitationConfig, expert, log, data_dir: str | Path | None = None):
     """DART data flown by ``config.collect_workers`` workers (worker k: seed + k), at most
     one process per core at a time; returns the joined data set (worker order) and one
     history entry per iteration, its episodes summed over the workers and its time the
     slowest worker's.
 
+    The workers save into ``data_dir`` (a temporary directory when None). Workers whose
+    data sets ``data_dir`` already holds complete are not flown again.
+
     The first worker to fail stops the rest (those running end after their current
     iteration, those waiting never start) and its exception is raised here.
     """
+    import contextlib
     import multiprocessing
     import tempfile
     from concurrent.futures import ProcessPoolExecutor
@@ -456,11 +486,19 @@ def _collect_in_workers(config: ImitationConfig, expert, log):
     # More processes than cores would not fly faster, and each holds its data in memory.
     processes = min(workers, os.cpu_count() or 1)
     context = multiprocessing.get_context("spawn")  # no forked copy of torch's thread pools
-    with tempfile.TemporaryDirectory(prefix="asyncnav-dart-") as out_dir, context.Manager() as m:
+    if data_dir is None:
+        directory = tempfile.TemporaryDirectory(prefix="asyncnav-dart-")
+    else:
+        Path(data_dir).mkdir(parents=True, exist_ok=True)
+        directory = contextlib.nullcontext(str(data_dir))
+    with directory as out_dir, context.Manager() as m:
+        finished = _finished_workers(out_dir, workers)
+        if finished:
+            log(f"workers {sorted(finished)}: data already flown in {out_dir}")
         progress, stop = m.Queue(), m.Event()
         with ProcessPoolExecutor(processes, mp_context=context) as pool:
-            jobs = [
-                pool.submit(
+            jobs = {
+                k: pool.submit(
                     _collect_worker,
                     dataclasses.replace(config, seed=config.seed + k, collect_workers=1),
                     expert,
@@ -470,23 +508,24 @@ def _collect_in_workers(config: ImitationConfig, expert, log):
                     stop,
                 )
                 for k in range(workers)
-            ]
+                if k not in finished
+            }
             failed = None
-            while failed is None and not all(job.done() for job in jobs):
+            while failed is None and not all(job.done() for job in jobs.values()):
                 try:
                     log(progress.get(timeout=1.0))
                 except queue.Empty:
                     pass
-                failed = next((job for job in jobs if _failed(job)), None)
+                failed = next((job for job in jobs.values() if _failed(job)), None)
             if failed is not None:
                 stop.set()
-                for job in jobs:
+                for job in jobs.values():
                     job.cancel()  # those not yet started
         while not progress.empty():
             log(progress.get())
         if failed is not None:
             failed.result()  # raises the worker's exception
-        runs = [job.result() for job in jobs]
+        runs = [finished[k] if k in finished else jobs[k].result() for k in range(workers)]
         # Memory-mapped, so that only the joined copy is ever in memory (3 M samples: 5 GB).
         arrays = {
             key: torch.from_numpy(
@@ -517,11 +556,25 @@ def imitate(
     expert: GapFollower | ForestPlanner | None = None,
     *,
     log=print,
+    work_dir: str | Path | None = None,
+    checkpoint_every: int = 5000,
 ) -> tuple[TEMPolicy, list[dict[str, float | None]]]:
     """Run DAgger (or DART); returns the student and one stats dict per iteration (episodes
     flown in it, their success and collision rates, the loss after training, env steps), the
-    last one also holding the final fit's loss and time when ``final_gradient_steps`` > 0."""
+    last one also holding the final fit's loss and time when ``final_gradient_steps`` > 0.
+
+    With ``work_dir`` a stopped run resumes when called again with the same config and
+    directory: the directory keeps the workers' data sets (``collect_workers`` > 1; those
+    complete are not flown again) and a checkpoint of the final fit every
+    ``checkpoint_every`` steps, from which it continues exactly as if never stopped.
+    Single-process collection is flown again (it is deterministic). With workers the
+    directory holds the whole data set (about 1.7 kB a sample): delete it once the policy is
+    saved."""
     config.validate()
+    if checkpoint_every < 1:
+        raise ValueError(f"checkpoint_every must be >= 1, got {checkpoint_every}")
+    if work_dir is not None:
+        _claim_work_dir(Path(work_dir), config)
     if expert is None:
         expert = make_teacher(config)
     torch.set_num_threads(config.torch_threads)
@@ -530,18 +583,18 @@ def imitate(
     policy = make_student(config).eval()
     optimizer = torch.optim.AdamW(policy.parameters(), lr=config.learning_rate)
     if config.collect_workers > 1:
-        arrays, history = _collect_in_workers(config, expert, log)
+        data_dir = None if work_dir is None else Path(work_dir) / "data"
+        arrays, history = _collect_in_workers(config, expert, log, data_dir)
         for stats in history:
             _log_iteration(config, stats, log)
     else:
         arrays, history = _collect_and_fit(config, expert, policy, optimizer, rng, log)
     if config.final_gradient_steps > 0:
         t0 = time.perf_counter()
-        # The last fit over everything, its learning rate decayed to zero on a cosine.
-        scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(
-            optimizer, T_max=config.final_gradient_steps
+        checkpoint = None if work_dir is None else Path(work_dir) / "final_fit.ckpt"
+        losses = _final_fit(
+            policy, optimizer, arrays, config, rng, checkpoint, checkpoint_every, log
         )
-        losses = fit(policy, optimizer, arrays, config.final_gradient_steps, config, rng, scheduler)
         final = history[-1]
         final["final_loss"] = float(np.mean(losses[-200:])) if losses else None
         final["final_train_s"] = time.perf_counter() - t0
@@ -550,6 +603,60 @@ def imitate(
             f"{_loss_text(final['final_loss'])}, {final['final_train_s']:.0f} s"
         )
     return policy.eval(), history
+
+
+def _claim_work_dir(work_dir: Path, config: ImitationConfig) -> None:
+    """Record ``config`` in a new ``work_dir``, or check that an existing one holds its run."""
+    wanted = json.loads(json.dumps(dataclasses.asdict(config)))
+    recorded = work_dir / "config.json"
+    if recorded.is_file():
+        held = json.loads(recorded.read_text())
+        differs = sorted(k for k in set(held) | set(wanted) if held.get(k) != wanted.get(k))
+        if differs:
+            raise ValueError(
+                f"{work_dir} holds a run of another config (it differs in {', '.join(differs)});"
+                " resume with the same config or give a new work directory"
+            )
+        return
+    work_dir.mkdir(parents=True, exist_ok=True)
+    recorded.with_name("config.json.tmp").write_text(json.dumps(wanted, indent=1))
+    os.replace(recorded.with_name("config.json.tmp"), recorded)
+
+
+def _final_fit(policy, optimizer, arrays, config, rng, checkpoint, every, log) -> list[float]:
+    """The last fit over everything, its learning rate decayed to zero on a cosine; with a
+    ``checkpoint`` path it runs in chunks of ``every`` steps, saving model, optimiser,
+    scheduler and sampler state after each, and first continues from the checkpoint there.
+    Returns the losses of all the steps taken (those before a resume included)."""
+    steps = config.final_gradient_steps
+    scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=steps)
+    done, losses = 0, []
+    if checkpoint is not None and checkpoint.is_file():
+        state = load_checkpoint(checkpoint)
+        policy.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        scheduler.load_state_dict(state["scheduler"])
+        rng.bit_generator.state = state["rng"]
+        done, losses = int(state["done"]), list(state["losses"])
+        log(f"final fit: resumed at step {done} of {steps}")
+    chunk = steps if checkpoint is None else every
+    while done < steps:
+        n = min(chunk, steps - done)
+        losses += fit(policy, optimizer, arrays, n, config, rng, scheduler)
+        done += n
+        if checkpoint is not None:
+            state = {
+                "model": policy.state_dict(),
+                "optimizer": optimizer.state_dict(),
+                "scheduler": scheduler.state_dict(),
+                "rng": rng.bit_generator.state,
+                "done": done,
+                "losses": losses,
+            }
+            save_checkpoint(checkpoint, state)
+            recent = float(np.mean(losses[-200:])) if losses else None
+            log(f"final fit: {done} of {steps} steps, loss {_loss_text(recent)}")
+    return losses
 
 
 def _collect_and_fit(config, expert, policy, optimizer, rng, log):
