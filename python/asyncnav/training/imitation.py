@@ -24,6 +24,7 @@ import os
 import queue
 import time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -432,17 +433,22 @@ def _collect_worker(
     finally:
         rollout.close()
     for key in _FIELDS:  # one field at a time, its parts freed once saved
-        path = Path(out_dir) / f"{worker}_{key}.npy"
-        with open(path.with_name(path.name + ".tmp"), "wb") as f:
-            np.save(f, np.concatenate(data.parts.pop(key)))
-        os.replace(path.with_name(path.name + ".tmp"), path)
+        array = np.concatenate(data.parts.pop(key))
+        _write_atomically(Path(out_dir) / f"{worker}_{key}.npy", partial(np.save, arr=array))
+        del array  # before the next field is joined
     # Written last: a worker whose marker exists has saved everything (a resumed run skips it).
-    marker = _worker_marker(out_dir, worker)
-    marker.with_name(marker.name + ".tmp").write_text(
-        json.dumps([[outcomes.tolist(), seconds] for outcomes, seconds in runs])
-    )
-    os.replace(marker.with_name(marker.name + ".tmp"), marker)
+    marker = json.dumps([[outcomes.tolist(), seconds] for outcomes, seconds in runs])
+    _write_atomically(_worker_marker(out_dir, worker), lambda f: f.write(marker.encode()))
     return runs
+
+
+def _write_atomically(path: Path, write) -> None:
+    """``write(file)`` to a temporary sibling renamed over ``path``: a run stopped mid-write
+    leaves no partial file for a resumed run to trust."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        write(f)
+    os.replace(tmp, path)
 
 
 def _worker_marker(out_dir: str | Path, worker: int) -> Path:
@@ -619,8 +625,7 @@ def _claim_work_dir(work_dir: Path, config: ImitationConfig) -> None:
             )
         return
     work_dir.mkdir(parents=True, exist_ok=True)
-    recorded.with_name("config.json.tmp").write_text(json.dumps(wanted, indent=1))
-    os.replace(recorded.with_name("config.json.tmp"), recorded)
+    _write_atomically(recorded, lambda f: f.write(json.dumps(wanted, indent=1).encode()))
 
 
 def _final_fit(policy, optimizer, arrays, config, rng, checkpoint, every, log) -> list[float]:
