@@ -34,12 +34,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     fly.add_argument("--speed", type=float, default=2.5, help="desired speed, m/s")
     fly.add_argument("--density", type=float, default=0.2, help="prisms per m^2")
     fly.add_argument("--out", default=".", help="folder for flight.png and flight.gif")
-    fly.add_argument(
-        "--shield",
-        action="store_true",
-        help="pass every action through asyncnav.safety.SafetyShield, a filter on the policy's own "
-        "pseudo-image and state (not part of the paper's system)",
-    )
+    _add_shield_flag(fly)
     train = commands.add_parser("train", help="PPO with the two-stage curriculum (resumable)")
     train.add_argument("--config", help="JSON or TOML file of TrainConfig fields")
     train.add_argument("--out", help="run folder (checkpoint.pt, tb/ logs, config.json)")
@@ -85,12 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ev.add_argument("--perception-hz", type=float, default=10.0)
     ev.add_argument("--seed", type=int, default=12345, help="evaluation worlds (not training's)")
     ev.add_argument("--json", help="also write the result to this file")
-    ev.add_argument(
-        "--shield",
-        action="store_true",
-        help="pass every action through asyncnav.safety.SafetyShield, a filter on the policy's own "
-        "pseudo-image and state (not part of the paper's system)",
-    )
+    _add_shield_flag(ev)
     args = parser.parse_args(argv)
 
     if args.version:
@@ -117,6 +107,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
     parser.print_help()
     return 2
+
+
+def _add_shield_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--shield",
+        action="store_true",
+        help="pass every action through asyncnav.safety.SafetyShield, a filter on the policy's own "
+        "pseudo-image and state (not part of the paper's system)",
+    )
 
 
 def _fly(args: argparse.Namespace) -> int:
