@@ -15,14 +15,13 @@ follows the z of the body-frame goal offset.
 
 Measured on the 1000 evaluation worlds of BENCHMARKS.md (density 0.2, 2.5 m/s): 73.3 % success
 with ideal perception, 59.0 % with async 10 Hz, in the forest before the flight band (limit
-violations at |y - y_goal| > 5 m) and the wider forest. In today's task (2026-12-17, all 1000
-worlds) it scores 31.8 % async and 37.7 % ideal, half or more of its failures being limit violations
-(31.8 % and 36.9 % of the flights). Tuned on 128-256
-worlds (seeds 12345 and 777), where changes that looked right measured worse and were left
-out: height and bearing in the heading frame instead of the (tilted) body frame (65 % against
-78 % on the same 128 worlds); a push away from the nearest return inside 0.9-1.6 m (64-68 %:
-fewer collisions, but stalls); never flying more than 57-69 deg off the nose (54-69 % on 256
-worlds, against 73 %).
+violations at |y - y_goal| > 5 m) and the wider forest. In the current task (2026-12-17, all
+1000 worlds) it scores 31.8 % async and 37.7 % ideal, half or more of its failures being limit
+violations (31.8 % and 36.9 % of the flights). Tuned on 128-256 worlds (seeds 12345 and 777),
+where changes that looked right measured worse and were left out: height and bearing in the
+heading frame instead of the (tilted) body frame (65 % against 78 % on the same 128 worlds); a
+push away from the nearest return inside 0.9-1.6 m (64-68 %: fewer collisions, but stalls);
+never flying more than 57-69 deg off the nose (54-69 % on 256 worlds, against 73 %).
 """
 
 from __future__ import annotations
