@@ -157,7 +157,12 @@ def test_what_flies_is_what_was_checked_even_beyond_the_action_box():
 def test_the_rust_filter_matches_the_numpy_reference_on_real_flights():
     shield = SafetyShield()
     data = record_shielded_flights(asyncnav.load_policy("pretrained"), shield, envs=16, steps=400)
-    args = (data["action"], data["image"], data["state"], data["aoi"])
+    # The policy's own commands, and the same perturbed, so that the search runs often.
+    noise = np.random.default_rng(3).normal(0.0, 0.3, data["action"].shape)
+    perturbed = np.clip(data["action"] + noise, -1, 1).astype(np.float32)
+    args = (np.concatenate([data["action"], perturbed]),) + tuple(
+        np.concatenate([data[k]] * 2) for k in ("image", "state", "aoi")
+    )
     got, got_over = shield.filter(*args)
     want, want_over = shield_filter(shield, *args)
     assert 0.02 < want_over.mean() < 0.5  # the flights do test the search

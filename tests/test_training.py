@@ -128,9 +128,9 @@ def test_evaluation_reports_the_rates_and_exports_load(tmp_path):
 def test_the_pretrained_policy_flies_the_table_i_setting():
     """Opt-in (-m slow): the shipped policy on 128 evaluation worlds; BENCHMARKS.md has 1000."""
     result = evaluate(load_policy("pretrained"), trials=128, timing="ideal", seed=12345)
-    # 85.9 % (ideal) on the 1000 worlds (80.5 % on these 128; the previous file, S8: 86.0 and
-    # 86.7 %); 128 worlds have a standard error of 3.1-3.5 points.
-    assert result["success_rate"] >= 0.74, result
+    # 91.6 % (ideal) on the 1000 worlds (90.6 % on these 128; the previous file, S9: 85.9 and
+    # 80.5 %); 128 worlds have a standard error of 2.5-3.5 points.
+    assert result["success_rate"] >= 0.82, result
 
 
 def test_the_same_seed_gives_the_same_worlds_whatever_the_policy():

@@ -1,0 +1,263 @@
+"""Refine an imitation student on its own flights with a clearance barrier (DAgger without labels).
+
+The student fitted to the privileged planner (``asyncnav imitate``) collides where its
+teacher would not, and every kind of *label* tried on its own states cost it precision
+everywhere (BENCHMARKS.md, issue 6): the planner's depend on prisms the image does not show,
+and the :class:`~asyncnav.safety.SafetyShield`'s jump where a predicted path crosses its
+radius. This stage uses no labels. Each round:
+
+1. the current student flies bare (its Beta's mode) and its states are kept: every step whose
+   command the shield at ``flag_radius`` would change, and one in ``keep`` of the others;
+2. the student is fine-tuned on all rounds' states to minimise
+   ``KL(anchor || student) + barrier_weight * penalty(student's mode)``, where the anchor is the
+   student before the first round, and :func:`clearance_penalty` is a smooth version of the
+   shield's test, so that its gradient moves the command continuously away from what the
+   image shows.
+
+The penalty reads only what the policy reads (pseudo-image, state, AoI), with the shield's
+forward model of the velocity tracking. The rounds matter: one fine-tune alone moves the
+student to states it was never fitted on (at rest near prisms, or backing up) and it flies
+worse there; fitted again on those states it flies better than the anchor. Four rounds took
+S9 from 86.9 / 85.9 % (async / ideal, 1000 test worlds) to 91.0 / 91.6 %: the shipped file
+(BENCHMARKS.md, eighth session). A round costs about 7 min on two cores.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch.distributions import Beta, kl_divergence
+
+from asyncnav.envs.nav import ForestNavVectorEnv
+from asyncnav.models.policy import TEMPolicy
+from asyncnav.safety import SafetyShield
+
+#: Image columns whose nearest return lies within this of r_max are empty (as the Rust filter).
+_EMPTY_TOLERANCE = 1e-3
+
+
+def _scene(shield: SafetyShield, image: torch.Tensor, state: torch.Tensor, aoi: torch.Tensor):
+    """Obstacle points (B, n_theta, 2) in the body frame moved by -v * AoI, their mask, v0
+    (B, 2) and the band position (y - y_goal, sin yaw, cos yaw), in float64."""
+    r = image[:, 0].double().min(dim=1).values
+    valid = r < shield.r_max - _EMPTY_TOLERANCE
+    theta = shield.theta_min + (torch.arange(r.shape[1], dtype=r.dtype) + 0.5) * shield.dtheta
+    s = state.double()
+    v0 = s[:, 7:9]
+    moved = v0 * aoi.double().reshape(-1, 1)
+    points = torch.stack([r * torch.cos(theta), r * torch.sin(theta)], -1) - moved[:, None, :]
+    px, py, pz, w, x, y, z = (s[:, i] for i in range(7))
+    yaw = torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    goal_y = 2 * (x * y + w * z) * px + (1 - 2 * (x * x + z * z)) * py + 2 * (y * z - w * x) * pz
+    return points, valid, v0, (-goal_y, torch.sin(yaw), torch.cos(yaw))
+
+
+def _path(shield: SafetyShield, v0: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
+    """Predicted horizontal positions (B, steps, 2) under the shield's tracking model."""
+    v, pos, out = v0, torch.zeros_like(v0), []
+    for t in range(max(round(shield.horizon / shield.dt), 1)):
+        if t * shield.dt >= shield.delay:
+            acc = (command - v) / shield.tau
+            norm = acc.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+            v = v + acc * torch.clamp(shield.a_max / norm, max=1.0) * shield.dt
+        pos = pos + v * shield.dt
+        out.append(pos)
+    return torch.stack(out, 1)
+
+
+def _clearances(shield: SafetyShield, action: torch.Tensor, scene):
+    """(least distance to a point, least distance to the band's edges, path) per sample."""
+    points, valid, v0, (lateral, sin_yaw, cos_yaw) = scene
+    v_max = torch.tensor(shield.v_max[:2], dtype=torch.float64)
+    path = _path(shield, v0, action[:, :2].double().clamp(-1, 1) * v_max)
+    gap = ((path[:, :, None, :] - points[:, None, :, :]) ** 2).sum(-1).clamp_min(1e-12).sqrt()
+    gap = torch.where(valid[:, None, :], gap, torch.full_like(gap, math.inf))
+    point = gap.flatten(1).min(1).values
+    if shield.half_width is None:
+        wall = torch.full_like(point, math.inf)
+    else:
+        y = lateral[:, None] + sin_yaw[:, None] * path[..., 0] + cos_yaw[:, None] * path[..., 1]
+        wall = (shield.half_width - y.abs()).min(1).values
+    return point, wall, path
+
+
+def path_clearance(
+    shield: SafetyShield, action: torch.Tensor, image: torch.Tensor, state: torch.Tensor, aoi
+) -> torch.Tensor:
+    """The shield's clearance (B,) in m of the path each action (B, 3) in [-1, 1] would fly:
+    the least distance to a return and to the band's edges. The shield passes an action
+    exactly when this is at least its radius. Image (B, 1, n_phi, n_theta) in m, state (B, 17),
+    aoi (B,) s."""
+    point, wall, _ = _clearances(shield, action, _scene(shield, image, state, torch.as_tensor(aoi)))
+    return torch.minimum(point, wall)
+
+
+def clearance_penalty(
+    shield: SafetyShield, action: torch.Tensor, image: torch.Tensor, state: torch.Tensor, aoi
+) -> torch.Tensor:
+    """Smooth penalty (B,): relu(radius - clearance)^2 in m^2, differentiable in ``action``.
+
+    Its clearance also counts the vehicle's rear as a wall (x = 0 of the body frame), and a
+    backward command pays relu(-forward)^2 in action units: the image sees only the front
+    half, so a barrier without these learns to brake by backing into what it cannot see.
+    """
+    point, wall, path = _clearances(
+        shield, action, _scene(shield, image, state, torch.as_tensor(aoi))
+    )
+    rear = path[..., 0].min(1).values + shield.radius
+    least = torch.minimum(torch.minimum(point, wall), rear)
+    return torch.relu(shield.radius - least) ** 2 + torch.relu(-action[:, 0].double()) ** 2
+
+
+@dataclass
+class RefineConfig:
+    """One refinement (module docstring). Radii in m, the learning rate per AdamW step."""
+
+    rounds: int = 4
+    #: Flights per round: envs x steps control steps at 100 Hz, async 10 Hz, v_des drawn.
+    num_envs: int = 64
+    steps: int = 16000
+    v_des: tuple[float, float] = (1.75, 3.25)
+    seed: int = 5000
+    #: Which states are kept: those the shield at flag_radius would change, 1 in keep others.
+    flag_radius: float = 0.45
+    keep: int = 4
+    #: The fine-tune of each round.
+    gradient_steps: int = 3000
+    learning_rate: float = 1e-5
+    batch_size: int = 256
+    barrier_weight: float = 300.0
+    barrier_radius: float = 0.4
+    #: Share of each batch drawn from states where the anchor's own mode breaks the barrier.
+    unsafe_fraction: float = 0.3
+
+    def __post_init__(self) -> None:
+        positive = ("rounds", "num_envs", "steps", "keep", "gradient_steps", "batch_size")
+        bad = [name for name in positive if getattr(self, name) < 1]
+        if bad or not 0.0 <= self.unsafe_fraction < 1.0 or self.learning_rate <= 0:
+            raise ValueError(
+                f"RefineConfig: {', '.join(bad) or 'values'} out of range (counts >= 1, "
+                f"0 <= unsafe_fraction < 1, learning_rate > 0); got {self}"
+            )
+
+
+@torch.no_grad()
+def collect_states(policy: TEMPolicy, config: RefineConfig, seed: int) -> dict[str, np.ndarray]:
+    """Fly ``policy``'s mode bare and keep its observations (image float16, state, aoi)."""
+    rng = np.random.default_rng(seed)
+    env = ForestNavVectorEnv(config.num_envs, seed=seed, timing="async", v_des=config.v_des)
+    flag = dataclasses.replace(SafetyShield(), radius=config.flag_radius).for_env(env)
+    obs, _ = env.reset(seed=seed)
+    z = torch.zeros(config.num_envs, policy.cnn.feature_dim)
+    fresh = np.ones(config.num_envs, bool)
+    kept: dict[str, list[np.ndarray]] = {"image": [], "state": [], "aoi": []}
+    for _ in range(config.steps):
+        new = np.flatnonzero(fresh)
+        if len(new):
+            z[new] = policy.encode(torch.from_numpy(obs["image"][new]))
+        state, aoi = torch.from_numpy(obs["state"]), torch.from_numpy(obs["aoi"][:, 0])
+        action = policy.act(z, state, aoi, deterministic=True)[0].numpy()
+        _, changed = flag.filter(action, obs["image"], obs["state"], obs["aoi"])
+        keep = changed | (rng.random(config.num_envs) < 1.0 / config.keep)
+        kept["image"].append(obs["image"][keep].astype(np.float16))
+        kept["state"].append(obs["state"][keep])
+        kept["aoi"].append(obs["aoi"][keep, 0])
+        obs, _, _, _, info = env.step(action)
+        fresh = info["new_frame"]
+    return {k: np.concatenate(v) for k, v in kept.items()}
+
+
+def _anchor_targets(anchor: TEMPolicy, shield: SafetyShield, data, config: RefineConfig):
+    """The anchor's Beta parameters on every state, and which states its mode is unsafe in."""
+    barrier = dataclasses.replace(shield, radius=config.barrier_radius)
+    alpha, beta, unsafe = [], [], []
+    with torch.no_grad():
+        for i in range(0, len(data["aoi"]), 4096):
+            image = torch.from_numpy(data["image"][i : i + 4096]).float()
+            state = torch.from_numpy(data["state"][i : i + 4096])
+            aoi = torch.from_numpy(data["aoi"][i : i + 4096])
+            dist, _ = anchor(anchor.encode(image), state, aoi)
+            alpha.append(dist.concentration1)
+            beta.append(dist.concentration0)
+            mode = (
+                2 * (dist.concentration1 - 1) / (dist.concentration1 + dist.concentration0 - 2) - 1
+            )
+            unsafe.append(path_clearance(barrier, mode, image, state, aoi) < barrier.radius)
+    return torch.cat(alpha), torch.cat(beta), torch.cat(unsafe).numpy()
+
+
+def fine_tune(
+    policy: TEMPolicy,
+    anchor: TEMPolicy,
+    data: dict[str, np.ndarray],
+    config: RefineConfig,
+    *,
+    seed: int = 0,
+    shield: SafetyShield | None = None,
+    log=print,
+) -> list[dict[str, float]]:
+    """Fine-tune ``policy`` in place on ``data`` (image, state, aoi arrays) to minimise
+    KL(anchor || policy) + barrier_weight * clearance_penalty(policy's mode); AdamW with the
+    learning rate decayed to zero on a cosine. Non-finite losses are skipped. Returns the
+    mean KL and penalty of every 500 steps."""
+    barrier = dataclasses.replace(shield or SafetyShield(), radius=config.barrier_radius)
+    alpha, beta, unsafe = _anchor_targets(anchor, barrier, data, config)
+    unsafe_idx, safe_idx = np.flatnonzero(unsafe), np.flatnonzero(~unsafe)
+    n_unsafe = round(config.unsafe_fraction * config.batch_size) if len(unsafe_idx) else 0
+    if len(safe_idx) == 0:
+        n_unsafe = config.batch_size
+    rng = np.random.default_rng(seed)
+    torch.manual_seed(seed)
+    images, states, aois = (torch.from_numpy(data[k]) for k in ("image", "state", "aoi"))
+    policy.train()
+    optimizer = torch.optim.AdamW(policy.parameters(), lr=config.learning_rate)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=config.gradient_steps)
+    history, window = [], []
+    for step in range(config.gradient_steps):
+        idx = np.concatenate(
+            [rng.choice(unsafe_idx, n_unsafe), rng.choice(safe_idx, config.batch_size - n_unsafe)]
+        )
+        idx = torch.from_numpy(idx)
+        image, state, aoi = images[idx].float(), states[idx], aois[idx]
+        dist, _ = policy(policy.encode(image), state, aoi)
+        kl = kl_divergence(Beta(alpha[idx], beta[idx]), dist).sum(-1).mean()
+        a, b = dist.concentration1, dist.concentration0
+        mode = 2 * (a - 1) / (a + b - 2) - 1
+        penalty = clearance_penalty(barrier, mode, image, state, aoi).float().mean()
+        loss = kl + config.barrier_weight * penalty
+        if torch.isfinite(loss):
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(policy.parameters(), 5.0)
+            optimizer.step()
+            window.append((float(kl.detach()), float(penalty.detach())))
+        schedule.step()
+        if (step + 1) % 500 == 0 or step + 1 == config.gradient_steps:
+            kl_mean, pen_mean = np.mean(window, 0) if window else (math.nan, math.nan)
+            history.append({"step": step + 1, "kl": float(kl_mean), "penalty": float(pen_mean)})
+            log(f"refine: step {step + 1}: KL {kl_mean:.3f}, penalty {pen_mean:.5f}")
+            window = []
+    policy.eval()
+    return history
+
+
+def refine(policy: TEMPolicy, config: RefineConfig, *, log=print) -> TEMPolicy:
+    """Run ``config.rounds`` rounds (module docstring) from ``policy``; returns the refined
+    copy, the input untouched. Round k flies seed ``config.seed + 1000 k``."""
+    anchor, student = policy, copy.deepcopy(policy)
+    data: dict[str, np.ndarray] | None = None
+    for k in range(config.rounds):
+        flown = collect_states(student, config, config.seed + 1000 * k)
+        data = (
+            flown
+            if data is None
+            else {key: np.concatenate([data[key], flown[key]]) for key in flown}
+        )
+        log(f"refine: round {k + 1}: {len(flown['aoi'])} states kept, {len(data['aoi'])} in all")
+        fine_tune(student, anchor, data, config, seed=k, log=log)
+    return student

@@ -1,0 +1,92 @@
+"""The clearance barrier of the refinement stage: against the Rust shield, and its gradient."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from shield_reference import record_shielded_flights
+from test_safety import observation, put_return
+
+from asyncnav.safety import SafetyShield
+from asyncnav.training.policy_io import load_policy
+from asyncnav.training.refine import (
+    RefineConfig,
+    clearance_penalty,
+    collect_states,
+    fine_tune,
+    path_clearance,
+)
+
+
+def test_path_clearance_decides_as_the_rust_shield_on_recorded_flights():
+    shield = SafetyShield()
+    seen = record_shielded_flights(load_policy("pretrained"), shield, envs=16, steps=150)
+    rng = np.random.default_rng(0)
+    # The policy's own commands and random ones, so that both outcomes occur often.
+    actions = np.concatenate([seen["action"], rng.uniform(-1, 1, seen["action"].shape)])
+    actions = actions.astype(np.float32)
+    image, state, aoi = (np.concatenate([seen[k]] * 2) for k in ("image", "state", "aoi"))
+    _, overridden = shield.filter(actions, image, state, aoi)
+    got = path_clearance(
+        shield,
+        torch.from_numpy(actions),
+        torch.from_numpy(image),
+        torch.from_numpy(state),
+        torch.from_numpy(aoi[:, 0]),
+    ).numpy()
+    assert 0.05 < overridden.mean() < 0.95
+    np.testing.assert_array_equal(got < shield.radius, overridden)
+
+
+def test_the_penalty_is_zero_when_clear_and_its_gradient_turns_away_from_a_return():
+    shield = SafetyShield(half_width=None)
+    image, state, aoi = observation(2, speed=2.0)
+    put_return(image[1:], 0.0, 1.5)  # env 1: a return dead ahead
+    action = torch.tensor([[0.4, 0.0, 0.0], [0.4, 0.02, 0.0]], requires_grad=True)
+    penalty = clearance_penalty(
+        shield, action, torch.from_numpy(image), torch.from_numpy(state), torch.from_numpy(aoi)
+    )
+    assert penalty[0].item() == 0.0 and penalty[1].item() > 0.0
+    penalty.sum().backward()
+    # Lateral command already slightly left (+y): descending the penalty turns it further left.
+    assert action.grad[1, 1].item() < 0.0
+    assert torch.all(action.grad[0] == 0)
+
+
+def test_a_backward_command_and_a_path_behind_the_vehicle_are_penalised_in_an_empty_view():
+    shield = SafetyShield(half_width=None)
+    image, state, aoi = (torch.from_numpy(x) for x in observation(1, speed=0.0))
+    backward = clearance_penalty(shield, torch.tensor([[-0.2, 0.0, 0.0]]), image, state, aoi)
+    # relu(-a_x)^2 plus the rear wall: the path ends about 0.6 m behind the start.
+    assert backward.item() > 0.2**2
+    assert clearance_penalty(shield, torch.tensor([[0.2, 0.0, 0.0]]), image, state, aoi).item() == 0
+
+
+def test_fine_tune_lowers_the_penalty_and_keeps_the_anchor_on_clear_states():
+    anchor = load_policy("pretrained")
+    student = load_policy("pretrained")
+    config = RefineConfig(
+        num_envs=8, steps=500, gradient_steps=60, learning_rate=1e-4, batch_size=64
+    )
+    data = collect_states(anchor, config, seed=3)
+    history = fine_tune(student, anchor, data, config, log=lambda _: None)
+    assert all(math.isfinite(h["kl"]) and math.isfinite(h["penalty"]) for h in history)
+    image = torch.from_numpy(data["image"]).float()
+    state, aoi = torch.from_numpy(data["state"]), torch.from_numpy(data["aoi"])
+
+    def penalty_of(policy):
+        with torch.no_grad():
+            action = policy.act(policy.encode(image), state, aoi, deterministic=True)[0]
+            return clearance_penalty(SafetyShield(radius=0.4), action, image, state, aoi)
+
+    before, after = penalty_of(anchor), penalty_of(student)
+    assert before.mean() > 0
+    assert after.mean() < 0.8 * before.mean()
+
+
+def test_refine_config_refuses_bad_values():
+    with pytest.raises(ValueError, match="rounds"):
+        RefineConfig(rounds=0)
+    with pytest.raises(ValueError, match="unsafe_fraction"):
+        RefineConfig(unsafe_fraction=1.0)
