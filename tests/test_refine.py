@@ -63,26 +63,38 @@ def test_a_backward_command_and_a_path_behind_the_vehicle_are_penalised_in_an_em
     assert clearance_penalty(shield, torch.tensor([[0.2, 0.0, 0.0]]), image, state, aoi).item() == 0
 
 
-def test_fine_tune_lowers_the_penalty_and_keeps_the_anchor_on_clear_states():
-    anchor = load_policy("pretrained")
-    student = load_policy("pretrained")
-    config = RefineConfig(
-        num_envs=8, steps=500, gradient_steps=60, learning_rate=1e-4, batch_size=64
-    )
-    data = collect_states(anchor, config, seed=3)
+def test_fine_tune_lowers_the_penalty_on_scenes_with_a_return_ahead():
+    """Synthetic states: flying +x at 2.5 m/s, one return 1.2-3 m ahead within +-20 deg."""
+    rng = np.random.default_rng(4)
+    n = 256
+    image, state, aoi = observation(n, speed=2.5)
+    for k in range(n):
+        put_return(image[k : k + 1], rng.uniform(-0.35, 0.35), rng.uniform(1.2, 3.0))
+    data = {"image": image.astype(np.float16), "state": state, "aoi": aoi}
+    anchor, student = load_policy("pretrained"), load_policy("pretrained")
+    config = RefineConfig(gradient_steps=60, learning_rate=1e-4, batch_size=64)
     history = fine_tune(student, anchor, data, config, log=lambda _: None)
     assert all(math.isfinite(h["kl"]) and math.isfinite(h["penalty"]) for h in history)
-    image = torch.from_numpy(data["image"]).float()
-    state, aoi = torch.from_numpy(data["state"]), torch.from_numpy(data["aoi"])
+    images, states, aois = (torch.from_numpy(x) for x in (image, state, aoi))
 
     def penalty_of(policy):
         with torch.no_grad():
-            action = policy.act(policy.encode(image), state, aoi, deterministic=True)[0]
-            return clearance_penalty(SafetyShield(radius=0.4), action, image, state, aoi)
+            action = policy.act(policy.encode(images), states, aois, deterministic=True)[0]
+            return clearance_penalty(SafetyShield(radius=0.4), action, images, states, aois)
 
     before, after = penalty_of(anchor), penalty_of(student)
     assert before.mean() > 0
     assert after.mean() < 0.8 * before.mean()
+
+
+def test_collect_states_keeps_one_in_keep_of_the_steps_plus_the_flagged_ones():
+    policy = load_policy("pretrained")
+    every = collect_states(policy, RefineConfig(num_envs=4, steps=300, keep=1), seed=11)
+    assert len(every["aoi"]) == 4 * 300  # keep=1: every step of every env
+    assert every["image"].shape == (1200, 1, 13, 60) and every["image"].dtype == np.float16
+    assert every["state"].shape == (1200, 17) and np.isfinite(every["state"]).all()
+    some = collect_states(policy, RefineConfig(num_envs=4, steps=300, keep=4), seed=11)
+    assert 0.2 * 1200 < len(some["aoi"]) < 0.6 * 1200
 
 
 def test_refine_config_refuses_bad_values():

@@ -36,6 +36,7 @@ from torch.distributions import Beta, kl_divergence
 from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.models.policy import TEMPolicy
 from asyncnav.safety import SafetyShield
+from asyncnav.training.imitation import beta_mode
 
 #: Image columns whose nearest return lies within this of r_max are empty (as the Rust filter).
 _EMPTY_TOLERANCE = 1e-3
@@ -184,9 +185,7 @@ def _anchor_targets(anchor: TEMPolicy, shield: SafetyShield, data, config: Refin
             dist, _ = anchor(anchor.encode(image), state, aoi)
             alpha.append(dist.concentration1)
             beta.append(dist.concentration0)
-            mode = (
-                2 * (dist.concentration1 - 1) / (dist.concentration1 + dist.concentration0 - 2) - 1
-            )
+            mode = beta_mode(dist)
             unsafe.append(path_clearance(barrier, mode, image, state, aoi) < barrier.radius)
     return torch.cat(alpha), torch.cat(beta), torch.cat(unsafe).numpy()
 
@@ -226,9 +225,7 @@ def fine_tune(
         image, state, aoi = images[idx].float(), states[idx], aois[idx]
         dist, _ = policy(policy.encode(image), state, aoi)
         kl = kl_divergence(Beta(alpha[idx], beta[idx]), dist).sum(-1).mean()
-        a, b = dist.concentration1, dist.concentration0
-        mode = 2 * (a - 1) / (a + b - 2) - 1
-        penalty = clearance_penalty(barrier, mode, image, state, aoi).float().mean()
+        penalty = clearance_penalty(barrier, beta_mode(dist), image, state, aoi).float().mean()
         loss = kl + config.barrier_weight * penalty
         if torch.isfinite(loss):
             optimizer.zero_grad(set_to_none=True)
