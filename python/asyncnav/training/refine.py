@@ -119,6 +119,7 @@ def clearance_penalty(
 class RefineConfig:
     """One refinement (module docstring). Radii in m, the learning rate per AdamW step."""
 
+    #: Four: a fifth round slowed the student into stalls (BENCHMARKS.md, eighth session).
     rounds: int = 4
     #: Flights per round: envs x steps control steps at 100 Hz, async 10 Hz, v_des drawn.
     num_envs: int = 64
