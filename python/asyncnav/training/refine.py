@@ -36,6 +36,7 @@ from torch.distributions import Beta, kl_divergence
 from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.models.policy import TEMPolicy
 from asyncnav.safety import SafetyShield
+from asyncnav.training.evaluate import policy_action
 from asyncnav.training.imitation import beta_mode
 
 #: Image columns whose nearest return lies within this of r_max are empty (as the Rust filter).
@@ -159,11 +160,7 @@ def collect_states(policy: TEMPolicy, config: RefineConfig, seed: int) -> dict[s
     fresh = np.ones(config.num_envs, bool)
     kept: dict[str, list[np.ndarray]] = {"image": [], "state": [], "aoi": []}
     for _ in range(config.steps):
-        new = np.flatnonzero(fresh)
-        if len(new):
-            z[new] = policy.encode(torch.from_numpy(obs["image"][new]))
-        state, aoi = torch.from_numpy(obs["state"]), torch.from_numpy(obs["aoi"][:, 0])
-        action = policy.act(z, state, aoi, deterministic=True)[0].numpy()
+        action = policy_action(policy, z, fresh, obs)
         _, changed = flag.filter(action, obs["image"], obs["state"], obs["aoi"])
         keep = changed | (rng.random(config.num_envs) < 1.0 / config.keep)
         kept["image"].append(obs["image"][keep].astype(np.float16))
@@ -174,9 +171,9 @@ def collect_states(policy: TEMPolicy, config: RefineConfig, seed: int) -> dict[s
     return {k: np.concatenate(v) for k, v in kept.items()}
 
 
-def _anchor_targets(anchor: TEMPolicy, shield: SafetyShield, data, config: RefineConfig):
-    """The anchor's Beta parameters on every state, and which states its mode is unsafe in."""
-    barrier = dataclasses.replace(shield, radius=config.barrier_radius)
+def _anchor_targets(anchor: TEMPolicy, barrier: SafetyShield, data):
+    """The anchor's Beta parameters on every state, and which states its mode comes within
+    ``barrier.radius`` in."""
     alpha, beta, unsafe = [], [], []
     with torch.no_grad():
         for i in range(0, len(data["aoi"]), 4096):
@@ -186,8 +183,8 @@ def _anchor_targets(anchor: TEMPolicy, shield: SafetyShield, data, config: Refin
             dist, _ = anchor(anchor.encode(image), state, aoi)
             alpha.append(dist.concentration1)
             beta.append(dist.concentration0)
-            mode = beta_mode(dist)
-            unsafe.append(path_clearance(barrier, mode, image, state, aoi) < barrier.radius)
+            clear = path_clearance(barrier, beta_mode(dist), image, state, aoi)
+            unsafe.append(clear < barrier.radius)
     return torch.cat(alpha), torch.cat(beta), torch.cat(unsafe).numpy()
 
 
@@ -206,7 +203,7 @@ def fine_tune(
     learning rate decayed to zero on a cosine. Non-finite losses are skipped. Returns the
     mean KL and penalty of every 500 steps."""
     barrier = dataclasses.replace(shield or SafetyShield(), radius=config.barrier_radius)
-    alpha, beta, unsafe = _anchor_targets(anchor, barrier, data, config)
+    alpha, beta, unsafe = _anchor_targets(anchor, barrier, data)
     unsafe_idx, safe_idx = np.flatnonzero(unsafe), np.flatnonzero(~unsafe)
     n_unsafe = round(config.unsafe_fraction * config.batch_size) if len(unsafe_idx) else 0
     if len(safe_idx) == 0:
