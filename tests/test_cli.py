@@ -60,6 +60,22 @@ def test_train_then_eval_writes_the_issues_json(tmp_path):
     assert result["trials"] == 4
 
 
+def test_refine_writes_a_policy_that_records_its_recipe(tmp_path, capsys):
+    from asyncnav.training.policy_io import policy_provenance
+
+    out = tmp_path / "refined.pt"
+    tiny = ["--rounds", "1", "--envs", "2", "--steps", "40", "--gradient-steps", "3"]
+    assert main(["refine", "--out", str(out), *tiny]) == 0
+    assert f"policy: {out}" in capsys.readouterr().out
+    steps, recipe = policy_provenance(out)
+    start_steps, start_recipe = policy_provenance("pretrained")
+    assert steps == start_steps + 2 * 40
+    assert recipe.startswith(start_recipe) and '"rounds": 1' in recipe
+    assert load_policy(out).use_tem
+    assert main(["refine", "--out", str(out), "--rounds", "0"]) == 2
+    assert "rounds" in capsys.readouterr().err
+
+
 def test_a_missing_policy_file_is_a_clear_error(capsys, tmp_path):
     assert main(["eval", "--policy", str(tmp_path / "none.pt"), "--trials", "2"]) == 2
     assert "none.pt" in capsys.readouterr().err

@@ -1,6 +1,8 @@
 """The clearance barrier of the refinement stage: against the Rust shield, and its gradient."""
 
+import dataclasses
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -16,6 +18,19 @@ from asyncnav.training.refine import (
     collect_states,
     fine_tune,
     path_clearance,
+    refine,
+)
+
+# Both timings and a pool of one round, so that every path of the loop runs.
+TINY = RefineConfig(
+    rounds=2,
+    num_envs=2,
+    steps=60,
+    keep=2,
+    gradient_steps=4,
+    batch_size=16,
+    timings=("async", "ideal"),
+    pool_rounds=1,
 )
 
 
@@ -95,6 +110,9 @@ def test_collect_states_keeps_one_in_keep_of_the_steps_plus_the_flagged_ones():
     assert every["state"].shape == (1200, 17) and np.isfinite(every["state"]).all()
     some = collect_states(policy, RefineConfig(num_envs=4, steps=300, keep=4), seed=11)
     assert 0.2 * 1200 < len(some["aoi"]) < 0.6 * 1200
+    ideal = collect_states(policy, RefineConfig(num_envs=2, steps=50, keep=1), 3, "ideal")
+    assert len(ideal["aoi"]) == 100 and np.all(ideal["aoi"] == 0)
+    assert np.any(every["aoi"] > 0)
 
 
 def test_refine_config_refuses_bad_values():
@@ -102,3 +120,46 @@ def test_refine_config_refuses_bad_values():
         RefineConfig(rounds=0)
     with pytest.raises(ValueError, match="unsafe_fraction"):
         RefineConfig(unsafe_fraction=1.0)
+    with pytest.raises(ValueError, match="timings"):
+        RefineConfig(timings=("fast",))
+    with pytest.raises(ValueError, match="pool_rounds"):
+        RefineConfig(pool_rounds=0)
+    with pytest.raises(ValueError, match="unknown refine config keys"):
+        RefineConfig.from_dict({"round": 3})
+    assert RefineConfig.from_dict({"v_des": [2.0, 3.0]}).v_des == (2.0, 3.0)
+
+
+def _weights(policy):
+    return {k: v.clone() for k, v in policy.state_dict().items()}
+
+
+def test_refine_returns_a_changed_copy_and_a_stopped_run_resumes_to_the_same_student(tmp_path):
+    start = load_policy("pretrained")
+    before = _weights(start)
+    whole = refine(start, TINY, log=lambda _: None, work_dir=tmp_path / "whole")
+    assert all(torch.equal(v, start.state_dict()[k]) for k, v in before.items())
+    assert any(not torch.equal(v, whole.state_dict()[k]) for k, v in before.items())
+    # A run stopped during round 2: round 1's files and the claimed config survive.
+    stopped = tmp_path / "stopped"
+    stopped.mkdir()
+    for name in ("config.json", "round1_states.npz", "round1_student.ckpt"):
+        shutil.copy(tmp_path / "whole" / name, stopped / name)
+    lines = []
+    resumed = refine(start, TINY, log=lines.append, work_dir=stopped)
+    assert any("resumed after round 1" in line for line in lines)
+    assert sum("states kept" in line for line in lines) == 1  # only round 2 flown again
+    for k, v in whole.state_dict().items():
+        torch.testing.assert_close(resumed.state_dict()[k], v, rtol=0, atol=0)
+
+
+def test_refine_refuses_a_work_dir_of_another_config_or_another_start(tmp_path):
+    start = load_policy("pretrained")
+    one_round = dataclasses.replace(TINY, rounds=1)
+    refine(start, one_round, log=lambda _: None, work_dir=tmp_path)
+    with pytest.raises(ValueError, match="rounds"):
+        refine(start, TINY, log=lambda _: None, work_dir=tmp_path)
+    other = load_policy("pretrained")
+    with torch.no_grad():
+        next(other.parameters()).add_(0.01)
+    with pytest.raises(ValueError, match="anchor_sha256"):
+        refine(other, one_round, log=lambda _: None, work_dir=tmp_path)

@@ -66,6 +66,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         "command resumes a stopped run; delete it once the policy is written (it holds the "
         "whole data set)",
     )
+    rf = commands.add_parser(
+        "refine",
+        help="fine-tune a student on its own flights through a clearance barrier (DAgger "
+        "without labels, asyncnav.training.refine)",
+    )
+    rf.add_argument(
+        "--policy",
+        default="pretrained",
+        help="the student to refine: a policy file, checkpoint or 'pretrained'; it is also the "
+        "anchor its KL term holds the refined copy to",
+    )
+    rf.add_argument("--out", required=True, help="policy file to write")
+    rf.add_argument("--config", help="JSON or TOML file of RefineConfig fields")
+    rf.add_argument("--rounds", type=int)
+    rf.add_argument("--envs", type=int, help="envs flown per round")
+    rf.add_argument("--steps", type=int, help="control steps flown per round")
+    rf.add_argument("--gradient-steps", type=int, help="fine-tune steps per round")
+    rf.add_argument("--seed", type=int)
+    rf.add_argument(
+        "--work-dir",
+        help="keep each finished round's states and student here, so that the same command "
+        "resumes a stopped run; delete it once the policy is written (about 0.5 GB a round)",
+    )
     ev = commands.add_parser("eval", help="success/collision/timeout rates of a policy")
     ev.add_argument(
         "--policy",
@@ -90,13 +113,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.command == "demo" and min(args.rays, args.repeats, args.trials) < 1:
         parser.error("--rays, --repeats and --trials must be >= 1")
-    if args.command in ("train", "eval", "imitate", "demo", "fly"):
+    if args.command in ("train", "eval", "imitate", "refine", "demo", "fly"):
         from asyncnav.errors import AsyncnavError
 
         run = {
             "train": _train,
             "eval": _eval,
             "imitate": _imitate,
+            "refine": _refine,
             "demo": _demo,
             "fly": _fly,
         }[args.command]
@@ -184,12 +208,22 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _config(cls, path: str | None, overrides: dict):
+    """``cls``'s defaults, or its fields from the config file at ``path``, with the flags
+    that were given (not None) in ``overrides`` replacing them."""
+    import dataclasses
+
+    from asyncnav.training.config_io import read_config_file
+
+    cfg = cls.from_dict(read_config_file(path)) if path else cls()
+    return dataclasses.replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
+
+
 def _train(args: argparse.Namespace) -> int:
     import dataclasses
 
     from asyncnav.training.trainer import TrainConfig, Trainer
 
-    cfg = TrainConfig.from_file(args.config) if args.config else TrainConfig()
     overrides = {
         "out_dir": args.out,
         "num_envs": args.envs,
@@ -197,7 +231,7 @@ def _train(args: argparse.Namespace) -> int:
         "stage2_env_steps": args.stage2_steps,
         "seed": args.seed,
     }
-    cfg = dataclasses.replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
+    cfg = _config(TrainConfig, args.config, overrides)
     if args.no_tem:
         cfg = dataclasses.replace(cfg, use_tem=False)
     cfg.validate()
@@ -212,20 +246,16 @@ def _imitate(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from asyncnav.training.config_io import read_config_file
     from asyncnav.training.imitation import ImitationConfig, imitate
     from asyncnav.training.policy_io import save_policy
 
-    cfg = ImitationConfig()
-    if args.config:
-        cfg = ImitationConfig.from_dict(read_config_file(args.config))
     overrides = {
         "iterations": args.iterations,
         "num_envs": args.envs,
         "seed": args.seed,
         "collect_workers": args.workers,
     }
-    cfg = dataclasses.replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
+    cfg = _config(ImitationConfig, args.config, overrides)
     policy, history = imitate(cfg, log=lambda line: print(line, flush=True), work_dir=args.work_dir)
     out = save_policy(
         policy,
@@ -235,6 +265,40 @@ def _imitate(args: argparse.Namespace) -> int:
         f"{json.dumps(dataclasses.asdict(cfg))}",
     )
     Path(out).with_suffix(".history.json").write_text(json.dumps(history, indent=1))
+    print(f"policy: {out}")
+    return 0
+
+
+def _refine(args: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+
+    from asyncnav.training.policy_io import load_policy, policy_provenance, save_policy
+    from asyncnav.training.refine import RefineConfig, refine
+
+    overrides = {
+        "rounds": args.rounds,
+        "num_envs": args.envs,
+        "steps": args.steps,
+        "gradient_steps": args.gradient_steps,
+        "seed": args.seed,
+    }
+    cfg = _config(RefineConfig, args.config, overrides)
+    trained_steps, recipe = policy_provenance(args.policy)
+    policy = refine(
+        load_policy(args.policy),
+        cfg,
+        log=lambda line: print(line, flush=True),
+        work_dir=args.work_dir,
+    )
+    settings = json.dumps(dataclasses.asdict(cfg))
+    refined = f"refined on its own flights through a clearance barrier: {settings}"
+    out = save_policy(
+        policy,
+        args.out,
+        trained_env_steps=trained_steps + cfg.rounds * cfg.num_envs * cfg.steps,
+        recipe=f"{recipe} | then {refined}" if recipe else refined,
+    )
     print(f"policy: {out}")
     return 0
 

@@ -24,14 +24,13 @@ def read_config_file(path: str | Path) -> dict[str, Any]:
 
 
 def config_from_dict(cls: type[T], data: dict[str, Any], what: str) -> T:
-    """``cls(**data)`` for a config dataclass with ``hidden_dims`` and ``cnn_channels`` tuples
-    and a ``validate`` method; unknown keys are a ValueError naming ``what`` config they are
-    not part of."""
+    """``cls(**data)`` for a config dataclass, lists (as JSON and TOML give them) made tuples
+    and its ``validate`` method called where it has one; unknown keys are a ValueError
+    naming ``what`` config they are not part of."""
     unknown = set(data) - {f.name for f in fields(cls)}
     if unknown:
         raise ValueError(f"unknown {what} config keys: {sorted(unknown)}")
-    cfg = cls(**data)
-    cfg.hidden_dims = tuple(cfg.hidden_dims)
-    cfg.cnn_channels = tuple(cfg.cnn_channels)
-    cfg.validate()
+    cfg = cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+    if hasattr(cfg, "validate"):
+        cfg.validate()
     return cfg

@@ -37,6 +37,7 @@ from asyncnav.training.checkpoint import load_checkpoint, save_checkpoint
 from asyncnav.training.config_io import config_from_dict
 from asyncnav.training.expert import GapFollower
 from asyncnav.training.planner import ForestPlanner
+from asyncnav.training.work_dir import claim_work_dir, write_atomically
 
 #: Labels are kept this far inside (-1, 1), where the Beta density is finite.
 LABEL_LIMIT = 0.995
@@ -434,21 +435,12 @@ def _collect_worker(
         rollout.close()
     for key in _FIELDS:  # one field at a time, its parts freed once saved
         array = np.concatenate(data.parts.pop(key))
-        _write_atomically(Path(out_dir) / f"{worker}_{key}.npy", partial(np.save, arr=array))
+        write_atomically(Path(out_dir) / f"{worker}_{key}.npy", partial(np.save, arr=array))
         del array  # before the next field is joined
     # Written last: a worker whose marker exists has saved everything (a resumed run skips it).
     marker = json.dumps([[outcomes.tolist(), seconds] for outcomes, seconds in runs])
-    _write_atomically(_worker_marker(out_dir, worker), lambda f: f.write(marker.encode()))
+    write_atomically(_worker_marker(out_dir, worker), lambda f: f.write(marker.encode()))
     return runs
-
-
-def _write_atomically(path: Path, write) -> None:
-    """``write(file)`` to a temporary sibling renamed over ``path``: a run stopped mid-write
-    leaves no partial file for a resumed run to trust."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        write(f)
-    os.replace(tmp, path)
 
 
 def _worker_marker(out_dir: str | Path, worker: int) -> Path:
@@ -580,7 +572,7 @@ def imitate(
     if checkpoint_every < 1:
         raise ValueError(f"checkpoint_every must be >= 1, got {checkpoint_every}")
     if work_dir is not None:
-        _claim_work_dir(Path(work_dir), config)
+        claim_work_dir(Path(work_dir), dataclasses.asdict(config))
     if expert is None:
         expert = make_teacher(config)
     torch.set_num_threads(config.torch_threads)
@@ -609,23 +601,6 @@ def imitate(
             f"{_loss_text(final['final_loss'])}, {final['final_train_s']:.0f} s"
         )
     return policy.eval(), history
-
-
-def _claim_work_dir(work_dir: Path, config: ImitationConfig) -> None:
-    """Record ``config`` in a new ``work_dir``, or check that an existing one holds its run."""
-    wanted = json.loads(json.dumps(dataclasses.asdict(config)))
-    recorded = work_dir / "config.json"
-    if recorded.is_file():
-        held = json.loads(recorded.read_text())
-        differs = sorted(k for k in set(held) | set(wanted) if held.get(k) != wanted.get(k))
-        if differs:
-            raise ValueError(
-                f"{work_dir} holds a run of another config (it differs in {', '.join(differs)});"
-                " resume with the same config or give a new work directory"
-            )
-        return
-    work_dir.mkdir(parents=True, exist_ok=True)
-    _write_atomically(recorded, lambda f: f.write(json.dumps(wanted, indent=1).encode()))
 
 
 def _final_fit(policy, optimizer, arrays, config, rng, checkpoint, every, log) -> list[float]:

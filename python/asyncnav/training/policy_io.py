@@ -55,6 +55,16 @@ def export_policy(checkpoint: str | Path, out: str | Path) -> Path:
     )
 
 
+def policy_provenance(source: str | Path = PRETRAINED) -> tuple[int, str]:
+    """(env steps it was trained on, its recipe string; "" where none was recorded) of a
+    policy file, a training checkpoint or "pretrained"."""
+    path = _pretrained_path() if str(source) == PRETRAINED else Path(source)
+    state = load_checkpoint(path)
+    if "config" in state:  # a training checkpoint
+        return int(sum(state["stage_steps"])), ""
+    return int(state.get("trained_env_steps", 0)), str(state.get("recipe", ""))
+
+
 def load_policy(source: str | Path = PRETRAINED) -> TEMPolicy:
     """A TEMPolicy in eval mode from a policy file, a training checkpoint, or "pretrained"."""
     if str(source) == PRETRAINED:

@@ -26,8 +26,12 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
+import hashlib
 import math
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -36,8 +40,11 @@ from torch.distributions import Beta, kl_divergence
 from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.models.policy import TEMPolicy
 from asyncnav.safety import SafetyShield
+from asyncnav.training.checkpoint import load_checkpoint, save_checkpoint
+from asyncnav.training.config_io import config_from_dict
 from asyncnav.training.evaluate import policy_action
 from asyncnav.training.imitation import beta_mode
+from asyncnav.training.work_dir import claim_work_dir, write_atomically
 
 #: Image columns whose nearest return lies within this of r_max are empty (as the Rust filter).
 _EMPTY_TOLERANCE = 1e-3
@@ -122,15 +129,18 @@ class RefineConfig:
 
     #: Four: a fifth round slowed the student into stalls (BENCHMARKS.md, eighth session).
     rounds: int = 4
-    #: Flights per round: envs x steps control steps at 100 Hz, async 10 Hz, v_des drawn.
+    #: Flights per round: envs x steps control steps at 100 Hz in each of these timings
+    #: (``ForestNavVectorEnv``'s: async 10 Hz perception, ideal 100 Hz), v_des drawn.
     num_envs: int = 64
     steps: int = 16000
+    timings: tuple[str, ...] = ("async",)
     v_des: tuple[float, float] = (1.75, 3.25)
     seed: int = 5000
     #: Which states are kept: those the shield at flag_radius would change, 1 in keep others.
     flag_radius: float = 0.45
     keep: int = 4
-    #: The fine-tune of each round.
+    #: The fine-tune of each round is on the states of the latest this many rounds (None: all).
+    pool_rounds: int | None = None
     gradient_steps: int = 3000
     learning_rate: float = 1e-5
     batch_size: int = 256
@@ -139,21 +149,32 @@ class RefineConfig:
     #: Share of each batch drawn from states where the anchor's own mode breaks the barrier.
     unsafe_fraction: float = 0.3
 
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RefineConfig:
+        return config_from_dict(cls, data, "refine")
+
     def __post_init__(self) -> None:
         positive = ("rounds", "num_envs", "steps", "keep", "gradient_steps", "batch_size")
         bad = [name for name in positive if getattr(self, name) < 1]
+        if self.pool_rounds is not None and self.pool_rounds < 1:
+            bad.append("pool_rounds")
+        if not self.timings or not set(self.timings) <= {"async", "ideal", "sync"}:
+            bad.append("timings")
         if bad or not 0.0 <= self.unsafe_fraction < 1.0 or self.learning_rate <= 0:
             raise ValueError(
                 f"RefineConfig: {', '.join(bad) or 'values'} out of range (counts >= 1, "
-                f"0 <= unsafe_fraction < 1, learning_rate > 0); got {self}"
+                "timings from async, ideal, sync, 0 <= unsafe_fraction < 1, "
+                f"learning_rate > 0); got {self}"
             )
 
 
 @torch.no_grad()
-def collect_states(policy: TEMPolicy, config: RefineConfig, seed: int) -> dict[str, np.ndarray]:
+def collect_states(
+    policy: TEMPolicy, config: RefineConfig, seed: int, timing: str = "async"
+) -> dict[str, np.ndarray]:
     """Fly ``policy``'s mode bare and keep its observations (image float16, state, aoi)."""
     rng = np.random.default_rng(seed)
-    env = ForestNavVectorEnv(config.num_envs, seed=seed, timing="async", v_des=config.v_des)
+    env = ForestNavVectorEnv(config.num_envs, seed=seed, timing=timing, v_des=config.v_des)
     flag = dataclasses.replace(SafetyShield(), radius=config.flag_radius).for_env(env)
     obs, _ = env.reset(seed=seed)
     z = torch.zeros(config.num_envs, policy.cnn.feature_dim)
@@ -171,9 +192,31 @@ def collect_states(policy: TEMPolicy, config: RefineConfig, seed: int) -> dict[s
     return {k: np.concatenate(v) for k, v in kept.items()}
 
 
-def _anchor_targets(anchor: TEMPolicy, barrier: SafetyShield, data):
-    """The anchor's Beta parameters on every state, and which states its mode comes within
-    ``barrier.radius`` in."""
+class AnchorTargets(NamedTuple):
+    """What the fine-tune needs of the anchor on each state: its Beta's parameters (N, 3)
+    and whether its mode comes within the barrier's radius (N,) bool."""
+
+    alpha: torch.Tensor
+    beta: torch.Tensor
+    unsafe: np.ndarray
+
+    def join(self, other: AnchorTargets) -> AnchorTargets:
+        return AnchorTargets(
+            torch.cat([self.alpha, other.alpha]),
+            torch.cat([self.beta, other.beta]),
+            np.concatenate([self.unsafe, other.unsafe]),
+        )
+
+
+def anchor_targets(
+    anchor: TEMPolicy,
+    data: dict[str, np.ndarray],
+    config: RefineConfig,
+    shield: SafetyShield | None = None,
+) -> AnchorTargets:
+    """The anchor's targets on ``data`` (image, state, aoi arrays). The anchor never changes,
+    so :func:`refine` computes them once per round's states rather than once per fine-tune."""
+    barrier = _barrier(shield, config)
     alpha, beta, unsafe = [], [], []
     with torch.no_grad():
         for i in range(0, len(data["aoi"]), 4096):
@@ -185,7 +228,11 @@ def _anchor_targets(anchor: TEMPolicy, barrier: SafetyShield, data):
             beta.append(dist.concentration0)
             clear = path_clearance(barrier, beta_mode(dist), image, state, aoi)
             unsafe.append(clear < barrier.radius)
-    return torch.cat(alpha), torch.cat(beta), torch.cat(unsafe).numpy()
+    return AnchorTargets(torch.cat(alpha), torch.cat(beta), torch.cat(unsafe).numpy())
+
+
+def _barrier(shield: SafetyShield | None, config: RefineConfig) -> SafetyShield:
+    return dataclasses.replace(shield or SafetyShield(), radius=config.barrier_radius)
 
 
 def fine_tune(
@@ -196,14 +243,18 @@ def fine_tune(
     *,
     seed: int = 0,
     shield: SafetyShield | None = None,
+    targets: AnchorTargets | None = None,
     log=print,
 ) -> list[dict[str, float]]:
     """Fine-tune ``policy`` in place on ``data`` (image, state, aoi arrays) to minimise
     KL(anchor || policy) + barrier_weight * clearance_penalty(policy's mode); AdamW with the
     learning rate decayed to zero on a cosine. Non-finite losses are skipped. Returns the
-    mean KL and penalty of every 500 steps."""
-    barrier = dataclasses.replace(shield or SafetyShield(), radius=config.barrier_radius)
-    alpha, beta, unsafe = _anchor_targets(anchor, barrier, data)
+    mean KL and penalty of every 500 steps. ``targets``: the anchor's on ``data``, when
+    already computed (:func:`anchor_targets`)."""
+    barrier = _barrier(shield, config)
+    if targets is None:
+        targets = anchor_targets(anchor, data, config, shield)
+    alpha, beta, unsafe = targets
     unsafe_idx, safe_idx = np.flatnonzero(unsafe), np.flatnonzero(~unsafe)
     n_unsafe = round(config.unsafe_fraction * config.batch_size) if len(unsafe_idx) else 0
     if len(safe_idx) == 0:
@@ -241,18 +292,85 @@ def fine_tune(
     return history
 
 
-def refine(policy: TEMPolicy, config: RefineConfig, *, log=print) -> TEMPolicy:
+def refine(
+    policy: TEMPolicy,
+    config: RefineConfig,
+    *,
+    log=print,
+    work_dir: str | Path | None = None,
+) -> TEMPolicy:
     """Run ``config.rounds`` rounds (module docstring) from ``policy``; returns the refined
-    copy, the input untouched. Round k flies seed ``config.seed + 1000 k``."""
+    copy, the input untouched. Round k (from 0) flies seed ``config.seed + 1000 k + 500 i``
+    in its i-th timing.
+
+    With ``work_dir`` each finished round leaves its states and the student there, and the
+    same call on the same directory resumes after the last finished round (a round stopped
+    midway is run again); a directory of another config or another starting policy is
+    refused. It holds every round's states (about 1.6 kB each, some 0.5 GB a round):
+    delete it once the policy is saved."""
     anchor, student = policy, copy.deepcopy(policy)
-    data: dict[str, np.ndarray] | None = None
-    for k in range(config.rounds):
-        flown = collect_states(student, config, config.seed + 1000 * k)
-        data = (
-            flown
-            if data is None
-            else {key: np.concatenate([data[key], flown[key]]) for key in flown}
-        )
+    rounds: list[tuple[dict[str, np.ndarray], AnchorTargets]] = []
+    if work_dir is not None:
+        work_dir = Path(work_dir)
+        claim = {**dataclasses.asdict(config), "anchor_sha256": _weights_digest(policy)}
+        claim_work_dir(work_dir, claim)
+        rounds = _finished_rounds(work_dir, student, config.rounds)
+        if rounds:
+            log(f"refine: resumed after round {len(rounds)} from {work_dir}")
+    for k in range(len(rounds), config.rounds):
+        flights = [
+            collect_states(student, config, config.seed + 1000 * k + 500 * i, timing)
+            for i, timing in enumerate(config.timings)
+        ]
+        flown = {key: np.concatenate([f[key] for f in flights]) for key in flights[0]}
+        rounds.append((flown, anchor_targets(anchor, flown, config)))
+        pooled = rounds[-config.pool_rounds :] if config.pool_rounds else rounds
+        data = {key: np.concatenate([r[0][key] for r in pooled]) for key in flown}
+        targets = functools.reduce(AnchorTargets.join, [r[1] for r in pooled])
         log(f"refine: round {k + 1}: {len(flown['aoi'])} states kept, {len(data['aoi'])} in all")
-        fine_tune(student, anchor, data, config, seed=k, log=log)
+        fine_tune(student, anchor, data, config, seed=k, targets=targets, log=log)
+        if work_dir is not None:
+            _save_round(work_dir, k, rounds[-1], student)
     return student
+
+
+def _weights_digest(policy: TEMPolicy) -> str:
+    digest = hashlib.sha256()
+    for name, tensor in sorted(policy.state_dict().items()):
+        digest.update(name.encode())
+        digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+    return digest.hexdigest()
+
+
+def _round_paths(work_dir: Path, k: int) -> tuple[Path, Path]:
+    return work_dir / f"round{k + 1}_states.npz", work_dir / f"round{k + 1}_student.ckpt"
+
+
+def _save_round(work_dir: Path, k: int, flown, student: TEMPolicy) -> None:
+    """The round's states and targets, then the student: the student's file marks the round
+    finished, and both are written atomically."""
+    states_path, student_path = _round_paths(work_dir, k)
+    data, targets = flown
+    arrays = dict(data, alpha=targets.alpha.numpy(), beta=targets.beta.numpy())
+    arrays["unsafe"] = targets.unsafe
+    write_atomically(states_path, lambda f: np.savez(f, **arrays))
+    save_checkpoint(student_path, {"model": student.state_dict(), "round": k + 1})
+
+
+def _finished_rounds(work_dir: Path, student: TEMPolicy, rounds: int):
+    """The states and targets of the rounds finished in ``work_dir``, the student loaded with
+    the last one's weights."""
+    done = []
+    for k in range(rounds):
+        states_path, student_path = _round_paths(work_dir, k)
+        if not (states_path.is_file() and student_path.is_file()):
+            break
+        with np.load(states_path) as f:
+            data = {key: f[key] for key in ("image", "state", "aoi")}
+            targets = AnchorTargets(
+                torch.from_numpy(f["alpha"]), torch.from_numpy(f["beta"]), f["unsafe"]
+            )
+        done.append((data, targets))
+    if done:
+        student.load_state_dict(load_checkpoint(_round_paths(work_dir, len(done) - 1)[1])["model"])
+    return done
