@@ -69,7 +69,7 @@ def test_refine_writes_a_policy_that_records_its_recipe(tmp_path, capsys):
     assert f"policy: {out}" in capsys.readouterr().out
     steps, recipe = policy_provenance(out)
     start_steps, start_recipe = policy_provenance("pretrained")
-    assert steps == start_steps + 2 * 40
+    assert steps == start_steps + 2 * 2 * 40  # one round, flown async and ideal
     assert recipe.startswith(start_recipe) and '"rounds": 1' in recipe
     assert load_policy(out).use_tem
     assert main(["refine", "--out", str(out), "--rounds", "0"]) == 2

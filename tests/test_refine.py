@@ -21,7 +21,8 @@ from asyncnav.training.refine import (
     refine,
 )
 
-# Both timings and a pool of one round, so that every path of the loop runs.
+# An async-only round, then one with ideal flights too, each fitted on its own states only:
+# every path of the loop runs.
 TINY = RefineConfig(
     rounds=2,
     num_envs=2,
@@ -29,7 +30,7 @@ TINY = RefineConfig(
     keep=2,
     gradient_steps=4,
     batch_size=16,
-    timings=("async", "ideal"),
+    ideal_rounds=1,
     pool_rounds=1,
 )
 
@@ -120,8 +121,10 @@ def test_refine_config_refuses_bad_values():
         RefineConfig(rounds=0)
     with pytest.raises(ValueError, match="unsafe_fraction"):
         RefineConfig(unsafe_fraction=1.0)
-    with pytest.raises(ValueError, match="timings"):
-        RefineConfig(timings=("fast",))
+    with pytest.raises(ValueError, match="ideal_rounds"):
+        RefineConfig(ideal_rounds=-1)
+    assert RefineConfig(rounds=1, num_envs=2, steps=10).env_steps() == 2 * 2 * 10  # one ideal
+    assert TINY.env_steps() == 3 * 2 * 60
     with pytest.raises(ValueError, match="pool_rounds"):
         RefineConfig(pool_rounds=0)
     with pytest.raises(ValueError, match="unknown refine config keys"):

@@ -296,7 +296,7 @@ def _refine(args: argparse.Namespace) -> int:
     out = save_policy(
         policy,
         args.out,
-        trained_env_steps=trained_steps + cfg.rounds * cfg.num_envs * cfg.steps,
+        trained_env_steps=trained_steps + cfg.env_steps(),
         recipe=f"{recipe} | then {refined}" if recipe else refined,
     )
     print(f"policy: {out}")

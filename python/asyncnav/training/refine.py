@@ -127,20 +127,23 @@ def clearance_penalty(
 class RefineConfig:
     """One refinement (module docstring). Radii in m, the learning rate per AdamW step."""
 
-    #: Four: a fifth round slowed the student into stalls (BENCHMARKS.md, eighth session).
-    rounds: int = 4
-    #: Flights per round: envs x steps control steps at 100 Hz in each of these timings
-    #: (``ForestNavVectorEnv``'s: async 10 Hz perception, ideal 100 Hz), v_des drawn.
+    #: Six (BENCHMARKS.md, eighth and ninth sessions): rounds 5 and 6 gained 1.5 and 0.5
+    #: points async on the selection worlds; a seventh would not fit the 3-hour budget.
+    rounds: int = 6
+    #: Flights per round: envs x steps control steps at 100 Hz with async 10 Hz perception,
+    #: v_des drawn.
     num_envs: int = 64
     steps: int = 16000
-    timings: tuple[str, ...] = ("async",)
+    #: The last this many rounds (all, if more) fly as much again with ideal timing (100 Hz
+    #: perception, AoI 0), the Table I setting the async flights never show the student.
+    ideal_rounds: int = 2
     v_des: tuple[float, float] = (1.75, 3.25)
     seed: int = 5000
     #: Which states are kept: those the shield at flag_radius would change, 1 in keep others.
     flag_radius: float = 0.45
     keep: int = 4
     #: The fine-tune of each round is on the states of the latest this many rounds (None: all).
-    pool_rounds: int | None = None
+    pool_rounds: int | None = 3
     gradient_steps: int = 3000
     learning_rate: float = 1e-5
     batch_size: int = 256
@@ -148,6 +151,10 @@ class RefineConfig:
     barrier_radius: float = 0.4
     #: Share of each batch drawn from states where the anchor's own mode breaks the barrier.
     unsafe_fraction: float = 0.3
+
+    def env_steps(self) -> int:
+        """Env steps the refinement flies, over all rounds and timings."""
+        return (self.rounds + min(self.ideal_rounds, self.rounds)) * self.num_envs * self.steps
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RefineConfig:
@@ -158,13 +165,13 @@ class RefineConfig:
         bad = [name for name in positive if getattr(self, name) < 1]
         if self.pool_rounds is not None and self.pool_rounds < 1:
             bad.append("pool_rounds")
-        if not self.timings or not set(self.timings) <= {"async", "ideal", "sync"}:
-            bad.append("timings")
+        if self.ideal_rounds < 0:
+            bad.append("ideal_rounds")
         if bad or not 0.0 <= self.unsafe_fraction < 1.0 or self.learning_rate <= 0:
             raise ValueError(
                 f"RefineConfig: {', '.join(bad) or 'values'} out of range (counts >= 1, "
-                "timings from async, ideal, sync, 0 <= unsafe_fraction < 1, "
-                f"learning_rate > 0); got {self}"
+                "ideal_rounds >= 0, 0 <= unsafe_fraction < 1, learning_rate > 0); "
+                f"got {self}"
             )
 
 
@@ -300,8 +307,8 @@ def refine(
     work_dir: str | Path | None = None,
 ) -> TEMPolicy:
     """Run ``config.rounds`` rounds (module docstring) from ``policy``; returns the refined
-    copy, the input untouched. Round k (from 0) flies seed ``config.seed + 1000 k + 500 i``
-    in its i-th timing.
+    copy, the input untouched. Round k (from 0) flies seed ``config.seed + 1000 k`` async
+    and, among the last ``ideal_rounds``, ``config.seed + 1000 k + 500`` ideal.
 
     With ``work_dir`` each finished round leaves its states and the student there, and the
     same call on the same directory resumes after the last finished round (a round stopped
@@ -318,9 +325,10 @@ def refine(
         if rounds:
             log(f"refine: resumed after round {len(rounds)} from {work_dir}")
     for k in range(len(rounds), config.rounds):
+        timings = ["async"] + ["ideal"] * (k >= config.rounds - config.ideal_rounds)
         flights = [
             collect_states(student, config, config.seed + 1000 * k + 500 * i, timing)
-            for i, timing in enumerate(config.timings)
+            for i, timing in enumerate(timings)
         ]
         flown = {key: np.concatenate([f[key] for f in flights]) for key in flights[0]}
         rounds.append((flown, anchor_targets(anchor, flown, config)))
