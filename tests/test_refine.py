@@ -51,7 +51,7 @@ def test_path_clearance_decides_as_the_rust_shield_on_recorded_flights():
         torch.from_numpy(state),
         torch.from_numpy(aoi[:, 0]),
     ).numpy()
-    assert 0.05 < overridden.mean() < 0.95
+    assert min(overridden.sum(), (~overridden).sum()) >= 100  # both outcomes are exercised
     np.testing.assert_array_equal(got < shield.radius, overridden)
 
 

@@ -223,11 +223,12 @@ def test_bad_input_is_a_clear_error():
 
 
 def test_the_shield_cuts_the_pretrained_policys_collisions():
-    """The same 64 worlds (the simulation is deterministic) with and without the shield."""
+    """The same 128 worlds (the simulation is deterministic) with and without the shield.
+    128 rather than 64: the refined student collides in only 4 of the first 64 (9 of 128)."""
     policy = asyncnav.load_policy("pretrained")
-    plain = evaluate(policy, trials=64, seed=777, timing="async")
-    shielded = evaluate(policy, trials=64, seed=777, timing="async", shield=SafetyShield())
-    assert plain["collision_rate"] >= 5 / 64  # these worlds do catch the bare student out
+    plain = evaluate(policy, trials=128, seed=777, timing="async")
+    shielded = evaluate(policy, trials=128, seed=777, timing="async", shield=SafetyShield())
+    assert plain["collision_rate"] >= 6 / 128  # these worlds do catch the bare student out
     assert shielded["collision_rate"] < plain["collision_rate"] / 2
     assert 0.0 < shielded["shield_rate"] < 0.3
     assert "shield_rate" not in plain
