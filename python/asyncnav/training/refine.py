@@ -7,8 +7,9 @@ and the :class:`~asyncnav.safety.SafetyShield`'s jump where a predicted path cro
 radius. This stage uses no labels. Each round:
 
 1. the current student flies bare (its Beta's mode) and its states are kept: every step whose
-   command the shield at ``flag_radius`` would change, and one in ``keep`` of the others;
-2. the student is fine-tuned on all rounds' states to minimise
+   command the shield at ``flag_radius`` would change, and one in ``keep`` of the others (the
+   last ``ideal_rounds`` rounds fly a second time with ideal timing);
+2. the student is fine-tuned on the latest ``pool_rounds`` rounds' states to minimise
    ``KL(anchor || student) + barrier_weight * penalty(student's mode)``, where the anchor is the
    student before the first round, and :func:`clearance_penalty` is a smooth version of the
    shield's test, so that its gradient moves the command continuously away from what the
@@ -17,9 +18,10 @@ radius. This stage uses no labels. Each round:
 The penalty reads only what the policy reads (pseudo-image, state, AoI), with the shield's
 forward model of the velocity tracking. The rounds matter: one fine-tune alone moves the
 student to states it was never fitted on (at rest near prisms, or backing up) and it flies
-worse there; fitted again on those states it flies better than the anchor. Four rounds took
-S9 from 86.9 / 85.9 % (async / ideal, 1000 test worlds) to 91.0 / 91.6 %: the shipped file
-(BENCHMARKS.md, eighth session). A round costs about 7 min on two cores.
+worse there; fitted again on those states it flies better than the anchor. Six rounds took
+S9 from 86.9 / 85.9 % (async / ideal, 1000 test worlds) to 91.5 / 93.5 %: the shipped file
+(BENCHMARKS.md, eighth and ninth sessions). A round costs about 7 min on two cores, 12 with
+the ideal flight.
 """
 
 from __future__ import annotations
