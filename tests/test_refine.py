@@ -21,17 +21,17 @@ from asyncnav.training.refine import (
     refine,
 )
 
-# An async-only round, then one with ideal flights too, each fitted on its own states only:
-# every path of the loop runs.
+# Two async-only rounds, then one with ideal flights too, each fitted on its own and the
+# previous round's states: every path of the loop runs.
 TINY = RefineConfig(
-    rounds=2,
+    rounds=3,
     num_envs=2,
     steps=60,
     keep=2,
     gradient_steps=4,
     batch_size=16,
     ideal_rounds=1,
-    pool_rounds=1,
+    pool_rounds=2,
 )
 
 
@@ -124,7 +124,7 @@ def test_refine_config_refuses_bad_values():
     with pytest.raises(ValueError, match="ideal_rounds"):
         RefineConfig(ideal_rounds=-1)
     assert RefineConfig(rounds=1, num_envs=2, steps=10).env_steps() == 2 * 2 * 10  # one ideal
-    assert TINY.env_steps() == 3 * 2 * 60
+    assert TINY.env_steps() == 4 * 2 * 60
     with pytest.raises(ValueError, match="pool_rounds"):
         RefineConfig(pool_rounds=0)
     with pytest.raises(ValueError, match="unknown refine config keys"):
@@ -142,7 +142,8 @@ def test_refine_returns_a_changed_copy_and_a_stopped_run_resumes_to_the_same_stu
     whole = refine(start, TINY, log=lambda _: None, work_dir=tmp_path / "whole")
     assert all(torch.equal(v, start.state_dict()[k]) for k, v in before.items())
     assert any(not torch.equal(v, whole.state_dict()[k]) for k, v in before.items())
-    # A run stopped during round 2: round 1's files and the claimed config survive.
+    # A run stopped during round 2: round 1's files and the claimed config survive, and
+    # round 2's fine-tune needs round 1's states and anchor targets back from them.
     stopped = tmp_path / "stopped"
     stopped.mkdir()
     for name in ("config.json", "round1_states.npz", "round1_student.ckpt"):
@@ -150,7 +151,7 @@ def test_refine_returns_a_changed_copy_and_a_stopped_run_resumes_to_the_same_stu
     lines = []
     resumed = refine(start, TINY, log=lines.append, work_dir=stopped)
     assert any("resumed after round 1" in line for line in lines)
-    assert sum("states kept" in line for line in lines) == 1  # only round 2 flown again
+    assert sum("states kept" in line for line in lines) == 2  # rounds 2 and 3 flown
     for k, v in whole.state_dict().items():
         torch.testing.assert_close(resumed.state_dict()[k], v, rtol=0, atol=0)
 

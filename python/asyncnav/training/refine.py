@@ -315,18 +315,20 @@ def refine(
     With ``work_dir`` each finished round leaves its states and the student there, and the
     same call on the same directory resumes after the last finished round (a round stopped
     midway is run again); a directory of another config or another starting policy is
-    refused. It holds every round's states (about 1.6 kB each, some 0.5 GB a round):
+    refused. It holds every round's states (about 1.6 kB each, some 0.5 GB a flight):
     delete it once the policy is saved."""
     anchor, student = policy, copy.deepcopy(policy)
+    # The states and anchor targets of the rounds the next fine-tune pools, oldest first.
     rounds: list[tuple[dict[str, np.ndarray], AnchorTargets]] = []
+    finished = 0
     if work_dir is not None:
         work_dir = Path(work_dir)
         claim = {**dataclasses.asdict(config), "anchor_sha256": _weights_digest(policy)}
         claim_work_dir(work_dir, claim)
-        rounds = _finished_rounds(work_dir, student, config.rounds)
-        if rounds:
-            log(f"refine: resumed after round {len(rounds)} from {work_dir}")
-    for k in range(len(rounds), config.rounds):
+        finished, rounds = _finished_rounds(work_dir, student, config)
+        if finished:
+            log(f"refine: resumed after round {finished} from {work_dir}")
+    for k in range(finished, config.rounds):
         timings = ["async"] + ["ideal"] * (k >= config.rounds - config.ideal_rounds)
         flights = [
             collect_states(student, config, config.seed + 1000 * k + 500 * i, timing)
@@ -334,9 +336,10 @@ def refine(
         ]
         flown = {key: np.concatenate([f[key] for f in flights]) for key in flights[0]}
         rounds.append((flown, anchor_targets(anchor, flown, config)))
-        pooled = rounds[-config.pool_rounds :] if config.pool_rounds else rounds
-        data = {key: np.concatenate([r[0][key] for r in pooled]) for key in flown}
-        targets = functools.reduce(AnchorTargets.join, [r[1] for r in pooled])
+        if config.pool_rounds:
+            rounds = rounds[-config.pool_rounds :]
+        data = {key: np.concatenate([r[0][key] for r in rounds]) for key in flown}
+        targets = functools.reduce(AnchorTargets.join, [r[1] for r in rounds])
         log(f"refine: round {k + 1}: {len(flown['aoi'])} states kept, {len(data['aoi'])} in all")
         fine_tune(student, anchor, data, config, seed=k, targets=targets, log=log)
         if work_dir is not None:
@@ -367,20 +370,22 @@ def _save_round(work_dir: Path, k: int, flown, student: TEMPolicy) -> None:
     save_checkpoint(student_path, {"model": student.state_dict(), "round": k + 1})
 
 
-def _finished_rounds(work_dir: Path, student: TEMPolicy, rounds: int):
-    """The states and targets of the rounds finished in ``work_dir``, the student loaded with
-    the last one's weights."""
-    done = []
-    for k in range(rounds):
-        states_path, student_path = _round_paths(work_dir, k)
-        if not (states_path.is_file() and student_path.is_file()):
-            break
-        with np.load(states_path) as f:
+def _finished_rounds(work_dir: Path, student: TEMPolicy, config: RefineConfig):
+    """How many rounds ``work_dir`` holds finished, and the states and targets of those of
+    them the next fine-tune pools; the student is loaded with the last one's weights."""
+    finished = 0
+    while finished < config.rounds and all(p.is_file() for p in _round_paths(work_dir, finished)):
+        finished += 1
+    rounds = []
+    for k in range(finished):
+        if config.pool_rounds and k < finished - config.pool_rounds:
+            continue
+        with np.load(_round_paths(work_dir, k)[0]) as f:
             data = {key: f[key] for key in ("image", "state", "aoi")}
             targets = AnchorTargets(
                 torch.from_numpy(f["alpha"]), torch.from_numpy(f["beta"]), f["unsafe"]
             )
-        done.append((data, targets))
-    if done:
-        student.load_state_dict(load_checkpoint(_round_paths(work_dir, len(done) - 1)[1])["model"])
-    return done
+        rounds.append((data, targets))
+    if finished:
+        student.load_state_dict(load_checkpoint(_round_paths(work_dir, finished - 1)[1])["model"])
+    return finished, rounds
