@@ -87,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     rf.add_argument(
         "--work-dir",
         help="keep each finished round's states and student here, so that the same command "
-        "resumes a stopped run; delete it once the policy is written (about 0.5 GB a round)",
+        "resumes a stopped run; delete it once the policy is written (about 0.5 GB a flight)",
     )
     ev = commands.add_parser("eval", help="success/collision/timeout rates of a policy")
     ev.add_argument(
