@@ -55,11 +55,23 @@ def export_policy(checkpoint: str | Path, out: str | Path) -> Path:
     )
 
 
+def _policy_path(source: str | Path) -> Path:
+    """The file behind a policy source: a path, or the shipped file for "pretrained"."""
+    if str(source) != PRETRAINED:
+        return Path(source)
+    path = _pretrained_path()
+    if not path.is_file():
+        raise FileNotFoundError(
+            "this build of asyncnav ships no pretrained policy yet; train one with "
+            "`asyncnav train` and pass its checkpoint path instead"
+        )
+    return path
+
+
 def policy_provenance(source: str | Path = PRETRAINED) -> tuple[int, str]:
     """(env steps it was trained on, its recipe string; "" where none was recorded) of a
     policy file, a training checkpoint or "pretrained"."""
-    path = _pretrained_path() if str(source) == PRETRAINED else Path(source)
-    state = load_checkpoint(path)
+    state = load_checkpoint(_policy_path(source))
     if "config" in state:  # a training checkpoint
         return int(sum(state["stage_steps"])), ""
     return int(state.get("trained_env_steps", 0)), str(state.get("recipe", ""))
@@ -67,15 +79,7 @@ def policy_provenance(source: str | Path = PRETRAINED) -> tuple[int, str]:
 
 def load_policy(source: str | Path = PRETRAINED) -> TEMPolicy:
     """A TEMPolicy in eval mode from a policy file, a training checkpoint, or "pretrained"."""
-    if str(source) == PRETRAINED:
-        path = _pretrained_path()
-        if not path.is_file():
-            raise FileNotFoundError(
-                "this build of asyncnav ships no pretrained policy yet; train one with "
-                "`asyncnav train` and pass its checkpoint path instead"
-            )
-    else:
-        path = Path(source)
+    path = _policy_path(source)
     state: dict[str, Any] = load_checkpoint(path)
     if "config" in state:  # a training checkpoint
         arch = state["config"]

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import functools
 import hashlib
 import math
 from dataclasses import dataclass
@@ -209,11 +208,13 @@ class AnchorTargets(NamedTuple):
     beta: torch.Tensor
     unsafe: np.ndarray
 
-    def join(self, other: AnchorTargets) -> AnchorTargets:
+    @staticmethod
+    def concat(parts: list[AnchorTargets]) -> AnchorTargets:
+        """The targets of several rounds' states, in order, joined in one copy."""
         return AnchorTargets(
-            torch.cat([self.alpha, other.alpha]),
-            torch.cat([self.beta, other.beta]),
-            np.concatenate([self.unsafe, other.unsafe]),
+            torch.cat([p.alpha for p in parts]),
+            torch.cat([p.beta for p in parts]),
+            np.concatenate([p.unsafe for p in parts]),
         )
 
 
@@ -339,7 +340,7 @@ def refine(
         if config.pool_rounds:
             rounds = rounds[-config.pool_rounds :]
         data = {key: np.concatenate([r[0][key] for r in rounds]) for key in flown}
-        targets = functools.reduce(AnchorTargets.join, [r[1] for r in rounds])
+        targets = AnchorTargets.concat([r[1] for r in rounds])
         log(f"refine: round {k + 1}: {len(flown['aoi'])} states kept, {len(data['aoi'])} in all")
         fine_tune(student, anchor, data, config, seed=k, targets=targets, log=log)
         if work_dir is not None:
