@@ -17,6 +17,7 @@ from asyncnav.training.refine import (
     clearance_penalty,
     collect_states,
     fine_tune,
+    goal_penalty,
     path_clearance,
     refine,
 )
@@ -103,6 +104,49 @@ def test_fine_tune_lowers_the_penalty_on_scenes_with_a_return_ahead():
     assert after.mean() < 0.8 * before.mean()
 
 
+def test_goal_penalty_matches_its_formula_inside_the_zone_and_is_zero_outside():
+    rng = np.random.default_rng(8)
+    action = rng.uniform(-1, 1, (200, 3))
+    offset = rng.normal(0, 2.0, (200, 3))
+    state = np.zeros((200, 17))
+    state[:, :3] = offset
+    v_max, zone, speed = (5.0, 5.0, 2.0), 3.0, 1.0
+    toward = np.einsum("bi,bi->b", action * v_max, offset) / np.linalg.norm(offset, axis=1)
+    inside = np.linalg.norm(offset, axis=1) < zone
+    expected = np.where(inside, np.maximum(speed - toward, 0.0) ** 2, 0.0)
+    got = goal_penalty(torch.from_numpy(action), torch.from_numpy(state), v_max, zone, speed)
+    assert 20 < inside.sum() < 180 and (expected[inside] > 0).any()
+    np.testing.assert_allclose(got.numpy(), expected, rtol=1e-12, atol=1e-12)
+
+
+def test_fine_tune_with_the_goal_term_speeds_the_student_up_toward_a_near_goal():
+    """Synthetic states at rest 1-2.5 m from the goal in an empty view; a goal speed above
+    what the anchor commands there makes the penalty bite."""
+    rng = np.random.default_rng(5)
+    n = 256
+    image, state, aoi = observation(n, speed=0.0)
+    bearing = rng.uniform(-0.5, 0.5, n)
+    dist = rng.uniform(1.0, 2.5, n)
+    state[:, 0], state[:, 1] = dist * np.cos(bearing), dist * np.sin(bearing)
+    data = {"image": image.astype(np.float16), "state": state, "aoi": aoi}
+    anchor, student = load_policy("pretrained"), load_policy("pretrained")
+    config = RefineConfig(
+        gradient_steps=60, learning_rate=1e-4, batch_size=64, goal_weight=10.0, goal_speed=4.0
+    )
+    history = fine_tune(student, anchor, data, config, log=lambda _: None)
+    assert all(math.isfinite(h["goal"]) for h in history)
+    images, states, aois = (torch.from_numpy(x) for x in (image, state, aoi))
+
+    def goal_of(policy):
+        with torch.no_grad():
+            action = policy.act(policy.encode(images), states, aois, deterministic=True)[0]
+            return goal_penalty(action, states, (5.0, 5.0, 2.0), 3.0, 4.0)
+
+    before, after = goal_of(anchor), goal_of(student)
+    assert before.mean() > 0
+    assert after.mean() < 0.8 * before.mean()
+
+
 def test_collect_states_keeps_one_in_keep_of_the_steps_plus_the_flagged_ones():
     policy = load_policy("pretrained")
     every = collect_states(policy, RefineConfig(num_envs=4, steps=300, keep=1), seed=11)
@@ -123,6 +167,8 @@ def test_refine_config_refuses_bad_values():
         RefineConfig(unsafe_fraction=1.0)
     with pytest.raises(ValueError, match="ideal_rounds"):
         RefineConfig(ideal_rounds=-1)
+    with pytest.raises(ValueError, match="goal_zone"):
+        RefineConfig(goal_zone=0.0)
     assert RefineConfig(rounds=1, num_envs=2, steps=10).env_steps() == 2 * 2 * 10  # one ideal
     assert TINY.env_steps() == 4 * 2 * 60
     with pytest.raises(ValueError, match="pool_rounds"):

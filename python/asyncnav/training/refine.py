@@ -10,18 +10,20 @@ radius. This stage uses no labels. Each round:
    command the shield at ``flag_radius`` would change, and one in ``keep`` of the others (the
    last ``ideal_rounds`` rounds fly a second time with ideal timing);
 2. the student is fine-tuned on the latest ``pool_rounds`` rounds' states to minimise
-   ``KL(anchor || student) + barrier_weight * penalty(student's mode)``, where the anchor is the
-   student before the first round, and :func:`clearance_penalty` is a smooth version of the
-   shield's test, so that its gradient moves the command continuously away from what the
-   image shows.
+   ``KL(anchor || student) + barrier_weight * penalty(student's mode) + goal_weight *
+   goal_penalty(student's mode)``, where the anchor is the student before the first round,
+   :func:`clearance_penalty` is a smooth version of the shield's test, so that its gradient
+   moves the command continuously away from what the image shows, and :func:`goal_penalty`
+   pays for closing in on a goal less than ``goal_zone`` away (the barrier alone left the
+   students hovering 1-2 m short of it).
 
 The penalty reads only what the policy reads (pseudo-image, state, AoI), with the shield's
 forward model of the velocity tracking. The rounds matter: one fine-tune alone moves the
 student to states it was never fitted on (at rest near prisms, or backing up) and it flies
-worse there; fitted again on those states it flies better than the anchor. Six rounds took
-S9 from 86.9 / 85.9 % (async / ideal, 1000 test worlds) to 91.5 / 93.5 %: the shipped file
-(BENCHMARKS.md, eighth and ninth sessions). A round costs about 7 min on two cores, 12 with
-the ideal flight.
+worse there; fitted again on those states it flies better than the anchor. Seven rounds
+took S9 from 86.9 / 85.9 % (async / ideal, 1000 test worlds) to 93.2 / 92.9 %: the shipped
+file (BENCHMARKS.md, eighth to tenth sessions). A round costs 4-6 min on two cores, 6-7 with
+the ideal flight; the defaults take 41 min.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import copy
 import dataclasses
 import hashlib
 import math
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -124,20 +127,44 @@ def clearance_penalty(
     return torch.relu(shield.radius - least) ** 2 + torch.relu(-action[:, 0].double()) ** 2
 
 
+def goal_penalty(
+    action: torch.Tensor,
+    state: torch.Tensor,
+    v_max: tuple[float, float, float],
+    zone: float,
+    speed: float,
+) -> torch.Tensor:
+    """Penalty (B,) relu(speed - u . e)^2 in (m/s)^2 on the states within ``zone`` m of the
+    goal, 0 elsewhere: u is the commanded velocity (B, 3) in m/s (``action`` in [-1, 1] times
+    ``v_max``) and e the unit goal offset, both in the body frame (``state[:, :3]``).
+
+    Most of the refined students' timeouts hover at rest 1-2 m from the goal in an empty view
+    (the episode ends only within its 1 m radius): the KL term holds them to the anchor's
+    braking there, which the clearance barrier never touches. This term pays for closing in.
+    """
+    offset = state[:, :3].double()
+    dist = offset.norm(dim=-1)
+    toward = (action.double() * action.new_tensor(v_max, dtype=torch.float64) * offset).sum(-1)
+    toward = toward / dist.clamp_min(1e-6)
+    return torch.where(dist < zone, torch.relu(speed - toward) ** 2, torch.zeros_like(dist))
+
+
 @dataclass
 class RefineConfig:
     """One refinement (module docstring). Radii in m, the learning rate per AdamW step."""
 
-    #: Six (BENCHMARKS.md, eighth and ninth sessions): rounds 5 and 6 gained 1.5 and 0.5
-    #: points async on the selection worlds; a seventh would not fit the 3-hour budget.
-    rounds: int = 6
+    #: Seven (BENCHMARKS.md, eighth to tenth sessions): rounds 5 and 6 gained 1.5 and 0.5
+    #: points async on the selection worlds; with 256-env flights seven take 41 min, so the
+    #: recipe (imitation's 124 min first) stays inside the 3-hour budget.
+    rounds: int = 7
     #: Flights per round: envs x steps control steps at 100 Hz with async 10 Hz perception,
-    #: v_des drawn.
-    num_envs: int = 64
-    steps: int = 16000
+    #: v_des drawn. 256 envs fly the 1.02 M steps in half the time 64 envs take (the policy's
+    #: per-call overhead is shared): 40 s each, some four 20 m episodes.
+    num_envs: int = 256
+    steps: int = 4000
     #: The last this many rounds (all, if more) fly as much again with ideal timing (100 Hz
     #: perception, AoI 0), the Table I setting the async flights never show the student.
-    ideal_rounds: int = 2
+    ideal_rounds: int = 3
     v_des: tuple[float, float] = (1.75, 3.25)
     seed: int = 5000
     #: Which states are kept: those the shield at flag_radius would change, 1 in keep others.
@@ -152,6 +179,11 @@ class RefineConfig:
     barrier_radius: float = 0.4
     #: Share of each batch drawn from states where the anchor's own mode breaks the barrier.
     unsafe_fraction: float = 0.3
+    #: Within goal_zone m of the goal the student's mode pays goal_weight * relu(goal_speed -
+    #: its speed toward the goal)^2 (:func:`goal_penalty`); goal_weight 0 turns it off.
+    goal_weight: float = 30.0
+    goal_zone: float = 3.0
+    goal_speed: float = 1.0
 
     def env_steps(self) -> int:
         """Env steps the refinement flies, over all rounds and timings."""
@@ -168,11 +200,13 @@ class RefineConfig:
             bad.append("pool_rounds")
         if self.ideal_rounds < 0:
             bad.append("ideal_rounds")
+        if self.goal_weight < 0 or self.goal_zone <= 0 or self.goal_speed < 0:
+            bad.append("goal_weight, goal_zone, goal_speed")
         if bad or not 0.0 <= self.unsafe_fraction < 1.0 or self.learning_rate <= 0:
             raise ValueError(
                 f"RefineConfig: {', '.join(bad) or 'values'} out of range (counts >= 1, "
-                "ideal_rounds >= 0, 0 <= unsafe_fraction < 1, learning_rate > 0); "
-                f"got {self}"
+                "ideal_rounds >= 0, 0 <= unsafe_fraction < 1, learning_rate > 0, "
+                f"goal_weight >= 0, goal_zone > 0, goal_speed >= 0); got {self}"
             )
 
 
@@ -257,10 +291,10 @@ def fine_tune(
     log=print,
 ) -> list[dict[str, float]]:
     """Fine-tune ``policy`` in place on ``data`` (image, state, aoi arrays) to minimise
-    KL(anchor || policy) + barrier_weight * clearance_penalty(policy's mode); AdamW with the
-    learning rate decayed to zero on a cosine. Non-finite losses are skipped. Returns the
-    mean KL and penalty of every 500 steps. ``targets``: the anchor's on ``data``, when
-    already computed (:func:`anchor_targets`)."""
+    KL(anchor || policy) + barrier_weight * clearance_penalty(policy's mode) + goal_weight *
+    goal_penalty(policy's mode); AdamW with the learning rate decayed to zero on a cosine.
+    Non-finite losses are skipped. Returns the mean KL and penalties of every 500 steps.
+    ``targets``: the anchor's on ``data``, when already computed (:func:`anchor_targets`)."""
     barrier = _barrier(shield, config)
     if targets is None:
         targets = anchor_targets(anchor, data, config, shield)
@@ -283,20 +317,28 @@ def fine_tune(
         idx = torch.from_numpy(idx)
         image, state, aoi = images[idx].float(), states[idx], aois[idx]
         dist, _ = policy(policy.encode(image), state, aoi)
+        mode = beta_mode(dist)
         kl = kl_divergence(Beta(alpha[idx], beta[idx]), dist).sum(-1).mean()
-        penalty = clearance_penalty(barrier, beta_mode(dist), image, state, aoi).float().mean()
-        loss = kl + config.barrier_weight * penalty
+        penalty = clearance_penalty(barrier, mode, image, state, aoi).float().mean()
+        goal = goal_penalty(mode, state, barrier.v_max, config.goal_zone, config.goal_speed)
+        goal = goal.float().mean()
+        loss = kl + config.barrier_weight * penalty + config.goal_weight * goal
         if torch.isfinite(loss):
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(policy.parameters(), 5.0)
             optimizer.step()
-            window.append((float(kl.detach()), float(penalty.detach())))
+            window.append([float(t.detach()) for t in (kl, penalty, goal)])
         schedule.step()
         if (step + 1) % 500 == 0 or step + 1 == config.gradient_steps:
-            kl_mean, pen_mean = np.mean(window, 0) if window else (math.nan, math.nan)
-            history.append({"step": step + 1, "kl": float(kl_mean), "penalty": float(pen_mean)})
-            log(f"refine: step {step + 1}: KL {kl_mean:.3f}, penalty {pen_mean:.5f}")
+            kl_mean, pen_mean, goal_mean = np.mean(window, 0) if window else [math.nan] * 3
+            history.append(
+                {"step": step + 1, "kl": kl_mean, "penalty": pen_mean, "goal": goal_mean}
+            )
+            log(
+                f"refine: step {step + 1}: KL {kl_mean:.3f}, penalty {pen_mean:.5f}, "
+                f"goal {goal_mean:.4f}"
+            )
             window = []
     policy.eval()
     return history
@@ -330,6 +372,7 @@ def refine(
         if finished:
             log(f"refine: resumed after round {finished} from {work_dir}")
     for k in range(finished, config.rounds):
+        started = time.monotonic()
         timings = ["async"] + ["ideal"] * (k >= config.rounds - config.ideal_rounds)
         flights = [
             collect_states(student, config, config.seed + 1000 * k + 500 * i, timing)
@@ -345,6 +388,7 @@ def refine(
         fine_tune(student, anchor, data, config, seed=k, targets=targets, log=log)
         if work_dir is not None:
             _save_round(work_dir, k, rounds[-1], student)
+        log(f"refine: round {k + 1} took {time.monotonic() - started:.0f} s")
     return student
 
 
