@@ -224,7 +224,7 @@ def test_bad_input_is_a_clear_error():
 
 def test_the_shield_cuts_the_pretrained_policys_collisions():
     """The same 128 worlds (the simulation is deterministic) with and without the shield.
-    128 rather than 64: the refined student collides in only 5 of the first 64 (10 of 128)."""
+    128 rather than 64: the refined student collides in only 6 of the first 64 (13 of 128)."""
     policy = asyncnav.load_policy("pretrained")
     plain = evaluate(policy, trials=128, seed=777, timing="async")
     shielded = evaluate(policy, trials=128, seed=777, timing="async", shield=SafetyShield())

@@ -128,8 +128,8 @@ def test_evaluation_reports_the_rates_and_exports_load(tmp_path):
 def test_the_pretrained_policy_flies_the_table_i_setting():
     """Opt-in (-m slow): the shipped policy on 128 evaluation worlds; BENCHMARKS.md has 1000."""
     result = evaluate(load_policy("pretrained"), trials=128, timing="ideal", seed=12345)
-    # 92.9 % (ideal) on the 1000 worlds (91.4 % on these 128; the previous file: 93.5 and
-    # 92.2 %; S9: 85.9 and 80.5 %); 128 worlds have a standard error of 2.5-3.5 points.
+    # 94.4 % (ideal) on the 1000 worlds (91.4 % on these 128; the ninth session's file: 93.5
+    # and 92.2 %; S9: 85.9 and 80.5 %); 128 worlds have a standard error of 2.5-3.5 points.
     assert result["success_rate"] >= 0.84, result
 
 

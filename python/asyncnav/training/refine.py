@@ -20,10 +20,10 @@ radius. This stage uses no labels. Each round:
 The penalty reads only what the policy reads (pseudo-image, state, AoI), with the shield's
 forward model of the velocity tracking. The rounds matter: one fine-tune alone moves the
 student to states it was never fitted on (at rest near prisms, or backing up) and it flies
-worse there; fitted again on those states it flies better than the anchor. Seven rounds
-took S9 from 86.9 / 85.9 % (async / ideal, 1000 test worlds) to 93.2 / 92.9 %: the shipped
+worse there; fitted again on those states it flies better than the anchor. Eight rounds
+took S9 from 86.9 / 85.9 % (async / ideal, 1000 test worlds) to 93.3 / 94.4 %: the shipped
 file (BENCHMARKS.md, eighth to tenth sessions). A round costs 4-6 min on two cores, 6-7 with
-the ideal flight; the defaults take 41 min.
+the ideal flight; the defaults take 47 min.
 """
 
 from __future__ import annotations
@@ -153,10 +153,11 @@ def goal_penalty(
 class RefineConfig:
     """One refinement (module docstring). Radii in m, the learning rate per AdamW step."""
 
-    #: Seven (BENCHMARKS.md, eighth to tenth sessions): rounds 5 and 6 gained 1.5 and 0.5
-    #: points async on the selection worlds; with 256-env flights seven take 41 min, so the
-    #: recipe (imitation's 124 min first) stays inside the 3-hour budget.
-    rounds: int = 7
+    #: Eight (BENCHMARKS.md, eighth to tenth sessions): with the goal term, the eighth round
+    #: gained 1.1 / -0.1 points (async / ideal) on the selection worlds over the seventh; with
+    #: 256-env flights the eight take 47 min, so the recipe (imitation's 124 min first)
+    #: stays inside the 3-hour budget.
+    rounds: int = 8
     #: Flights per round: envs x steps control steps at 100 Hz with async 10 Hz perception,
     #: v_des drawn. 256 envs fly the 1.02 M steps in half the time 64 envs take (the policy's
     #: per-call overhead is shared): 40 s each, some four 20 m episodes.
@@ -164,7 +165,7 @@ class RefineConfig:
     steps: int = 4000
     #: The last this many rounds (all, if more) fly as much again with ideal timing (100 Hz
     #: perception, AoI 0), the Table I setting the async flights never show the student.
-    ideal_rounds: int = 3
+    ideal_rounds: int = 4
     v_des: tuple[float, float] = (1.75, 3.25)
     seed: int = 5000
     #: Which states are kept: those the shield at flag_radius would change, 1 in keep others.
