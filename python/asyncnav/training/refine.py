@@ -422,10 +422,9 @@ def _finished_rounds(work_dir: Path, student: TEMPolicy, config: RefineConfig):
     finished = 0
     while finished < config.rounds and all(p.is_file() for p in _round_paths(work_dir, finished)):
         finished += 1
+    first = max(finished - config.pool_rounds, 0) if config.pool_rounds else 0
     rounds = []
-    for k in range(finished):
-        if config.pool_rounds and k < finished - config.pool_rounds:
-            continue
+    for k in range(first, finished):
         with np.load(_round_paths(work_dir, k)[0]) as f:
             data = {key: f[key] for key in ("image", "state", "aoi")}
             targets = AnchorTargets(
