@@ -1,4 +1,4 @@
-"""Ray casting on the issue's reference scene: asyncnav vs Open3D's RaycastingScene (Embree).
+"""Ray casting on a reference forest scene: asyncnav vs Open3D's RaycastingScene (Embree).
 
 Scene: a forest of 160 prisms over 40 x 20 m (density 0.2, sides 0.4..0.6 m, 10 m tall) on the
 ground, the sensor at 1.5 m inside it, one 20k-ray Mid-360-like frame, 20 m range. Prints the
@@ -117,8 +117,8 @@ def main() -> None:
     ap.add_argument(
         "--cold-switch",
         action="store_true",
-        help="time the first call after each thread-count change too (the pre-2026-12-14 "
-        "session-4 method: that call meets worker threads that are still starting)",
+        help="time the first call after each thread-count change too (by default one untimed "
+        "call follows each change: the first call meets worker threads that are still starting)",
     )
     args = ap.parse_args()
     world, dirs = reference_scene()

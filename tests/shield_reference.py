@@ -12,7 +12,8 @@ import math
 import numpy as np
 import torch
 
-from asyncnav.training.evaluate import make_eval_env, policy_action
+from asyncnav.evaluation.evaluate import make_eval_env
+from asyncnav.pilots.learned import policy_action
 
 
 def obstacle_points(p, image, state, aoi):

@@ -1,5 +1,5 @@
 """The student-against-teacher disagreement on the student's own flights, against pilots whose
-gap to the planner is known exactly."""
+gap to the planner is known exactly and against a recomputation from the recorded actions."""
 
 from __future__ import annotations
 
@@ -7,10 +7,15 @@ import math
 
 import numpy as np
 import pytest
+import torch
 
-from asyncnav.models.policy import TEMPolicy
-from asyncnav.training.diagnostics import disagreement
-from asyncnav.training.planner import ForestPlanner
+from asyncnav.envs.nav import ForestNavVectorEnv
+from asyncnav.evaluation.diagnostics import disagreement
+from asyncnav.models import TEMPolicy
+from asyncnav.pilots import ForestPlanner
+
+CONTROL_DT = 0.01  # s: ForestNav's 100 Hz control
+THRESHOLD, BEFORE_COLLISION_S = 0.3, 0.5  # disagreement's defaults
 
 
 class _Offset:
@@ -20,8 +25,105 @@ class _Offset:
     def __init__(self, offset):
         self.planner, self.offset = ForestPlanner(), np.float32(offset)
 
-    def act_in(self, env, obs):
-        return np.clip(self.planner.act_in(env, obs) + self.offset, -1.0, 1.0)
+    def reset(self):
+        self.planner.reset()
+
+    def act(self, obs, env):
+        return np.clip(self.planner.act(obs, env) + self.offset, -1.0, 1.0)
+
+
+class _Jittery:
+    """The planner's action, pushed forward and jittered by seeded noise (action units): wide
+    gaps, lateral reversals and crashes, the same on every flight after ``reset``."""
+
+    def __init__(self, seed=0, forward=0.3, noise=0.4):
+        self.planner, self.seed, self.forward, self.noise = ForestPlanner(), seed, forward, noise
+        self.reset()
+
+    def reset(self):
+        self.planner.reset()
+        self.rng = np.random.default_rng(self.seed)
+
+    def act(self, obs, env):
+        a = self.planner.act(obs, env) + self.rng.normal(0.0, self.noise, (len(obs["state"]), 3))
+        a[:, 0] += self.forward
+        return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+
+class _Recorder:
+    """Flies ``inner`` and keeps, per control step, the observation it was given and the
+    actions it returned."""
+
+    def __init__(self, inner):
+        self.inner, self.obs, self.actions = inner, [], []
+
+    def reset(self):
+        self.inner.reset()
+        self.obs, self.actions = [], []
+
+    def act(self, obs, env):
+        action = np.array(self.inner.act(obs, env), np.float32)
+        self.obs.append({k: np.array(v) for k, v in obs.items()})
+        self.actions.append(action.copy())
+        return action
+
+
+def replay(actions, seed, density, speed=2.5, **env_kwargs):
+    """Fly the recorded actions (T, N, 3) again in the worlds disagreement flies (async 10 Hz
+    by default): the observations each step was decided on (T entries), which env crashed at
+    each step (T, N) and the outcome codes of the episodes that ended."""
+    env = ForestNavVectorEnv(
+        actions.shape[1], seed=seed, density=density, v_des=(speed, speed), **env_kwargs
+    )
+    obs, _ = env.reset(seed=seed)
+    seen, crashed, outcomes = [], [], []
+    for a in actions:
+        seen.append({k: v.copy() for k, v in obs.items()})
+        obs, _, term, trunc, info = env.step(a)
+        crashed.append(info["collision"] & (term | trunc))
+        outcomes += info["outcome"][term | trunc].tolist()
+    env.close()
+    return seen, np.array(crashed), outcomes
+
+
+def reference_metrics(actions, labels, crashed):
+    """disagreement's figures from the recorded student actions and teacher labels (T, N, 3)
+    and crash flags (T, N), by explicit loops over steps and envs."""
+    steps, envs = crashed.shape
+    gaps = np.zeros((steps, envs))
+    reversal = np.zeros((steps, envs), bool)
+    for t in range(steps):
+        for n in range(envs):
+            a, b = actions[t, n].astype(np.float64), labels[t, n].astype(np.float64)
+            gaps[t, n] = max(abs(a[0] - b[0]), abs(a[1] - b[1]))
+            reversal[t, n] = (a[1] > 0 > b[1]) or (a[1] < 0 < b[1])
+    flat = sorted(gaps.ravel())
+    pos = 0.99 * (len(flat) - 1)  # the 99th percentile, linear between order statistics
+    lo = math.floor(pos)
+    p99 = flat[lo] + (pos - lo) * (flat[min(lo + 1, len(flat) - 1)] - flat[lo])
+    window = round(BEFORE_COLLISION_S / CONTROL_DT)
+    near = set()
+    for t, n in zip(*np.nonzero(crashed), strict=True):
+        near.update((s, n) for s in range(max(0, t - window), t + 1))
+    above = [(t, n) for t in range(steps) for n in range(envs) if gaps[t, n] > THRESHOLD]
+    return {
+        "steps": steps * envs,
+        "mean": sum(flat) / len(flat),
+        "p99": p99,
+        "fraction_above": len(above) / (steps * envs),
+        "reversal_fraction": sum(reversal[k] for k in above) / len(above) if above else math.nan,
+        "collisions": int(crashed.sum()),
+        "before_collision_mean": (sum(gaps[k] for k in near) / len(near) if near else math.nan),
+    }
+
+
+def assert_metrics(got, want, tol):
+    assert got.keys() == want.keys()
+    for k, w in want.items():
+        if isinstance(w, float) and math.isnan(w):
+            assert math.isnan(got[k]), k
+        else:
+            assert got[k] == pytest.approx(w, abs=tol), k
 
 
 def test_the_planner_agrees_with_itself():
@@ -32,10 +134,14 @@ def test_the_planner_agrees_with_itself():
 
 
 def test_a_forward_offset_is_measured_exactly_and_is_no_reversal():
-    # Forward labels stay below v_des / 5 m/s = 0.5, so 0.35 more is never clipped.
+    # Forward labels stay below v_des / 5 m/s = 0.5, so 0.35 more is never clipped. On a 2 m
+    # path every env reaches its goal: episodes that end without a crash are no collisions.
+    student = _Recorder(_Offset([0.35, 0.0, 0.0]))
     result = disagreement(
-        _Offset([0.35, 0.0, 0.0]), ForestPlanner(), num_envs=4, steps=60, seed=3, density=0.0
+        student, ForestPlanner(), num_envs=4, steps=150, seed=3, density=0.0, path_length=2.0
     )
+    outcomes = replay(np.array(student.actions), seed=3, density=0.0, path_length=2.0)[2]
+    assert len(outcomes) >= 4 and set(outcomes) == {1}  # goals only
     assert result["mean"] == pytest.approx(0.35, abs=1e-6)
     assert result["p99"] == pytest.approx(0.35, abs=1e-6)
     assert result["fraction_above"] == 1.0  # threshold 0.3
@@ -43,21 +149,52 @@ def test_a_forward_offset_is_measured_exactly_and_is_no_reversal():
     assert result["collisions"] == 0 and math.isnan(result["before_collision_mean"])
 
 
-def test_a_learned_student_is_flown_at_its_mode_and_measured_in_range():
-    result = disagreement(TEMPolicy(), ForestPlanner(), num_envs=3, steps=40, seed=4)
-    assert result["steps"] == 120
-    assert 0.0 <= result["mean"] <= result["p99"] <= 2.0
-    assert 0.0 <= result["fraction_above"] <= 1.0
+def test_every_figure_matches_a_recomputation_from_the_flown_actions():
+    """A jittery student in a dense forest: the figures equal the ones recomputed from what the
+    student and the teacher returned, with the crashes found by flying those actions again."""
+    student, teacher = _Recorder(_Jittery(seed=1)), _Recorder(ForestPlanner())
+    result = disagreement(student, teacher, num_envs=4, steps=200, seed=2, density=0.6)
+    actions, labels = np.array(student.actions), np.array(teacher.actions)
+    assert actions.shape == labels.shape == (200, 4, 3)
+    seen, crashed, _ = replay(actions, seed=2, density=0.6)
+    # The teacher was asked on the states the student flew into, step by step.
+    for t in range(200):
+        for k in ("image", "state", "aoi"):
+            np.testing.assert_array_equal(teacher.obs[t][k], seen[t][k], err_msg=f"{k} at {t}")
+    want = reference_metrics(actions, labels, crashed)
+    # The flights exercise every figure: crashes, gaps on either side of the threshold, and
+    # reversals among the large ones but not all of them.
+    assert want["collisions"] >= 2
+    assert 0.05 < want["fraction_above"] < 0.95
+    assert 0.0 < want["reversal_fraction"] < 1.0
+    assert_metrics(result, want, tol=1e-12)
 
 
-def test_crashes_are_found_and_the_steps_before_them_measured():
-    # Full speed forward (clipped to 1: 0.5 above the planner's forward label) into a dense
-    # forest: every env crashes within the 200 steps.
-    result = disagreement(
-        _Offset([1.0, 0.0, 0.0]), ForestPlanner(), num_envs=4, steps=200, seed=2, density=0.6
-    )
-    assert result["collisions"] >= 4
-    assert result["before_collision_mean"] > 0.3
+def test_a_learned_student_is_flown_at_its_mode():
+    """An untrained TEMPolicy (its Beta wide, so a sample is far from the mode): the actions
+    flown are the mode on each observation, the CNN seeing the frame that observation holds."""
+    torch.manual_seed(0)
+    policy = TEMPolicy()
+    teacher = _Recorder(ForestPlanner())
+    result = disagreement(policy, teacher, num_envs=3, steps=40, seed=4)
+    assert not policy.training  # flown in eval mode
+    labels = np.array(teacher.actions)
+    with torch.no_grad():
+        mode = np.array(
+            [
+                policy.act(
+                    policy.encode(torch.from_numpy(o["image"])),
+                    torch.from_numpy(o["state"]),
+                    torch.from_numpy(o["aoi"][:, 0]),
+                    deterministic=True,
+                )[0].numpy()
+                for o in teacher.obs
+            ]
+        )
+    seen, crashed, _ = replay(mode, seed=4, density=0.2)
+    for t in range(40):
+        np.testing.assert_allclose(teacher.obs[t]["state"], seen[t]["state"], atol=1e-4)
+    assert_metrics(result, reference_metrics(mode, labels, crashed), tol=1e-5)
 
 
 @pytest.mark.parametrize(

@@ -1,4 +1,4 @@
-"""Quadrotor dynamics and velocity controller (issue 4) against independent references.
+"""Quadrotor dynamics and velocity controller against independent references.
 
 References: an analytic free fall, conservation of angular momentum, and scipy's solve_ivp on a
 numpy implementation of the same rigid-body equations written here (not derived from the Rust).

@@ -77,20 +77,81 @@ def test_the_same_seed_reproduces_a_rollout_with_one_or_two_threads():
         np.testing.assert_array_equal(a, b)
 
 
+def _snapshot(venv):
+    """Everything the env shows of its state: observation, last transition, per-env info
+    (positions, outcomes, episode statistics), worlds, starts and goals, the drawn trace."""
+    batch = venv.batch
+    image, state, aoi = batch.observation()
+    snap = {"image": image, "state": state, "aoi": aoi}
+    snap.update(zip(("reward", "terminated", "truncated"), batch.transition(), strict=True))
+    snap.update({f"info.{k}": np.asarray(v) for k, v in batch.info().items()})
+    for i in range(venv.num_envs):
+        snap[f"boxes{i}"] = batch.boxes(i)
+        snap[f"start_goal{i}"] = np.asarray(batch.start_goal(i))
+    snap["trace"] = np.array(venv._trace.points)
+    return snap
+
+
+def _assert_same(a, b):
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
 def test_bad_actions_raise_and_change_nothing():
-    venv = ForestNavVectorEnv(2, seed=0)
-    obs, _ = venv.reset(seed=0)
-    with pytest.raises(ValueError, match=r"actions must be \(2, 3\)"):
-        venv.step(np.zeros((2, 2), np.float32))
-    bad = forward(2)
-    bad[1, 2] = np.nan
-    with pytest.raises(ValueError, match="actions must be finite"):
-        venv.step(bad)
-    obs2, *_ = venv.step(np.zeros((2, 3), np.float32))
-    env = ForestNavEnv()
+    # Two identical envs, flown the same 37 steps (mid-episode, between async frames); one then
+    # meets bad actions. Each must be refused with the state left untouched, so that the next
+    # good step of both envs is the same step.
+    venv, twin = ForestNavVectorEnv(2, seed=0), ForestNavVectorEnv(2, seed=0)
+    venv.reset(seed=0)
+    twin.reset(seed=0)
+    rng = np.random.default_rng(4)
+    for _ in range(37):
+        a = rng.uniform(-1, 1, (2, 3)).astype(np.float32)
+        venv.step(a)
+        twin.step(a)
+    before = _snapshot(venv)
+    _assert_same(before, _snapshot(twin))
+    nan_in_one_env = forward(2)
+    nan_in_one_env[1, 2] = np.nan
+    inf = forward(2)
+    inf[0, 0] = np.inf
+    bad = [
+        (np.zeros((2, 2), np.float32), r"actions must be \(2, 3\)"),
+        (np.zeros((3, 3), np.float32), r"actions must be \(2, 3\)"),
+        (np.zeros(3, np.float32), r"actions must be \(2, 3\)"),
+        (nan_in_one_env, "actions must be finite"),
+        (inf, "actions must be finite"),
+    ]
+    for action, message in bad:
+        with pytest.raises(ValueError, match=message):
+            venv.step(action)
+        _assert_same(_snapshot(venv), before)
+    good = rng.uniform(-1, 1, (2, 3)).astype(np.float32)
+    got, want = venv.step(good), twin.step(good)
+    for k in ("image", "state", "aoi"):
+        np.testing.assert_array_equal(got[0][k], want[0][k], err_msg=k)
+    for g, w in zip(got[1:4], want[1:4], strict=True):
+        np.testing.assert_array_equal(g, w)
+    assert got[4].keys() == want[4].keys()
+    for k in got[4]:
+        np.testing.assert_array_equal(got[4][k], want[4][k], err_msg=k)
+    _assert_same(_snapshot(venv), _snapshot(twin))
+
+    env, single_twin = ForestNavEnv(), ForestNavEnv()
     env.reset(seed=0)
-    with pytest.raises(ValueError, match=r"action must be \(3,\)"):
-        env.step(np.zeros(4, np.float32))
+    single_twin.reset(seed=0)
+    before = _snapshot(env.vector)
+    for action in (np.zeros(4, np.float32), np.zeros((1, 3), np.float32)):
+        with pytest.raises(ValueError, match=r"action must be \(3,\)"):
+            env.step(action)
+    with pytest.raises(ValueError, match="actions must be finite"):
+        env.step(np.array([0.5, np.nan, 0.0], np.float32))
+    _assert_same(_snapshot(env.vector), before)
+    got, want = env.step(forward(1)[0]), single_twin.step(forward(1)[0])
+    np.testing.assert_array_equal(got[0]["state"], want[0]["state"])
+    np.testing.assert_array_equal(got[0]["image"], want[0]["image"])
+    assert got[1:4] == want[1:4]
 
 
 def run_until_end(venv, actions, limit=3000):

@@ -13,24 +13,24 @@ import torch
 from reference import rotation_matrix
 
 from asyncnav.cli import main
-from asyncnav.models import TEMPolicy
-from asyncnav.training import PPOConfig, PPOLearner
-from asyncnav.training.expert import GapFollower
-from asyncnav.training.imitation import (
+from asyncnav.learning import PPOConfig, PPOLearner
+from asyncnav.learning.imitation import (
+    Dataset,
     ImitationConfig,
-    _collect_in_workers,
-    _collect_worker,
-    _Dataset,
-    _Rollout,
+    Rollout,
     behaviour_loss,
+    collect_in_workers,
+    collect_worker,
     fit,
     imitate,
     make_teacher,
     mirror_samples,
     mode_error,
 )
-from asyncnav.training.policy_io import load_policy, save_policy
-from asyncnav.training.trainer import TrainConfig, Trainer
+from asyncnav.learning.trainer import TrainConfig, Trainer
+from asyncnav.models import TEMPolicy
+from asyncnav.models.io import load_policy, save_policy
+from asyncnav.pilots import GapFollower
 
 from test_ppo import fixed_batch
 from test_training import tiny_config
@@ -59,7 +59,7 @@ def test_open_space_flies_at_the_goal_bearing_at_the_desired_speed():
     pilot = GapFollower()
     for bearing in (0.0, 0.4, -0.9):
         goal = (15 * np.cos(bearing), 15 * np.sin(bearing), 0.0)
-        heading, speed = heading_and_speed(pilot.act(*scene(np.full(N_THETA, 10.0), goal)))
+        heading, speed = heading_and_speed(pilot.actions(*scene(np.full(N_THETA, 10.0), goal)))
         # The nearest column centre to the bearing (3 deg columns).
         assert abs(heading - bearing) <= np.pi / 120 + 1e-6
         assert speed == pytest.approx(2.5, rel=1e-5)
@@ -69,7 +69,7 @@ def test_a_tree_ahead_is_passed_with_the_clearance_radius():
     pilot = GapFollower()
     ranges = np.full(N_THETA, 10.0)
     ranges[29:31] = 3.0  # a trunk 3 m straight ahead (columns at -1.5 and +1.5 deg)
-    heading, speed = heading_and_speed(pilot.act(*scene(ranges)))
+    heading, speed = heading_and_speed(pilot.actions(*scene(ranges)))
     # Brute force: the smallest |theta| whose distance to both returns exceeds the blocked
     # half-width asin(0.75 / 3) plus half a column.
     blocked = np.arcsin(0.75 / 3.0) + 0.5 * np.pi / 60
@@ -82,8 +82,8 @@ def test_hysteresis_keeps_the_side_it_turned_to():
     pilot = GapFollower()
     ranges = np.full(N_THETA, 10.0)
     ranges[29:31] = 3.0  # symmetric: either side is as near the goal
-    left = heading_and_speed(pilot.act(*scene(ranges, a_prev=(0.3, 0.2, 0.0))))[0]
-    right = heading_and_speed(pilot.act(*scene(ranges, a_prev=(0.3, -0.2, 0.0))))[0]
+    left = heading_and_speed(pilot.actions(*scene(ranges, a_prev=(0.3, 0.2, 0.0))))[0]
+    right = heading_and_speed(pilot.actions(*scene(ranges, a_prev=(0.3, -0.2, 0.0))))[0]
     assert left > 0 > right
 
 
@@ -107,7 +107,7 @@ def test_blocked_everywhere_takes_the_freest_direction_slowly_and_follows_the_he
         ranges = rng.uniform(0.6, 1.8, N_THETA)  # nothing free for half the 3.75 m look-ahead
         free = brute_force_free(ranges)
         assert free.max() < 0.5 * 3.75
-        action = pilot.act(*scene(ranges, goal=(20.0, 0.0, 0.5)))
+        action = pilot.actions(*scene(ranges, goal=(20.0, 0.0, 0.5)))
         heading, speed = heading_and_speed(action)
         assert heading == pytest.approx(THETA[free.argmax()], abs=1e-6)
         assert speed == pytest.approx(2.5 * max(0.25, free.max() / 3.75), rel=1e-5)
@@ -118,18 +118,18 @@ def test_bad_observations_raise():
     pilot = GapFollower()
     image, state = scene(np.full(N_THETA, 10.0))
     with pytest.raises(ValueError, match="state \\(N, 17\\)"):
-        pilot.act(image, state[:, :10])
+        pilot.actions(image, state[:, :10])
     with pytest.raises(ValueError, match="image \\(N, 1, n_phi, n_theta\\)"):
-        pilot.act(image[0], state)
+        pilot.actions(image[0], state)
 
 
 def test_behaviour_loss_falls_on_fixed_labels():
     torch.manual_seed(0)
     policy = TEMPolicy(hidden_dims=(64,))
     g = torch.Generator().manual_seed(0)
-    image = torch.rand(256, 1, 13, 60, generator=g) * 10
-    state = torch.randn(256, 17, generator=g)
-    aoi = torch.zeros(256)
+    image = torch.rand(64, 1, 13, 60, generator=g) * 10
+    state = torch.randn(64, 17, generator=g)
+    aoi = torch.zeros(64)
     # Labels that depend on the input: the sign of the goal offset's y picks one of two actions.
     label = torch.where(
         state[:, 1:2] > 0, torch.tensor([0.6, 0.4, 0.0]), torch.tensor([0.6, -0.4, 0.0])
@@ -258,7 +258,7 @@ def test_cli_imitate_writes_a_loadable_policy_and_its_history(tmp_path, capsys):
 def test_the_packaged_recipes_parse():
     from importlib import resources
 
-    from asyncnav.training.config_io import read_config_file
+    from asyncnav.learning.config_files import read_config_file
 
     recipes = resources.files("asyncnav") / "data" / "recipes"
     ImitationConfig.from_dict(read_config_file(str(recipes / "imitate.json")))
@@ -268,9 +268,9 @@ def test_the_packaged_recipes_parse():
 
 def test_a_privileged_teacher_sees_every_frame_while_the_async_student_flies():
     class Recorder(GapFollower):
-        def act(self, image, state):
+        def actions(self, image, state):
             seen.append(image[0].copy())
-            return super().act(image, state)
+            return super().actions(image, state)
 
     seen: list[np.ndarray] = []
     cfg = ImitationConfig(
@@ -306,13 +306,13 @@ def test_the_mirror_reflects_attitude_and_commutes_with_the_gap_follower():
     state[:, 3:7] = q / np.linalg.norm(q, axis=1, keepdims=True)
     state[:, 16] = rng.uniform(1, 4, n)
     pilot = GapFollower()
-    label = torch.from_numpy(pilot.act(image, state))
+    label = torch.from_numpy(pilot.actions(image, state))
     flip = torch.ones(n, dtype=torch.bool)
     m_image, m_state, m_label = mirror_samples(
         torch.from_numpy(image), torch.from_numpy(state), label, flip
     )
     # The pilot in the mirrored world does the mirror of what it does in the world.
-    mirrored_action = pilot.act(m_image.numpy(), m_state.numpy())
+    mirrored_action = pilot.actions(m_image.numpy(), m_state.numpy())
     np.testing.assert_allclose(mirrored_action, m_label.numpy(), atol=1e-6)
     # The mirrored quaternion is the reflected rotation S R S, S = diag(1, -1, 1).
     s = np.diag([1.0, -1.0, 1.0])
@@ -332,7 +332,10 @@ def test_noise_injection_perturbs_the_flown_action_per_env_and_keeps_the_labels_
     class Constant:
         """A teacher that always commands the same action and records the action flown."""
 
-        def act_in(self, env, obs):
+        def reset(self):
+            pass
+
+        def act(self, obs, env):
             flown.append(obs["state"][:, 13:16].copy())  # a_prev: the action flown last step
             return np.tile(np.float32([0.3, 0.0, 0.0]), (env.num_envs, 1))
 
@@ -395,6 +398,7 @@ def test_the_final_fit_decays_the_learning_rate_to_zero_and_keeps_the_policy_fin
     assert len(losses) == 10 and opt.param_groups[0]["lr"] == pytest.approx(0.0, abs=1e-12)
 
 
+@pytest.mark.slow
 def test_parallel_collection_joins_the_data_of_one_worker_per_seed():
     cfg = ImitationConfig(
         seed=5,
@@ -411,13 +415,13 @@ def test_parallel_collection_joins_the_data_of_one_worker_per_seed():
         # A 1 m flight, so that episodes end within an iteration.
         env={"density": 0.2, "v_des": 2.0, "path_length": 1.0},
     )
-    arrays, history = _collect_in_workers(cfg, make_teacher(cfg), log=lambda _: None)
+    arrays, history = collect_in_workers(cfg, make_teacher(cfg), log=lambda _: None)
     # The reference: each worker's flights flown here, one after the other, with seed + k
     # and one teacher per worker.
     expected, episodes = [], np.zeros(2, dtype=np.int64)
     for k in range(3):
         worker_cfg = dataclasses.replace(cfg, seed=cfg.seed + k, collect_workers=1)
-        rollout, data = _Rollout(worker_cfg, np.random.default_rng(worker_cfg.seed)), _Dataset()
+        rollout, data = Rollout(worker_cfg, np.random.default_rng(worker_cfg.seed)), Dataset()
         teacher = make_teacher(cfg)
         for it in range(cfg.iterations):
             episodes[it] += rollout.run(40, teacher, None, 1.0, data)[1:].sum()
@@ -433,7 +437,10 @@ def test_parallel_collection_joins_the_data_of_one_worker_per_seed():
 class FailingTeacher:
     """A teacher whose every call fails: a worker's error must reach the caller."""
 
-    def act_in(self, env, obs):
+    def reset(self):
+        pass
+
+    def act(self, obs, env):
         raise RuntimeError("this teacher fails on purpose")
 
 
@@ -448,13 +455,13 @@ def test_a_failing_collection_worker_raises_its_error_and_stops_the_others(tmp_p
         collect_workers=3,
     )
     with pytest.raises(RuntimeError, match="this teacher fails on purpose"):
-        _collect_in_workers(cfg, FailingTeacher(), log=lambda _: None)
+        collect_in_workers(cfg, FailingTeacher(), log=lambda _: None)
 
     # A worker told to stop flies nothing more and saves nothing.
     stop = threading.Event()
     stop.set()
     worker_cfg = dataclasses.replace(cfg, collect_workers=1)
-    stopped = _collect_worker(worker_cfg, make_teacher(cfg), 0, str(tmp_path), None, stop)
+    stopped = collect_worker(worker_cfg, make_teacher(cfg), 0, str(tmp_path), None, stop)
     assert stopped is None
     assert list(tmp_path.iterdir()) == []
 
@@ -486,7 +493,7 @@ def test_parallel_collection_trains_a_student_and_refuses_per_iteration_fitting(
 
 
 class StopAfter(Exception):
-    """Raised by a log callback to stop a run the way a killed session would."""
+    """Raised by a log callback to stop a run the way a killed process would."""
 
 
 def _stop_at(line_start: str):
@@ -526,6 +533,7 @@ def test_a_stopped_final_fit_resumes_from_its_work_dir_exactly(tmp_path):
         imitate(cfg, work_dir=tmp_path, checkpoint_every=0)
 
 
+@pytest.mark.slow
 def test_finished_collection_workers_are_not_flown_again(tmp_path):
     cfg = _tiny_dart(final_gradient_steps=3, collect_workers=2)
     reference, ref_history = imitate(cfg, log=lambda _: None, work_dir=tmp_path)

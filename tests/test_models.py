@@ -154,8 +154,8 @@ def test_heading_offset_features_append_the_scaled_world_goal_offset():
 
 
 def test_old_policy_files_keep_body_frame_features(tmp_path):
-    from asyncnav.training.checkpoint import save_checkpoint
-    from asyncnav.training.policy_io import load_policy, load_weights_into
+    from asyncnav.learning.checkpoint import save_checkpoint
+    from asyncnav.models.io import load_policy, load_weights_into
 
     old = TEMPolicy(feature_frame="body")
     path = save_checkpoint(

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from asyncnav.envs.nav import ForestNavVectorEnv
-from asyncnav.training.evaluate import evaluate
-from asyncnav.training.planner import ForestPlanner, box_clearance, grid_clearance, visible_boxes
+from asyncnav.evaluation.evaluate import evaluate
+from asyncnav.pilots.planner import ForestPlanner, box_clearance, grid_clearance, visible_boxes
+from asyncnav.spec import DESIRED_SPEED, STATE, STATE_DIM
 
 
 def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -104,14 +105,14 @@ def test_a_sensing_planner_replans_on_schedule_and_knows_only_what_is_in_view():
     env = ForestNavVectorEnv(2, seed=5, v_des=2.5)
     obs, _ = env.reset(seed=5)
     planner = ForestPlanner(sensor_range=4.0, replan_s=0.05)
-    planner.act_in(env, obs)
+    planner.act(obs, env)
     first = planner._views[0][1]
     # A plan knows fewer prisms than the forest has: its grid is clear far ahead.
     full = ForestPlanner().plan(env.batch.boxes(0), *map(np.asarray, env.batch.start_goal(0)))
     assert (first.clearance < 0).sum() < (full.clearance < 0).sum()
     plans = [first]
     for _ in range(10):
-        obs, *_ = env.step(planner.act_in(env, obs))
+        obs, *_ = env.step(planner.act(obs, env))
         plans.append(planner._views[0][1])
     # 0.05 s = 5 control steps at 100 Hz: a new plan at the 5th and the 10th call after.
     renewed = [k for k in range(1, 11) if plans[k] is not plans[k - 1]]
@@ -152,10 +153,10 @@ def test_open_space_commands_the_goal_direction_at_the_desired_speed_in_the_head
     planner = ForestPlanner()
     start, goal = np.array([0.0, 0.0, 1.5]), np.array([10.0, 0.0, 1.5])
     plan = planner.plan(np.zeros((0, 7)), start, goal)
-    state = np.zeros(17)
-    state[16] = 2.0  # v_des
+    state = np.zeros(STATE_DIM)
+    state[DESIRED_SPEED] = 2.0
     for yaw in (0.0, np.pi / 2, -2.0):
-        state[3:7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+        state[STATE.quaternion] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
         command = planner._act_one(plan, np.array([2.0, 0.0, 1.2]), state)
         # World +x at speed 2, rotated into the heading frame (x forward, y left).
         expected = 2.0 * np.array([np.cos(-yaw), np.sin(-yaw)])
@@ -163,24 +164,24 @@ def test_open_space_commands_the_goal_direction_at_the_desired_speed_in_the_head
         assert command[2] == pytest.approx(planner.height_gain * 0.3)
 
 
-def test_act_in_gives_one_bounded_action_per_env_and_replans_each_episode():
+def test_act_gives_one_bounded_action_per_env_and_replans_each_episode():
     env = ForestNavVectorEnv(4, seed=5, v_des=2.5)
     obs, _ = env.reset(seed=5)
     planner = ForestPlanner()
-    actions = planner.act_in(env, obs)
+    actions = planner.act(obs, env)
     assert actions.shape == (4, 3) and actions.dtype == np.float32
     assert np.all(np.abs(actions) <= 1.0)
     first = {n: planner._plans[n][0] for n in range(4)}
     env.reset(seed=6)
-    planner.act_in(env, obs)
+    planner.act(obs, env)
     assert all(planner._plans[n][0] != first[n] for n in range(4))
     env.close()
 
 
 def test_the_planner_flies_through_forests():
     result = evaluate(ForestPlanner(), trials=16, seed=9, num_envs=16)
-    # 98.4 % of 128 worlds of seed 777 and 98.9 % of the 1000 test worlds (BENCHMARKS.md); 16
-    # worlds leave room for two failures (at 2 % a third comes with probability under 1 %).
+    # The planner fails about 2 % of these worlds (BENCHMARKS.md); 16 worlds leave room for two
+    # failures (at 2 % a third comes with probability under 1 %).
     assert result["success_rate"] >= 14 / 16
     assert result["mean_speed"] > 2.0
 
@@ -188,7 +189,10 @@ def test_the_planner_flies_through_forests():
 class _Sideways:
     """A scripted pilot that flies forward and to the left, whatever it sees."""
 
-    def act_in(self, env, obs):
+    def reset(self):
+        pass
+
+    def act(self, obs, env):
         return np.tile(np.float32([0.3, 0.6, 0.0]), (env.num_envs, 1))
 
 

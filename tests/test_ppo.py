@@ -3,9 +3,9 @@
 import pytest
 import torch
 
+from asyncnav.learning import PPOConfig, PPOLearner, RolloutBatch, RunningMeanStd, compute_gae
 from asyncnav.models import TEMPolicy
 from asyncnav.models.policy import BetaActionHead
-from asyncnav.training import PPOConfig, PPOLearner, RolloutBatch, RunningMeanStd, compute_gae
 
 
 def brute_force_gae(r, v, nv, term, end, gamma, lam):

@@ -10,9 +10,7 @@ import torch
 from shield_reference import record_shielded_flights
 from test_safety import observation, put_return
 
-from asyncnav.safety import SafetyShield
-from asyncnav.training.policy_io import load_policy
-from asyncnav.training.refine import (
+from asyncnav.learning.refine import (
     RefineConfig,
     clearance_penalty,
     collect_states,
@@ -21,6 +19,8 @@ from asyncnav.training.refine import (
     path_clearance,
     refine,
 )
+from asyncnav.models.io import load_policy
+from asyncnav.safety import SafetyShield
 
 # Two async-only rounds, then one with ideal flights too, each fitted on its own and the
 # previous round's states: every path of the loop runs.

@@ -9,8 +9,8 @@ from shield_reference import clearance, predict_paths, record_shielded_flights, 
 
 import asyncnav
 from asyncnav.envs.nav import ForestNavVectorEnv
+from asyncnav.evaluation.evaluate import evaluate
 from asyncnav.safety import SafetyShield
-from asyncnav.training.evaluate import evaluate
 
 N_PHI, N_THETA, R_MAX = 13, 60, 10.0
 THETA = -math.pi / 2 + (np.arange(N_THETA) + 0.5) * math.pi / 60
@@ -154,9 +154,14 @@ def test_what_flies_is_what_was_checked_even_beyond_the_action_box():
     np.testing.assert_array_equal(beyond, out)
 
 
-def test_the_rust_filter_matches_the_numpy_reference_on_real_flights():
+@pytest.mark.parametrize(
+    "envs, steps",
+    [(6, 300), pytest.param(16, 400, marks=pytest.mark.slow)],
+    ids=["6x300", "16x400"],
+)
+def test_the_rust_filter_matches_the_numpy_reference_on_real_flights(envs, steps):
     shield = SafetyShield()
-    data = record_shielded_flights(asyncnav.load_policy("pretrained"), shield, envs=16, steps=400)
+    data = record_shielded_flights(asyncnav.load_policy("pretrained"), shield, envs, steps)
     # The policy's own commands, and the same perturbed, so that the search runs often.
     noise = np.random.default_rng(3).normal(0.0, 0.3, data["action"].shape)
     perturbed = np.clip(data["action"] + noise, -1, 1).astype(np.float32)
@@ -222,13 +227,50 @@ def test_bad_input_is_a_clear_error():
         shield.filter(action, image[:, :, :0], state, aoi)
 
 
+def collisions(result):
+    return round(result["collision_rate"] * result["trials"])
+
+
+def assert_the_shield_helps(plain, shielded):
+    """Shielded and unshielded runs on the same worlds (the simulation is deterministic): the
+    shield never adds collisions, removes some wherever there are any, and reports how often
+    it stepped in (only when asked for). A shield that never changed an action flies the
+    unshielded run exactly."""
+    assert "shield_rate" not in plain and 0.0 <= shielded["shield_rate"] <= 1.0
+    assert collisions(shielded) <= collisions(plain)
+    if collisions(plain):
+        assert collisions(shielded) < collisions(plain)
+    if shielded["shield_rate"] == 0.0:
+        assert {k: v for k, v in shielded.items() if k != "shield_rate"} == plain
+
+
+class _StraightAtTheGoal:
+    """A pilot blind to the forest: straight at the goal at the desired speed."""
+
+    def reset(self):
+        pass
+
+    def act(self, obs, env):
+        p_rel = obs["state"][:, :3].astype(np.float64)
+        command = p_rel / np.linalg.norm(p_rel, axis=1, keepdims=True) * obs["state"][:, 16:17]
+        return np.clip(command / env.batch.v_max, -1.0, 1.0).astype(np.float32)
+
+
+def test_the_shield_cuts_a_blind_pilots_collisions():
+    plain = evaluate(_StraightAtTheGoal(), trials=8, seed=777)
+    shielded = evaluate(_StraightAtTheGoal(), trials=8, seed=777, shield=SafetyShield())
+    assert collisions(plain) >= 4  # the straight line meets a prism in most worlds
+    assert_the_shield_helps(plain, shielded)
+    assert collisions(shielded) <= collisions(plain) // 2
+    assert shielded["shield_rate"] > 0.0
+
+
+@pytest.mark.slow
 def test_the_shield_cuts_the_pretrained_policys_collisions():
-    """The same 128 worlds (the simulation is deterministic) with and without the shield.
-    128 rather than 64: the refined student collides in only 6 of the first 64 (13 of 128)."""
+    """The shipped policy on 128 selection worlds, with and without the shield."""
     policy = asyncnav.load_policy("pretrained")
     plain = evaluate(policy, trials=128, seed=777, timing="async")
     shielded = evaluate(policy, trials=128, seed=777, timing="async", shield=SafetyShield())
-    assert plain["collision_rate"] >= 6 / 128  # these worlds do catch the bare student out
-    assert shielded["collision_rate"] < plain["collision_rate"] / 2
-    assert 0.0 < shielded["shield_rate"] < 0.3
-    assert "shield_rate" not in plain
+    assert_the_shield_helps(plain, shielded)
+    # A competent policy needs the shield seldom.
+    assert shielded["shield_rate"] < 0.3

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 
 import numpy as np
@@ -10,11 +11,11 @@ import torch
 
 from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.errors import CheckpointError
+from asyncnav.evaluation.evaluate import evaluate
+from asyncnav.learning.checkpoint import load_checkpoint, save_checkpoint
+from asyncnav.learning.trainer import TrainConfig, Trainer
 from asyncnav.models import TEMPolicy
-from asyncnav.training.checkpoint import load_checkpoint, save_checkpoint
-from asyncnav.training.evaluate import evaluate
-from asyncnav.training.policy_io import export_policy, load_policy
-from asyncnav.training.trainer import TrainConfig, Trainer
+from asyncnav.models.io import export_policy, load_policy
 
 
 def tiny_config(tmp_path, **kw):
@@ -64,7 +65,91 @@ def test_tampered_truncated_and_foreign_files_are_refused(tmp_path):
         load_checkpoint(tmp_path / "missing.pt")
 
 
-def test_resume_continues_identically(tmp_path):
+def assert_identical(got, want, where="state"):
+    """Nested dicts, lists and tensors equal bit for bit (same dtypes and shapes)."""
+    if isinstance(want, torch.Tensor):
+        assert isinstance(got, torch.Tensor), where
+        torch.testing.assert_close(got, want, rtol=0, atol=0, msg=where)
+    elif isinstance(want, dict):
+        assert isinstance(got, dict) and got.keys() == want.keys(), where
+        for k in want:
+            assert_identical(got[k], want[k], f"{where}[{k!r}]")
+    elif isinstance(want, list | tuple):
+        assert isinstance(got, list | tuple) and len(got) == len(want), where
+        for i, (g, w) in enumerate(zip(got, want, strict=True)):
+            assert_identical(g, w, f"{where}[{i}]")
+    else:
+        assert got == want, where
+
+
+def differs(a, b) -> bool:
+    try:
+        assert_identical(a, b)
+    except AssertionError:
+        return True
+    return False
+
+
+RESUMED_STATE = (
+    "model",
+    "optimizer",
+    "value_normalizer",
+    "stage",
+    "stage_steps",
+    "updates",
+    "recent",
+    "torch_rng",
+    "generator",
+)
+
+
+def test_a_resumed_trainer_holds_the_state_it_was_saved_with(tmp_path):
+    fresh = copy.deepcopy(Trainer(tiny_config(tmp_path / "fresh"), log=False).state())
+    first = Trainer(tiny_config(tmp_path), log=False)
+    first.update_once()
+    first.update_once()  # stage I's 64 steps are spent: the curriculum moves on to async
+    first.recent.extend([1, 0, 1])  # a success window to carry over
+    saved = copy.deepcopy(first.state())
+    save_checkpoint(first.checkpoint_path, first.state())
+    torch.manual_seed(1234)  # another process's RNG state: the resume must restore its own
+    resumed = Trainer(tiny_config(tmp_path), resume=True, log=False)
+    got = resumed.state()
+    for key in RESUMED_STATE:
+        # Each part of the saved state differs from a new trainer's, so a resume that left
+        # any part at its initial value would fail here.
+        assert differs(saved[key], fresh[key]), key
+        assert_identical(got[key], saved[key], key)
+    assert resumed.stage == 1 and resumed.updates == 2 and resumed.stage_steps == [64, 0]
+
+
+def test_a_resumed_trainer_makes_the_update_the_saving_one_would_have_made(tmp_path):
+    """From the same checkpoint and the same rollout worlds, the resumed trainer's next update
+    is bit for bit the one the saving trainer makes: the action samples (torch's RNG), the
+    minibatch order (the trainer's generator), the value normaliser's targets and AdamW's
+    moments all carry over."""
+    first = Trainer(tiny_config(tmp_path), log=False)
+    first.update_once()
+    saved_rng = torch.get_rng_state()
+    save_checkpoint(first.checkpoint_path, first.state())
+    resumed = Trainer(tiny_config(tmp_path), resume=True, log=False)
+    # The saving trainer flies the next rollout on the worlds the resumed one meets.
+    first.collector = first._collector()
+    resumed.update_once()
+    torch.set_rng_state(saved_rng)
+    first.update_once()
+    assert_identical(resumed.state(), first.state())
+    for p, q in zip(first.policy.parameters(), resumed.policy.parameters(), strict=True):
+        torch.testing.assert_close(q, p, rtol=0, atol=0)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=AssertionError,
+    reason="the checkpoint holds no env state: a resumed trainer draws new rollout worlds "
+    "(its rollout seed moves with the update count) instead of flying on the episodes the "
+    "saving trainer was in the middle of",
+)
+def test_training_on_from_a_checkpoint_matches_training_straight_through(tmp_path):
     straight = Trainer(tiny_config(tmp_path / "a"), log=False)
     straight.update_once()
     straight.update_once()
@@ -72,15 +157,11 @@ def test_resume_continues_identically(tmp_path):
     first.update_once()
     save_checkpoint(first.checkpoint_path, first.state())
     resumed = Trainer(tiny_config(tmp_path / "b"), resume=True, log=False)
-    # The resumed run keeps the trained weights, optimiser state and counters...
-    for p, q in zip(first.policy.parameters(), resumed.policy.parameters(), strict=True):
-        torch.testing.assert_close(p, q)
-    assert resumed.updates == 1 and resumed.stage_steps == first.stage_steps
-    # ...and its next update is the one the uninterrupted run made from the same state, up to
-    # the worlds of the new rollout (which the resumed collector draws afresh).
     resumed.update_once()
     assert resumed.updates == straight.updates == 2
     assert resumed.stage_steps == straight.stage_steps
+    for p, q in zip(straight.policy.parameters(), resumed.policy.parameters(), strict=True):
+        torch.testing.assert_close(q, p, rtol=0, atol=0)
 
 
 def test_the_curriculum_moves_from_ideal_to_async(tmp_path):
@@ -128,8 +209,8 @@ def test_evaluation_reports_the_rates_and_exports_load(tmp_path):
 def test_the_pretrained_policy_flies_the_table_i_setting():
     """Opt-in (-m slow): the shipped policy on 128 evaluation worlds; BENCHMARKS.md has 1000."""
     result = evaluate(load_policy("pretrained"), trials=128, timing="ideal", seed=12345)
-    # 94.4 % (ideal) on the 1000 worlds (91.4 % on these 128; the ninth session's file: 93.5
-    # and 92.2 %; S9: 85.9 and 80.5 %); 128 worlds have a standard error of 2.5-3.5 points.
+    # The floor sits about three standard errors (2.5-3.5 points on 128 worlds) below the
+    # shipped policy's ideal-timing rate in BENCHMARKS.md.
     assert result["success_rate"] >= 0.84, result
 
 
@@ -165,6 +246,7 @@ def test_configs_load_from_json_and_toml(tmp_path):
     assert (t.num_envs, t.rollout_steps, t.ppo) == (5, 4, {"clip": 0.2})
 
 
+@pytest.mark.slow
 def test_a_tiny_run_learns_to_reach_a_goal_in_an_empty_world(tmp_path):
     """PPO end to end on a trivial task: 2 m straight to the goal, no obstacles. The random
     initial policy hovers (timeouts); after 80 updates (82k steps, under a minute on one core)

@@ -17,19 +17,23 @@ def get_num_threads() -> int:
 # --- pillar ---
 
 class PillarGrid:
-    """Spherical pillar grid (paper Eq. 1-2); angles in rad, ranges in m; shape (n_phi, n_theta)."""
+    """Spherical pillar grid (paper Eq. 1-2); angles in rad, ranges in m; shape (n_phi, n_theta).
+
+    A bound left out or None is the default grid's: theta [-pi/2, pi/2) in pi/60 steps, phi
+    [35, 100) deg in pi/36 steps, ranges 0.1..10 m, shape (13, 60).
+    """
 
     def __init__(
         self,
         *,
-        theta_min: float = ...,
-        theta_max: float = ...,
-        dtheta: float = ...,
-        phi_min: float = ...,
-        phi_max: float = ...,
-        dphi: float = ...,
-        r_min: float = 0.1,
-        r_max: float = 10.0,
+        theta_min: float | None = None,
+        theta_max: float | None = None,
+        dtheta: float | None = None,
+        phi_min: float | None = None,
+        phi_max: float | None = None,
+        dphi: float | None = None,
+        r_min: float | None = None,
+        r_max: float | None = None,
     ) -> None: ...
     @property
     def theta_min(self) -> float: ...
@@ -91,16 +95,18 @@ class World:
     @staticmethod
     def forest(
         *,
-        length: float = 20.0,
-        width: float = 10.0,
-        density: float = 0.2,
-        side: tuple[float, float] = (0.4, 0.6),
-        height: tuple[float, float] = (3.0, 6.0),
-        keep_clear: Sequence[tuple[float, float, float]] = (),
-        seed: int = 0,
+        length: float | None = None,
+        width: float | None = None,
+        density: float | None = None,
+        side: tuple[float, float] | None = None,
+        height: tuple[float, float] | None = None,
+        keep_clear: Sequence[tuple[float, float, float]] | None = None,
+        seed: int | None = None,
     ) -> World:
         """round(density * length * width) prisms over x in [0, length], y in [-width/2,
-        width/2], none touching a keep-clear disc (x, y, radius); same seed, same forest."""
+        width/2], none touching a keep-clear disc (x, y, radius); same seed, same forest.
+        Defaults (None): 20 x 10 m, 0.2 prisms/m^2, sides 0.4..0.6 m, heights 3..6 m, no
+        keep-clear disc, seed 0."""
     @property
     def boxes(self) -> _F32:
         """(M, 7): static boxes, then moving boxes at the current time."""
@@ -137,22 +143,28 @@ class World:
 _Worlds = World | Sequence[World]
 
 class Lidar:
-    """A simulated LiDAR: "mid360" (Livox Mid-360-like non-repetitive pattern) or "grid"."""
+    """A simulated LiDAR: "mid360" (Livox Mid-360-like non-repetitive pattern) or "grid".
+
+    A keyword left out or None takes the sensor's default: 10 Hz, 200,000 points/s, ranges
+    0.1..40 m, no noise or dropout, mounted at the body origin, seed 0; the grid's azimuth
+    (-pi/2, pi/2, pi/60) and elevation (-10, 55, 5) deg, one ray per pillar of the default
+    image grid (the default PillarGrid's, as ``image_grid``).
+    """
 
     def __init__(
         self,
         pattern: str = "mid360",
         *,
-        rate_hz: float = 10.0,
-        points_per_second: float = 200_000,
-        min_range: float = 0.1,
-        max_range: float = 40.0,
-        range_noise_std: float = 0.0,
-        dropout: float = 0.0,
+        rate_hz: float | None = None,
+        points_per_second: float | None = None,
+        min_range: float | None = None,
+        max_range: float | None = None,
+        range_noise_std: float | None = None,
+        dropout: float | None = None,
         mount: tuple[_ArrayLike, _ArrayLike] | None = None,
-        seed: int = 0,
-        azimuth: tuple[float, float, float] = ...,
-        elevation: tuple[float, float, float] = ...,
+        seed: int | None = None,
+        azimuth: tuple[float, float, float] | None = None,
+        elevation: tuple[float, float, float] | None = None,
         image_grid: tuple[float, float, float, float, float, float, float, float] | None = None,
     ) -> None: ...
     @property
@@ -276,8 +288,9 @@ class QuadrotorBatch:
         params: QuadrotorParams | None = None,
         physics_dt: float = 0.01,
         seed: int = 0,
-        integrator: str = "rk4",
-    ) -> None: ...
+        integrator: str | None = None,
+    ) -> None:
+        """``integrator``: "rk4" (the default, None) or "semi_implicit_euler"."""
     def reset(
         self,
         positions: ArrayLike,
@@ -329,10 +342,58 @@ class QuadrotorBatch:
 
 # --- navigation simulator (used by asyncnav.envs) ---
 
-class NavBatch:
-    """N navigation envs stepped together in Rust; see asyncnav.envs.nav for the gymnasium API."""
+STATE_DIM: int
+"""Width of the observation's state vector (17)."""
+STATE_LAYOUT: dict[str, tuple[int, int]]
+"""{quantity: (start, stop)} of the state vector: goal_offset (body frame, m), quaternion
+(w, x, y, z, world-from-body), velocity (body, m/s), angular_velocity (body, rad/s),
+previous_action ([-1, 1]), desired_speed (m/s)."""
+OUTCOMES: dict[int, str]
+"""{code: name} of the ways an episode ends, as ``NavBatch.info()["outcome"]`` reports them
+(0 while it runs): {1: "goal", 2: "collision", 3: "limit", 4: "timeout"}."""
+REWARD_TERMS: tuple[str, ...]
+"""Names of the columns of ``NavBatch.info()["reward_terms"]``."""
 
-    def __init__(self, num_envs: int, **kwargs: object) -> None: ...
+def nav_defaults() -> dict[str, object]:
+    """Every NavBatch keyword's default, keyed by keyword (the simulator's own defaults)."""
+
+class NavBatch:
+    """N navigation envs stepped together in Rust; see asyncnav.envs.nav for the gymnasium API.
+
+    Every keyword left out or None takes its default from :func:`nav_defaults`. Lengths in m,
+    speeds in m/s, times in s, rates in Hz.
+    """
+
+    def __init__(
+        self,
+        num_envs: int,
+        *,
+        seed: int | None = None,
+        timing: str | None = None,
+        control_hz: float | None = None,
+        perception_hz: float | None = None,
+        latency: tuple[float, float] | None = None,
+        latency_distribution: str | None = None,
+        drop_prob: float | None = None,
+        path_length: float | None = None,
+        width: float | None = None,
+        density: float | None = None,
+        side: tuple[float, float] | None = None,
+        height: tuple[float, float] | None = None,
+        v_des: tuple[float, float] | None = None,
+        lidar: str | None = None,
+        range_noise_std: float | None = None,
+        dropout: float | None = None,
+        physics_dt: float | None = None,
+        v_max: tuple[float, float, float] | None = None,
+        goal_radius: float | None = None,
+        vehicle_radius: float | None = None,
+        lateral: float | None = None,
+        flight_half_width: float | None = None,
+        reward_weights: tuple[float, float, float, float] | None = None,
+        terminal_rewards: tuple[float, float, float] | None = None,
+        randomize_vehicle: bool | None = None,
+    ) -> None: ...
     @property
     def num_envs(self) -> int: ...
     @property

@@ -1,111 +1,171 @@
-"""The ``asyncnav`` command line."""
+"""The ``asyncnav`` command line: demo, fly, eval, train, imitate and refine."""
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 from collections.abc import Sequence
 
+_POLICY_SOURCES = (
+    "'pretrained' (the shipped policy), a policy file or a training checkpoint, or a scripted "
+    "pilot: 'gap' (the gap follower) or 'planner' (the privileged planner, sees the true world)"
+)
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``asyncnav`` console script; returns the exit status."""
-    parser = argparse.ArgumentParser(prog="asyncnav", description=__doc__)
+
+class _Help(argparse.HelpFormatter):
+    """Help that shows an option's default where it has one (not for flags or None)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if not (default is None or default is False or default == argparse.SUPPRESS):
+            text += " (default: %(default)s)"
+        return text
+
+
+#: The note of the commands whose options fall back to a config file's fields.
+_CONFIG_NOTE = "An option not given takes its value from --config, else the config's default."
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="asyncnav", description=__doc__, formatter_class=_Help)
     parser.add_argument("--version", action="store_true", help="print the version and exit")
-    commands = parser.add_subparsers(dest="command")
-    demo = commands.add_parser(
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND")
+    _add_demo(commands)
+    _add_fly(commands)
+    _add_eval(commands)
+    _add_train(commands)
+    _add_imitate(commands)
+    _add_refine(commands)
+    return parser
+
+
+def _command(commands, name: str, help: str, note: str = "") -> argparse.ArgumentParser:
+    description = f"{help}. {note}" if note else help
+    return commands.add_parser(name, help=help, description=description, formatter_class=_Help)
+
+
+def _add_demo(commands) -> None:
+    p = _command(
+        commands,
         "demo",
-        help="pillarize a LiDAR frame, evaluate the pretrained policy, picture a few flights",
+        "pillarize a LiDAR frame, evaluate the pretrained policy, picture a few flights",
     )
-    demo.add_argument("--rays", type=int, default=20_000, help="rays in the frame (default 20000)")
-    demo.add_argument("--repeats", type=int, default=200, help="timing repeats (default 200)")
-    demo.add_argument("--trials", type=int, default=50, help="episodes per timing (default 50)")
-    demo.add_argument("--out", default="asyncnav-demo", help="folder for flights.png / flight.gif")
-    fly = commands.add_parser(
-        "fly", help="fly one ForestNav episode with a pilot; write flight.png and flight.gif"
+    p.add_argument("--rays", type=int, default=20_000, help="rays in the generated LiDAR frame")
+    p.add_argument("--repeats", type=int, default=200, help="repeats of the pillarize timing")
+    p.add_argument("--trials", type=int, default=50, help="episodes per row of the table")
+    p.add_argument("--out", default="asyncnav-demo", help="folder for flights.png and flight.gif")
+
+
+def _add_env_flags(p: argparse.ArgumentParser, timings: Sequence[str]) -> None:
+    p.add_argument("--timing", choices=list(timings), default=timings[0], help="perception timing")
+    p.add_argument("--speed", type=float, default=2.5, help="desired speed, m/s")
+    p.add_argument("--density", type=float, default=0.2, help="prisms per m^2")
+
+
+def _add_shield_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--shield",
+        action="store_true",
+        help="pass every action through asyncnav.safety.SafetyShield, a filter on the policy's "
+        "own pseudo-image and state (not part of the paper's system)",
     )
-    fly.add_argument(
-        "--pilot",
-        default="pretrained",
-        help="'pretrained', 'gap' or 'planner' (scripted; the planner sees the true world), or a "
-        "policy file",
+
+
+def _add_fly(commands) -> None:
+    p = _command(
+        commands, "fly", "fly one ForestNav episode with a pilot; write flight.png and flight.gif"
     )
-    fly.add_argument("--seed", type=int, default=0)
-    fly.add_argument("--timing", choices=["ideal", "async", "sync"], default="async")
-    fly.add_argument("--speed", type=float, default=2.5, help="desired speed, m/s")
-    fly.add_argument("--density", type=float, default=0.2, help="prisms per m^2")
-    fly.add_argument("--out", default=".", help="folder for flight.png and flight.gif")
-    _add_shield_flag(fly)
-    train = commands.add_parser("train", help="PPO with the two-stage curriculum (resumable)")
-    train.add_argument("--config", help="JSON or TOML file of TrainConfig fields")
-    train.add_argument("--out", help="run folder (checkpoint.pt, tb/ logs, config.json)")
-    train.add_argument("--envs", type=int, help="parallel envs")
-    train.add_argument("--stage1-steps", type=int, help="env steps of stage I (ideal timing)")
-    train.add_argument("--stage2-steps", type=int, help="env steps of stage II (async timing)")
-    train.add_argument("--seed", type=int)
-    train.add_argument("--no-tem", action="store_true", help="the TEM ablation")
-    train.add_argument("--resume", action="store_true", help="continue from --out/checkpoint.pt")
-    train.add_argument("--max-updates", type=int, help="stop after this many PPO updates")
-    im = commands.add_parser(
+    p.add_argument("--pilot", default="pretrained", help=f"who flies: {_POLICY_SOURCES}")
+    p.add_argument("--seed", type=int, default=0, help="world and episode seed")
+    _add_env_flags(p, ("async", "ideal", "sync"))
+    p.add_argument("--out", default=".", help="folder for flight.png and flight.gif")
+    _add_shield_flag(p)
+
+
+def _add_eval(commands) -> None:
+    p = _command(commands, "eval", "success/collision/limit/timeout rates of a policy")
+    p.add_argument("--policy", default="pretrained", help=f"who flies: {_POLICY_SOURCES}")
+    p.add_argument("--trials", type=int, default=100, help="episodes (worlds) flown")
+    _add_env_flags(p, ("async", "ideal", "sync"))
+    p.add_argument("--perception-hz", type=float, default=10.0, help="perception rate, Hz")
+    p.add_argument("--seed", type=int, default=12345, help="evaluation worlds (not training's)")
+    p.add_argument("--json", help="also write the result to this file")
+    _add_shield_flag(p)
+
+
+def _add_train(commands) -> None:
+    p = _command(commands, "train", "PPO with the two-stage curriculum (resumable)", _CONFIG_NOTE)
+    p.add_argument("--config", help="JSON or TOML file of TrainConfig fields")
+    p.add_argument("--out", help="run folder (checkpoint.pt, tb/ logs, config.json)")
+    p.add_argument("--envs", type=int, help="parallel envs")
+    p.add_argument("--stage1-steps", type=int, help="env steps of stage I (ideal timing)")
+    p.add_argument("--stage2-steps", type=int, help="env steps of stage II (async timing)")
+    p.add_argument("--seed", type=int, help="seed of the run (envs, weights, sampling)")
+    p.add_argument("--no-tem", action="store_true", help="the TEM ablation: no AoI input")
+    p.add_argument("--resume", action="store_true", help="continue from --out/checkpoint.pt")
+    p.add_argument("--max-updates", type=int, help="stop after this many PPO updates")
+
+
+def _add_imitate(commands) -> None:
+    p = _command(
+        commands,
         "imitate",
-        help="behaviour cloning (DAgger or DART) of a scripted teacher (the privileged planner)",
+        "behaviour cloning (DAgger or DART) of a scripted teacher (the privileged planner)",
+        _CONFIG_NOTE,
     )
-    im.add_argument("--out", required=True, help="policy file to write (e.g. runs/bc/policy.pt)")
-    im.add_argument("--config", help="JSON or TOML file of ImitationConfig fields")
-    im.add_argument("--iterations", type=int)
-    im.add_argument("--envs", type=int)
-    im.add_argument("--seed", type=int)
-    im.add_argument(
+    p.add_argument("--out", required=True, help="policy file to write (e.g. runs/bc/policy.pt)")
+    p.add_argument("--config", help="JSON or TOML file of ImitationConfig fields")
+    p.add_argument("--iterations", type=int, help="collection and fit rounds")
+    p.add_argument("--envs", type=int, help="envs flown per worker")
+    p.add_argument("--seed", type=int, help="seed of the run (worlds, noise, weights)")
+    p.add_argument(
         "--workers",
         type=int,
         help="processes that fly the DART data, one core each and at most one per core at a "
         "time; each flies --envs envs of its own, so more workers fly more data",
     )
-    im.add_argument(
+    p.add_argument(
         "--work-dir",
         help="keep the run's flown data and the final fit's checkpoints here, so that the same "
         "command resumes a stopped run; delete it once the policy is written (it holds the "
         "whole data set)",
     )
-    rf = commands.add_parser(
+
+
+def _add_refine(commands) -> None:
+    p = _command(
+        commands,
         "refine",
-        help="fine-tune a student on its own flights through a clearance barrier (DAgger "
-        "without labels, asyncnav.training.refine)",
+        "fine-tune a student on its own flights through a clearance barrier (DAgger without "
+        "labels, asyncnav.learning.refine)",
+        _CONFIG_NOTE,
     )
-    rf.add_argument(
+    p.add_argument(
         "--policy",
         default="pretrained",
         help="the student to refine: a policy file, checkpoint or 'pretrained'; it is also the "
         "anchor its KL term holds the refined copy to",
     )
-    rf.add_argument("--out", required=True, help="policy file to write")
-    rf.add_argument("--config", help="JSON or TOML file of RefineConfig fields")
-    rf.add_argument("--rounds", type=int)
-    rf.add_argument("--envs", type=int, help="envs flown per round")
-    rf.add_argument("--steps", type=int, help="control steps flown per round")
-    rf.add_argument("--gradient-steps", type=int, help="fine-tune steps per round")
-    rf.add_argument("--seed", type=int)
-    rf.add_argument(
+    p.add_argument("--out", required=True, help="policy file to write")
+    p.add_argument("--config", help="JSON or TOML file of RefineConfig fields")
+    p.add_argument("--rounds", type=int, help="rounds of flying and fine-tuning")
+    p.add_argument("--envs", type=int, help="envs flown per round")
+    p.add_argument("--steps", type=int, help="control steps flown per round")
+    p.add_argument("--gradient-steps", type=int, help="fine-tune steps per round")
+    p.add_argument("--seed", type=int, help="seed of the run (worlds)")
+    p.add_argument(
         "--work-dir",
         help="keep each finished round's states and student here, so that the same command "
         "resumes a stopped run; delete it once the policy is written (about 0.5 GB a flight)",
     )
-    ev = commands.add_parser("eval", help="success/collision/timeout rates of a policy")
-    ev.add_argument(
-        "--policy",
-        default="pretrained",
-        help="policy file, checkpoint, 'pretrained', or a scripted pilot: 'gap' (the gap "
-        "follower) or 'planner' (the privileged planner)",
-    )
-    ev.add_argument("--trials", type=int, default=100)
-    ev.add_argument("--density", type=float, default=0.2)
-    ev.add_argument("--speed", type=float, default=2.5)
-    ev.add_argument("--timing", choices=["async", "ideal", "sync"], default="async")
-    ev.add_argument("--perception-hz", type=float, default=10.0)
-    ev.add_argument("--seed", type=int, default=12345, help="evaluation worlds (not training's)")
-    ev.add_argument("--json", help="also write the result to this file")
-    _add_shield_flag(ev)
-    args = parser.parse_args(argv)
 
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``asyncnav`` console script; returns the exit status."""
+    parser = _parser()
+    args = parser.parse_args(argv)
     if args.version:
         import asyncnav
 
@@ -113,39 +173,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.command == "demo" and min(args.rays, args.repeats, args.trials) < 1:
         parser.error("--rays, --repeats and --trials must be >= 1")
-    if args.command in ("train", "eval", "imitate", "refine", "demo", "fly"):
-        from asyncnav.errors import AsyncnavError
+    run = {
+        "train": _train,
+        "eval": _eval,
+        "imitate": _imitate,
+        "refine": _refine,
+        "demo": _demo,
+        "fly": _fly,
+    }.get(args.command)
+    if run is None:
+        parser.print_help()
+        return 2
+    from asyncnav.errors import AsyncnavError
 
-        run = {
-            "train": _train,
-            "eval": _eval,
-            "imitate": _imitate,
-            "refine": _refine,
-            "demo": _demo,
-            "fly": _fly,
-        }[args.command]
-        try:
-            return run(args)
-        except (FileNotFoundError, AsyncnavError, ValueError) as e:
-            print(f"asyncnav {args.command}: {e}", file=sys.stderr)
-            return 2
-    parser.print_help()
-    return 2
-
-
-def _add_shield_flag(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--shield",
-        action="store_true",
-        help="pass every action through asyncnav.safety.SafetyShield, a filter on the policy's own "
-        "pseudo-image and state (not part of the paper's system)",
-    )
+    try:
+        return run(args)
+    except (FileNotFoundError, AsyncnavError, ValueError) as e:
+        print(f"asyncnav {args.command}: {e}", file=sys.stderr)
+        return 2
 
 
 def _fly(args: argparse.Namespace) -> int:
-    from asyncnav.flight_demo import fly, make_pilot
+    from asyncnav.evaluation.flights import fly
+    from asyncnav.pilots import make_pilot, pilot_description
 
-    pilot, name = make_pilot(args.pilot, shield=args.shield)
+    pilot = make_pilot(args.pilot, shield=args.shield)
+    name = pilot_description(args.pilot, shield=args.shield)
     print(f"flying one ForestNav episode ({args.timing} perception, {args.speed} m/s, {name})")
     result = fly(
         pilot,
@@ -164,47 +217,9 @@ def _fly(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from pathlib import Path
+    from asyncnav.demo import tour
 
-    from asyncnav.demo import main as pillar_demo
-    from asyncnav.flight_demo import PolicyPilot, flights_picture, fly
-    from asyncnav.safety import SafetyShield
-    from asyncnav.training.evaluate import evaluate
-    from asyncnav.training.policy_io import load_policy
-
-    pillar_demo(num_rays=args.rays, repeats=args.repeats)
-    policy = load_policy("pretrained")
-    print(
-        f"\nthe pretrained policy on {args.trials} new forests per row "
-        "(density 0.2 /m^2, 2.5 m/s, seed 12345; the paper's Table I setting):"
-    )
-    print(f"| perception | success | collision | limit | timeout | mean speed m/s |\n|{'---|' * 6}")
-    rows = (
-        ("async", "async 10 Hz", None),
-        ("ideal", "ideal 100 Hz", None),
-        ("async", "async 10 Hz + safety shield", SafetyShield()),
-        ("ideal", "ideal 100 Hz + safety shield", SafetyShield()),
-    )
-    for timing, label, shield in rows:
-        r = evaluate(policy, trials=args.trials, timing=timing, seed=12345, shield=shield)
-        print(
-            f"| {label} | {r['success_rate']:.1%} | {r['collision_rate']:.1%} | "
-            f"{r['limit_rate']:.1%} | {r['timeout_rate']:.1%} | {r['mean_speed']:.2f} |"
-        )
-    print(
-        f"({args.trials} worlds move these rates by several points; on 1000 worlds, and beside "
-        "the paper's 91.08 / 93.67 %, see BENCHMARKS.md. The safety shield, asyncnav.safety, "
-        "is not part of the paper's system: it filters the policy's actions on its own "
-        "pseudo-image and state)"
-    )
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    pilot = PolicyPilot(policy)
-    flights = flights_picture(pilot, seeds=range(4), out=out / "flights.png", timing="async")
-    outcomes = ", ".join(f["outcome"] for f in flights)
-    print(f"\nwrote {out}/flights.png: four async flights ({outcomes})")
-    fly(pilot, seed=3, out_dir=out, timing="async")
-    print(f"wrote {out}/flight.gif and {out}/flight.png: one flight, frame by frame")
+    tour(num_rays=args.rays, repeats=args.repeats, trials=args.trials, out=args.out)
     return 0
 
 
@@ -213,7 +228,7 @@ def _config(cls, path: str | None, overrides: dict):
     that were given (not None) in ``overrides`` replacing them."""
     import dataclasses
 
-    from asyncnav.training.config_io import read_config_file
+    from asyncnav.learning.config_files import read_config_file
 
     cfg = cls.from_dict(read_config_file(path)) if path else cls()
     return dataclasses.replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
@@ -222,8 +237,15 @@ def _config(cls, path: str | None, overrides: dict):
 def _train(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from asyncnav.training.trainer import TrainConfig, Trainer
+    from asyncnav.learning.trainer import TrainConfig, Trainer
 
+    if importlib.util.find_spec("tensorboard") is None:
+        print(
+            "asyncnav train: its logs need TensorBoard, which is not installed; "
+            "install it with: pip install 'asyncnav[train]'",
+            file=sys.stderr,
+        )
+        return 2
     overrides = {
         "out_dir": args.out,
         "num_envs": args.envs,
@@ -246,8 +268,8 @@ def _imitate(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from asyncnav.training.imitation import ImitationConfig, imitate
-    from asyncnav.training.policy_io import save_policy
+    from asyncnav.learning.imitation import ImitationConfig, imitate
+    from asyncnav.models.io import save_policy
 
     overrides = {
         "iterations": args.iterations,
@@ -273,8 +295,8 @@ def _refine(args: argparse.Namespace) -> int:
     import dataclasses
     import json
 
-    from asyncnav.training.policy_io import load_policy, policy_provenance, save_policy
-    from asyncnav.training.refine import RefineConfig, refine
+    from asyncnav.learning.refine import RefineConfig, refine
+    from asyncnav.models.io import load_policy, policy_provenance, save_policy
 
     overrides = {
         "rounds": args.rounds,
@@ -306,22 +328,17 @@ def _refine(args: argparse.Namespace) -> int:
 def _eval(args: argparse.Namespace) -> int:
     import json
 
-    from asyncnav.safety import SafetyShield
-    from asyncnav.training.evaluate import evaluate
-    from asyncnav.training.pilots import scripted_pilot
-    from asyncnav.training.policy_io import load_policy
+    from asyncnav.evaluation.evaluate import evaluate
+    from asyncnav.pilots import make_pilot
 
-    scripted = scripted_pilot(args.policy)
-    policy = scripted[0] if scripted else load_policy(args.policy)
     result = evaluate(
-        policy,
+        make_pilot(args.policy, shield=args.shield),
         trials=args.trials,
         density=args.density,
         speed=args.speed,
         timing=args.timing,
         perception_hz=args.perception_hz,
         seed=args.seed,
-        shield=SafetyShield() if args.shield else None,
     )
     print(json.dumps(result, indent=2))
     if args.json:

@@ -1,12 +1,15 @@
-"""A first look at asyncnav: pillarize a LiDAR frame of a small generated scene.
+"""A first look at asyncnav: ``asyncnav demo``.
 
-The scene is analytic (numpy): a ground plane 1.5 m below the sensor and a few vertical poles
-ahead. Rays follow a Mid-360-like field of view (360 deg azimuth, -7..+52 deg elevation).
+:func:`main` pillarizes a LiDAR frame of a small generated scene. The scene is analytic
+(numpy): a ground plane 1.5 m below the sensor and a few vertical poles ahead. Rays follow a
+Mid-360-like field of view (360 deg azimuth, -7..+52 deg elevation). :func:`tour` adds a table
+of the pretrained policy's rates and pictures of a few of its flights.
 """
 
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -79,3 +82,52 @@ def main(num_rays: int = 20_000, repeats: int = 200) -> None:
         f"pillarize: {median * 1e6:.1f} us per frame ({median / len(points) * 1e9:.2f} ns/point,"
         f" median of {repeats})"
     )
+
+
+#: (timing, row label, with the safety shield) of the demo's table.
+_TABLE_ROWS = (
+    ("async", "async 10 Hz", False),
+    ("ideal", "ideal 100 Hz", False),
+    ("async", "async 10 Hz + safety shield", True),
+    ("ideal", "ideal 100 Hz + safety shield", True),
+)
+
+
+def tour(
+    num_rays: int = 20_000, repeats: int = 200, trials: int = 50, out: str | Path = "asyncnav-demo"
+) -> None:
+    """:func:`main`, then the pretrained policy's rates on ``trials`` worlds (seed 12345) per
+    row of a table (async and ideal perception, without and with the safety shield), and
+    ``out``/flights.png (four flights), ``out``/flight.png and flight.gif (one flight)."""
+    from asyncnav.evaluation import evaluate, flights_picture, fly
+    from asyncnav.models.io import load_policy
+    from asyncnav.pilots import LearnedPilot
+    from asyncnav.safety import SafetyShield
+
+    main(num_rays=num_rays, repeats=repeats)
+    pilot = LearnedPilot(load_policy("pretrained"))
+    print(
+        f"\nthe pretrained policy on {trials} new forests per row "
+        "(density 0.2 /m^2, 2.5 m/s, seed 12345; the paper's Table I setting):"
+    )
+    print(f"| perception | success | collision | limit | timeout | mean speed m/s |\n|{'---|' * 6}")
+    for timing, label, shielded in _TABLE_ROWS:
+        shield = SafetyShield() if shielded else None
+        r = evaluate(pilot, trials=trials, timing=timing, seed=12345, shield=shield)
+        print(
+            f"| {label} | {r['success_rate']:.1%} | {r['collision_rate']:.1%} | "
+            f"{r['limit_rate']:.1%} | {r['timeout_rate']:.1%} | {r['mean_speed']:.2f} |"
+        )
+    print(
+        f"({trials} worlds move these rates by several points; on 1000 worlds, and beside "
+        "the paper's 91.08 / 93.67 %, see BENCHMARKS.md. The safety shield, asyncnav.safety, "
+        "is not part of the paper's system: it filters the policy's actions on its own "
+        "pseudo-image and state)"
+    )
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    flights = flights_picture(pilot, seeds=range(4), out=out / "flights.png", timing="async")
+    outcomes = ", ".join(f["outcome"] for f in flights)
+    print(f"\nwrote {out}/flights.png: four async flights ({outcomes})")
+    fly(pilot, seed=3, out_dir=out, timing="async")
+    print(f"wrote {out}/flight.gif and {out}/flight.png: one flight, frame by frame")

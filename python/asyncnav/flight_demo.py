@@ -1,141 +1,73 @@
-"""Fly ForestNav episodes with a pilot and save pictures of them.
+"""Deprecated: :func:`fly` and :func:`flights_picture` live in :mod:`asyncnav.evaluation.flights`,
+the pilots in :mod:`asyncnav.pilots` (``make_pilot`` there returns the pilot alone; its
+description is :func:`asyncnav.pilots.pilot_description`).
 
-A pilot maps a batch of observations and the vector env they came from to actions (N, 3) in
-[-1, 1]: :class:`PolicyPilot` wraps a trained :class:`~asyncnav.models.TEMPolicy`
-(deterministic: the Beta's mode; it ignores the env) and :class:`ScriptedPilot` one of the
-scripted pilots of :mod:`asyncnav.training.pilots`.
+The pilots here are the :mod:`asyncnav.pilots` ones that can also be called as
+``pilot(obs, env)``, the form this module's ``Pilot`` type had.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from pathlib import Path
+import warnings
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
-import torch
 
-from asyncnav.envs.nav import OUTCOMES, ForestNavEnv, ForestNavVectorEnv
-from asyncnav.envs.render import write_gif, write_png
-from asyncnav.models import TEMPolicy
-from asyncnav.safety import SafetyShield
-from asyncnav.training.pilots import scripted_pilot
+from asyncnav import pilots as _pilots
+from asyncnav.evaluation.flights import flights_picture, fly
 
-Pilot = Callable[[dict[str, np.ndarray], ForestNavVectorEnv], np.ndarray]
+warnings.warn(
+    "asyncnav.flight_demo is deprecated; import fly and flights_picture from "
+    "asyncnav.evaluation.flights and the pilots from asyncnav.pilots",
+    DeprecationWarning,
+    stacklevel=2,
+)
 
-
-class PolicyPilot:
-    """A TEMPolicy as a pilot. The CNN runs only when the image changed since the last call
-    (once per perception frame, as on the vehicle)."""
-
-    def __init__(self, policy: TEMPolicy):
-        self.policy = policy.eval()
-        self._image: np.ndarray | None = None
-        self._z: torch.Tensor | None = None
-
-    @torch.no_grad()
-    def __call__(self, obs: dict[str, np.ndarray], env: ForestNavVectorEnv) -> np.ndarray:
-        image = obs["image"]
-        if self._image is None or not np.array_equal(image, self._image):
-            self._image = image.copy()
-            self._z = self.policy.encode(torch.from_numpy(image))
-        z = self._z
-        action, _, _ = self.policy.act(
-            z,
-            torch.from_numpy(obs["state"]),
-            torch.from_numpy(obs["aoi"][:, 0]),
-            deterministic=True,
-        )
-        return action.numpy()
+Pilot = Callable[[Mapping[str, np.ndarray], Any], np.ndarray]
 
 
-class ScriptedPilot:
-    """A scripted pilot (anything with ``act_in(env, obs)``) as a pilot."""
-
-    def __init__(self, scripted):
-        self.scripted = scripted
-
-    def __call__(self, obs: dict[str, np.ndarray], env: ForestNavVectorEnv) -> np.ndarray:
-        return self.scripted.act_in(env, obs)
+class _Callable:
+    def __call__(self, obs: Mapping[str, np.ndarray], env: Any) -> np.ndarray:
+        return self.act(obs, env)
 
 
-class ShieldedPilot:
-    """A pilot whose actions pass through a :class:`~asyncnav.safety.SafetyShield`."""
-
-    def __init__(self, pilot: Pilot, shield: SafetyShield):
-        self.pilot, self.shield = pilot, shield
-        self._bound: tuple[ForestNavVectorEnv, SafetyShield] | None = None
-
-    def __call__(self, obs: dict[str, np.ndarray], env: ForestNavVectorEnv) -> np.ndarray:
-        action = self.pilot(obs, env)
-        if self._bound is None or self._bound[0] is not env:
-            self._bound = (env, self.shield.for_env(env))  # the env's units and band
-        return self._bound[1].filter(action, obs["image"], obs["state"], obs["aoi"])[0]
+class PolicyPilot(_Callable, _pilots.LearnedPilot):
+    """:class:`asyncnav.pilots.LearnedPilot` (deterministic), callable as ``pilot(obs, env)``."""
 
 
-def make_pilot(source: str, shield: bool = False) -> tuple[Pilot, str]:
-    """(a scripted pilot's name: "gap" | "planner" (training.pilots.SCRIPTED); "pretrained";
-    or a policy file or checkpoint) -> (pilot, its description); with ``shield`` its actions
-    pass through a default :class:`~asyncnav.safety.SafetyShield`."""
-    scripted = scripted_pilot(source)
-    if scripted is not None:
-        pilot, name = ScriptedPilot(scripted[0]), scripted[1]
-    else:
-        from asyncnav.training.policy_io import load_policy
-
-        pilot, name = PolicyPilot(load_policy(source)), f"policy {source}"
-    if shield:
-        return ShieldedPilot(pilot, SafetyShield()), f"{name}, with the safety shield"
-    return pilot, name
+class ScriptedPilot(_Callable, _pilots.ActInPilot):
+    """:class:`asyncnav.pilots.ActInPilot`, callable as ``pilot(obs, env)``."""
 
 
-def fly(
-    pilot: Pilot, seed: int = 0, out_dir: str | Path | None = ".", gif: bool = True, **env_kwargs
-) -> dict:
-    """Fly one episode; unless ``out_dir`` is None write ``flight.png`` (and ``flight.gif``)
-    there. Returns the outcome and statistics, and the last rendered frame as ``"frame"``."""
-    env = ForestNavEnv(render_mode="rgb_array", **env_kwargs)
-    obs, _ = env.reset(seed=seed)
-    frames = [env.render()] if gif else []
-    steps, total = 0, 0.0
-    while True:
-        batch = {k: v[None] for k, v in obs.items()}
-        obs, reward, terminated, truncated, info = env.step(pilot(batch, env.vector)[0])
-        steps += 1
-        total += reward
-        if gif and steps % 10 == 0:
-            frames.append(env.render())
-        if terminated or truncated:
-            break
-    last = env.render()
-    env.close()
-    if out_dir is not None:
-        out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        write_png(last, out_dir / "flight.png")
-        if gif:
-            write_gif(frames + [last], out_dir / "flight.gif", fps=10)
-    return {
-        "outcome": OUTCOMES[int(info["outcome"])],
-        "steps": steps,
-        "return": total,
-        "path_length": float(info["path_length"]),
-        "mean_speed": float(info["mean_speed"]),
-        "mean_aoi": float(info["mean_aoi"]),
-        "frame": last,
-    }
+class ShieldedPilot(_Callable, _pilots.ShieldedPilot):
+    """:class:`asyncnav.pilots.ShieldedPilot`, callable as ``pilot(obs, env)``."""
 
 
-def flights_picture(
-    pilot: Pilot, seeds: Sequence[int], out: str | Path, columns: int = 2, **env_kwargs
-) -> list[dict]:
-    """Fly one episode per seed and tile their last frames (rows of ``columns``) into one PNG."""
-    results = [fly(pilot, seed=s, out_dir=None, gif=False, **env_kwargs) for s in seeds]
-    frames = [r.pop("frame") for r in results]
-    blank = np.full_like(frames[0], 255)
-    rows = []
-    for i in range(0, len(frames), columns):
-        row = frames[i : i + columns]
-        row += [blank] * (columns - len(row))
-        rows.append(np.concatenate(row, axis=1))
-    write_png(np.concatenate(rows, axis=0), out)
-    return results
+class _CallablePilot(_Callable):
+    def __init__(self, pilot: Any):
+        self.pilot = pilot
+
+    def reset(self) -> None:
+        self.pilot.reset()
+
+    def act(self, obs: Mapping[str, np.ndarray], env: Any) -> np.ndarray:
+        return self.pilot.act(obs, env)
+
+
+def make_pilot(source: str, shield: bool = False) -> tuple[Any, str]:
+    """(:func:`asyncnav.pilots.make_pilot`, callable as ``pilot(obs, env)``; its
+    description)."""
+    pilot = _CallablePilot(_pilots.make_pilot(source, shield=shield))
+    return pilot, _pilots.pilot_description(source, shield=shield)
+
+
+__all__ = [
+    "Pilot",
+    "PolicyPilot",
+    "ScriptedPilot",
+    "ShieldedPilot",
+    "flights_picture",
+    "fly",
+    "make_pilot",
+]

@@ -1,13 +1,17 @@
-//! Shared runtime pieces of asyncnav: the worker pool and the per-env random stream.
+//! Shared pieces of asyncnav: the worker pool and the chunked parallel loop, the per-env random
+//! stream, and the rotation and frame algebra ([`geometry`]).
 //!
 //! Every batched kernel (pillarize over clouds, ray casting over envs, dynamics over envs) runs on
 //! one process-wide worker pool whose size the user controls with [`set_num_threads`], so that a
 //! benchmark can compare one thread with two inside one process. Rayon's global pool can be sized
 //! only once, which is why the pool lives here instead.
 
+pub mod geometry;
+pub mod par;
 mod rng;
 pub mod team;
 
+pub use par::chunked;
 pub use rng::EnvRng;
 pub use team::{Claims, Team};
 
@@ -81,7 +85,7 @@ fn build_team(threads: usize) -> Result<Arc<Team>, CoreError> {
         })
 }
 
-/// The spinning team (see [`team`]) for short loops, of as many threads as [`pool`].
+/// The spinning team (see [`mod@team`]) for short loops, of as many threads as [`pool`].
 pub fn team() -> Arc<Team> {
     if let Some(t) = TEAM.read().unwrap_or_else(|e| e.into_inner()).as_ref() {
         return Arc::clone(t);

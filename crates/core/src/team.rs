@@ -3,7 +3,8 @@
 //!
 //! A whole 20k-ray frame takes about 0.6 ms and a 4096-env dynamics step about 80 us on one
 //! core. Rayon parks an idle worker after a few microseconds, and waking it costs tens of
-//! microseconds on this VM, so two threads gave 1.13x on the dynamics step and 1.6x on a frame.
+//! microseconds on a shared 2-core virtual machine, so two threads gave 1.13x on the dynamics
+//! step and 1.6x on a frame.
 //! Here the workers spin for [`SPIN`] after each job before they park, so back-to-back calls
 //! (a benchmark loop, a training rollout's steps) find them awake. Each thread first claims the
 //! tasks of its own contiguous share, then helps with the others' shares: the same thread

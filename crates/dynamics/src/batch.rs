@@ -8,7 +8,7 @@ use crate::blocks::{
 use crate::controller::ControllerModel;
 use crate::error::DynamicsError;
 use crate::kernel::{Drive, Path, StepContext, run_task};
-use crate::math::clamp;
+use crate::math::{clamp, yaw_quaternion};
 use crate::mixer::MixerGeometry;
 use crate::model::{Integrator, PlantShared};
 use crate::params::QuadrotorParams;
@@ -311,10 +311,10 @@ impl QuadrotorBatch {
                 if env >= n {
                     continue;
                 }
-                let half = 0.5 * init.yaws[env];
-                let (sin, cos) = half.sin_cos();
-                s.quaternion[0][l] = cos;
-                s.quaternion[3][l] = sin;
+                let q = yaw_quaternion(init.yaws[env]);
+                for (c, v) in s.quaternion.iter_mut().zip(q) {
+                    c[l] = v;
+                }
                 m.heading[0][l] = init.yaws[env].cos();
                 m.heading[1][l] = init.yaws[env].sin();
                 for k in 0..3 {
@@ -359,7 +359,6 @@ impl QuadrotorBatch {
             .sqrt()
             .min(self.params.max_rotor_speed);
         let (s, m) = (&mut self.state[b], &mut self.memory[b]);
-        let (sin, cos) = (0.5 * yaw).sin_cos();
         for k in 0..3 {
             s.position[k][l] = position[k];
             s.velocity[k][l] = 0.0;
@@ -367,10 +366,9 @@ impl QuadrotorBatch {
             m.integral[k][l] = 0.0;
             m.reference_velocity[k][l] = 0.0;
         }
-        s.quaternion[0][l] = cos;
-        s.quaternion[1][l] = 0.0;
-        s.quaternion[2][l] = 0.0;
-        s.quaternion[3][l] = sin;
+        for (c, v) in s.quaternion.iter_mut().zip(yaw_quaternion(yaw)) {
+            c[l] = v;
+        }
         s.rotor_speed.iter_mut().for_each(|r| r[l] = hover);
         m.heading[0][l] = yaw.cos();
         m.heading[1][l] = yaw.sin();

@@ -23,7 +23,7 @@
 //! 4. Rate reference w_ref = yaw_rate R^T e3 - (K_R / K_w) e_R, clamped per axis to max_rate;
 //!    torque tau = K_w (w_ref - w) + w x J_nom w. (Unclamped this is Lee's
 //!    -K_R e_R - K_w e_w + w x J w.)
-//! 5. Rotor thrusts from [`crate::mixer::allocate`]; rotor speed commands sqrt(T / k_f,nom).
+//! 5. Rotor thrusts from `mixer::allocate`; rotor speed commands sqrt(T / k_f,nom).
 //!
 //! The controller knows only the nominal vehicle (mass, inertia, motor constants): under
 //! randomisation the integral term absorbs the model error, as a real flight stack's would.
@@ -64,14 +64,16 @@ fn normalized<I: Isa>(v: V3<F<I>>) -> V3<F<I>> {
 }
 
 #[inline(always)]
-fn lanes3<I: Isa>(a: &[Lane; 3]) -> [F<I>; 3] {
-    [F::load(&a[0]), F::load(&a[1]), F::load(&a[2])]
+fn lanes3<I: Isa>(isa: I, a: &[Lane; 3]) -> [F<I>; 3] {
+    a.each_ref().map(|l| F::load(isa, l))
 }
 
 /// Run the controller for every lane of a block: update its memory and write the rotor speed
-/// commands (rad/s) into `rotor_cmd`. `dt` is the control period, s.
+/// commands (rad/s) into `rotor_cmd`. `dt` is the control period, s; `isa` the build.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn control_block<I: Isa>(
+    isa: I,
     state: &StateBlock,
     memory: &mut ControlBlock,
     gains: &GainBlock,
@@ -80,13 +82,14 @@ pub(crate) fn control_block<I: Isa>(
     dt: f32,
     rotor_cmd: &mut [Lane; 4],
 ) {
-    let splat = F::<I>::splat;
-    let q = state.quaternion.each_ref().map(F::<I>::load);
+    let splat = |v: f32| F::splat(isa, v);
+    let load = |l: &Lane| F::load(isa, l);
+    let q = state.quaternion.each_ref().map(load);
     let r = rotation(q);
-    let v = lanes3::<I>(&state.velocity);
-    let w = lanes3::<I>(&state.angular_velocity);
-    let [hx, hy] = memory.heading.each_ref().map(F::<I>::load);
-    let kv = lanes3::<I>(&gains.velocity);
+    let v = lanes3(isa, &state.velocity);
+    let w = lanes3(isa, &state.angular_velocity);
+    let [hx, hy] = memory.heading.each_ref().map(load);
+    let kv = lanes3(isa, &gains.velocity);
 
     // Heading frame of the command: the body x axis projected on the ground (the desired heading
     // when the body x axis is vertical).
@@ -96,7 +99,7 @@ pub(crate) fn control_block<I: Isa>(
     let inv_bn = bn2.max(splat(1e-6)).rsqrt();
     let cx = bn2.gt_select(splat(1e-6), bx * inv_bn, hx);
     let cy = bn2.gt_select(splat(1e-6), by * inv_bn, hy);
-    let vc = lanes3::<I>(&cmd.velocity);
+    let vc = lanes3(isa, &cmd.velocity);
     let v_des = [
         cx.mul_sub(vc[0], cy * vc[1]),
         cy.mul_add(vc[0], cx * vc[1]),
@@ -104,7 +107,7 @@ pub(crate) fn control_block<I: Isa>(
     ];
 
     // 1. Commanded acceleration with drag compensation, under the vertical and tilt limits.
-    let integral = lanes3::<I>(&memory.integral);
+    let integral = lanes3(isa, &memory.integral);
     let d = model.drag_linear;
     let inv_m = 1.0 / model.mass;
     // drag / m at the measured velocity.
@@ -129,7 +132,7 @@ pub(crate) fn control_block<I: Isa>(
         }
     }
     // a = drag / m - K_v (v - v_des) - I.
-    let mut a = [F::splat(0.0); 3];
+    let mut a = [splat(0.0); 3];
     for k in 0..3 {
         a[k] = kv[k].mul_add(v_des[k] - v[k], drag[k]) - integral[k];
     }
@@ -150,7 +153,7 @@ pub(crate) fn control_block<I: Isa>(
     let xy_limited = horiz2.gt_select(horiz_max * horiz_max, splat(1.0), splat(0.0));
     let z_limited = az_raw.ne_select(az, splat(1.0), splat(0.0));
     let limited = [xy_limited, xy_limited, z_limited];
-    let vm = lanes3::<I>(&memory.reference_velocity);
+    let vm = lanes3(isa, &memory.reference_velocity);
     let am = [
         kv[0] * (v_des[0] - vm[0]),
         kv[1] * (v_des[1] - vm[1]),
@@ -165,7 +168,7 @@ pub(crate) fn control_block<I: Isa>(
     let am_shrink = (am_h_max * am_h2.max(splat(1e-24)).rsqrt()).min(splat(1.0));
     let am = [am[0] * am_shrink, am[1] * am_shrink, amz];
     let lim = splat(model.integral_limit);
-    let ki = lanes3::<I>(&gains.integral);
+    let ki = lanes3(isa, &gains.integral);
     for k in 0..3 {
         let di = (ki[k] * dt) * (v[k] - vm[k]);
         let next = (integral[k] + di).clamp(-lim, lim);
@@ -200,7 +203,7 @@ pub(crate) fn control_block<I: Isa>(
 
     // 4. Rate reference (rate limits) and torque.
     let max_yaw = splat(model.max_rate[2]);
-    let yaw_rate = F::<I>::load(&cmd.yaw_rate).clamp(-max_yaw, max_yaw);
+    let yaw_rate = load(&cmd.yaw_rate).clamp(-max_yaw, max_yaw);
     let ff = [r[2][0] * yaw_rate, r[2][1] * yaw_rate, r[2][2] * yaw_rate];
     let jw = [
         w[0] * model.inertia[0],
@@ -208,11 +211,11 @@ pub(crate) fn control_block<I: Isa>(
         w[2] * model.inertia[2],
     ];
     let gyro = cross(w, jw);
-    let mut tau = [F::splat(0.0); 3];
+    let mut tau = [splat(0.0); 3];
     for k in 0..3 {
-        let kw = F::<I>::load(&gains.rate[k]);
+        let kw = load(&gains.rate[k]);
         let max = splat(model.max_rate[k]);
-        let w_ref = F::<I>::load(&gains.attitude_over_rate[k])
+        let w_ref = load(&gains.attitude_over_rate[k])
             .neg_mul_add(e_r[k], ff[k])
             .clamp(-max, max);
         tau[k] = kw.mul_add(w_ref - w[k], gyro[k]);

@@ -4,6 +4,8 @@ use crate::blocks::{ControlBlock, GainBlock, LANES, Lane, PlantBlock, StateBlock
 use crate::controller::{CommandBlock, ControllerModel, control_block};
 use crate::math::clamp;
 use crate::model::{Integrator, PlantShared, integrate_block};
+#[cfg(target_arch = "x86_64")]
+use crate::simd::{Avx2, Avx512};
 use crate::simd::{Isa, Scalar};
 
 /// Per-call values every block reads.
@@ -58,6 +60,7 @@ const CHUNK: usize = 8;
 /// The rotor speed commands (rad/s) of block `b` under `drive`, updating its controller memory.
 #[inline(always)]
 fn rotor_commands<I: Isa>(
+    isa: I,
     s: &StateBlock,
     m: &mut ControlBlock,
     g: &GainBlock,
@@ -76,7 +79,7 @@ fn rotor_commands<I: Isa>(
                 velocity: gather::<3>(v, b, ctx.num_envs),
                 yaw_rate,
             };
-            control_block::<I>(s, m, g, &ctx.model, &cmd, ctx.dt, &mut rotor_cmd);
+            control_block(isa, s, m, g, &ctx.model, &cmd, ctx.dt, &mut rotor_cmd);
         }
         Drive::Rotors(t) => {
             let thrust = gather::<4>(t, b, ctx.num_envs);
@@ -95,9 +98,12 @@ fn rotor_commands<I: Isa>(
 /// The controllers of up to `CHUNK` blocks, then their plants. The controller of one block is a
 /// long dependent chain (five square roots and four divisions in a row), and with the plant's
 /// integration after it in the same iteration the out-of-order window could not reach the next
-/// block's controller; run back to back, independent controllers overlap.
+/// block's controller; run back to back, independent controllers overlap. `isa` is the build
+/// (and, for the AVX ones, the proof that the CPU has it).
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn task_body<I: Isa>(
+    isa: I,
     state: &mut [StateBlock],
     memory: &mut [ControlBlock],
     plant: &[PlantBlock],
@@ -116,21 +122,30 @@ fn task_body<I: Isa>(
     {
         let b0 = first_block + c * CHUNK;
         for (i, ((s, m), g)) in s.iter().zip(m.iter_mut()).zip(g).enumerate() {
-            rotor_cmd[i] = rotor_commands::<I>(s, m, g, b0 + i, drive, ctx);
+            rotor_cmd[i] = rotor_commands(isa, s, m, g, b0 + i, drive, ctx);
         }
         for ((s, p), cmd) in s.iter_mut().zip(p).zip(&rotor_cmd) {
-            integrate_block::<I>(s, p, &ctx.shared, cmd, ctx.h, ctx.substeps, ctx.integrator);
+            integrate_block(
+                isa,
+                s,
+                p,
+                &ctx.shared,
+                cmd,
+                ctx.h,
+                ctx.substeps,
+                ctx.integrator,
+            );
         }
     }
 }
 
-/// `task_body` compiled for AVX2 + FMA (8 f32 lanes per instruction).
-///
-/// # Safety
-/// The CPU must support AVX2 and FMA.
+/// `task_body` compiled for AVX2 + FMA (8 f32 lanes per instruction). The token `isa` proves
+/// the CPU has them; the `target_feature` lets the intrinsics inline.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn task_body_avx2(
+#[allow(clippy::too_many_arguments)]
+fn task_body_avx2(
+    isa: Avx2,
     state: &mut [StateBlock],
     memory: &mut [ControlBlock],
     plant: &[PlantBlock],
@@ -139,16 +154,16 @@ unsafe fn task_body_avx2(
     drive: Drive<'_>,
     ctx: &StepContext,
 ) {
-    task_body::<crate::simd::Avx2>(state, memory, plant, gains, first_block, drive, ctx);
+    task_body(isa, state, memory, plant, gains, first_block, drive, ctx);
 }
 
-/// `task_body` compiled for AVX-512F (one 16-lane block per instruction).
-///
-/// # Safety
-/// The CPU must support AVX-512F.
+/// `task_body` compiled for AVX-512F (one 16-lane block per instruction). The token `isa`
+/// proves the CPU has it; the `target_feature` lets the intrinsics inline.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn task_body_avx512(
+#[allow(clippy::too_many_arguments)]
+fn task_body_avx512(
+    isa: Avx512,
     state: &mut [StateBlock],
     memory: &mut [ControlBlock],
     plant: &[PlantBlock],
@@ -157,7 +172,7 @@ unsafe fn task_body_avx512(
     drive: Drive<'_>,
     ctx: &StepContext,
 ) {
-    task_body::<crate::simd::Avx512>(state, memory, plant, gains, first_block, drive, ctx);
+    task_body(isa, state, memory, plant, gains, first_block, drive, ctx);
 }
 
 /// Which build `run_task` uses (tests pick one per batch).
@@ -185,22 +200,25 @@ pub(crate) fn run_task(
 ) {
     #[cfg(target_arch = "x86_64")]
     {
-        if ctx.path == Path::Auto && std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: AVX-512F support was just detected at run time.
-            unsafe { task_body_avx512(state, memory, plant, gains, first_block, drive, ctx) };
+        if ctx.path == Path::Auto
+            && let Some(isa) = Avx512::detect()
+        {
+            // SAFETY: `task_body_avx512` needs AVX-512F, which the token `isa` proves this CPU
+            // has (`Avx512::detect` made it).
+            unsafe { task_body_avx512(isa, state, memory, plant, gains, first_block, drive, ctx) };
             return;
         }
         if ctx.path != Path::Baseline
-            && std::arch::is_x86_feature_detected!("avx2")
-            && std::arch::is_x86_feature_detected!("fma")
+            && let Some(isa) = Avx2::detect()
         {
-            // SAFETY: AVX2 and FMA support were just detected at run time.
-            unsafe { task_body_avx2(state, memory, plant, gains, first_block, drive, ctx) };
+            // SAFETY: `task_body_avx2` needs AVX2 and FMA, which the token `isa` proves this CPU
+            // has (`Avx2::detect` made it).
+            unsafe { task_body_avx2(isa, state, memory, plant, gains, first_block, drive, ctx) };
             return;
         }
     }
     // Only the x86_64 builds can be chosen; elsewhere every path is the baseline.
     #[cfg(not(target_arch = "x86_64"))]
     let _ = ctx.path;
-    task_body::<Scalar>(state, memory, plant, gains, first_block, drive, ctx);
+    task_body(Scalar, state, memory, plant, gains, first_block, drive, ctx);
 }

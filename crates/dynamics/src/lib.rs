@@ -1,12 +1,13 @@
-//! Batched rigid-body quadrotor dynamics and a Lee velocity controller (asyncnav issue 4).
+//! Batched rigid-body quadrotor dynamics and a Lee velocity controller.
 //!
 //! [`QuadrotorBatch`] holds the vehicles of many envs in structure-of-arrays blocks
 //! ([`LANES`] envs each) and steps them on the shared worker pool: one call is one 100 Hz control
 //! step (controller once, then RK4 physics substeps under a zero-order hold of the rotor
-//! commands). Equations: [`model`](crate::model) docs; controller and its command frame:
-//! [`controller`](crate::controller) docs; rotor layout and defaults: [`QuadrotorParams`].
-//! Conventions (DESIGN.md §4): SI units, world x forward / y left / z up, body FLU, quaternions
-//! (w, x, y, z) world-from-body, f32 everywhere.
+//! commands). Equations: [`model`] docs; controller and its command frame:
+//! [`controller`] docs; rotor layout and defaults: [`QuadrotorParams`].
+//! Conventions (those of every asyncnav crate): SI units, world x forward / y left / z up, body
+//! FLU, quaternions (w, x, y, z) world-from-body, f32 everywhere; the rotation algebra is
+//! [`asyncnav_core::geometry`]'s.
 
 // The kernels index a dozen lane arrays by the same lane number; a range loop is the clearest form
 // and the one LLVM vectorises.

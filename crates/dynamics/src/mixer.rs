@@ -27,13 +27,15 @@ pub(crate) struct MixerGeometry {
 /// limits allow, for every lane.
 #[inline(always)]
 pub(crate) fn allocate<I: Isa>(f: F<I>, tau: [F<I>; 3], g: &MixerGeometry) -> [F<I>; 4] {
-    let zero = F::splat(0.0);
-    let t_max = F::splat(g.max_thrust);
+    let isa = f.isa();
+    let zero = F::splat(isa, 0.0);
+    let t_max = F::splat(isa, g.max_thrust);
     let half_inv_arm = 0.5 / g.arm_length;
     let dx = tau[0] * half_inv_arm;
     let dy = tau[1] * half_inv_arm;
     let spread = dx.abs().max(dy.abs());
-    let fit = (spread.max(F::splat(1e-12)).recip() * (0.5 * g.max_thrust)).min(F::splat(1.0));
+    let fit =
+        (spread.max(F::splat(isa, 1e-12)).recip() * (0.5 * g.max_thrust)).min(F::splat(isa, 1.0));
     let (dx, dy) = (dx * fit, dy * fit);
     let a = spread * fit;
     let base = (f * 0.25).clamp(a, t_max - a);
@@ -56,7 +58,8 @@ pub(crate) fn allocate<I: Isa>(f: F<I>, tau: [F<I>; 3], g: &MixerGeometry) -> [F
 /// One lane of [`allocate`], for tests.
 #[cfg(test)]
 fn allocate_one(f: f32, tau: [f32; 3], g: &MixerGeometry) -> [f32; 4] {
-    allocate(F::<crate::simd::Scalar>::splat(f), tau.map(F::splat), g).map(|x| x.lanes()[0])
+    let isa = crate::simd::Scalar;
+    allocate(F::splat(isa, f), tau.map(|t| F::splat(isa, t)), g).map(|x| x.lanes()[0])
 }
 
 /// The wrench of rotor thrusts `t` under geometry `g`: (f, tau_x, tau_y, tau_z).

@@ -19,11 +19,11 @@
 //! 13 rigid-body states; after every substep q is renormalised:
 //! - `Rk4` (default): one classical RK4 step per substep, fourth order, with the rotor speeds of
 //!   each stage taken from the exact lag at the stage's time (t, t + h/2 for stages 2 and 3,
-//!   t + h). Until issue 4's second pass the four rotor speeds were RK4 states too; RK4's
-//!   polynomial in h / tau_m = 0.3 is off the exponential by ~(h / tau_m)^5 / 120 = 2e-5 of the
-//!   lag's remaining gap per step, the exact step by nothing, and the rigid body's RK4 sees the
-//!   same stage inputs up to that difference. It also takes 4 of the 17 states out of every
-//!   stage and evaluates the rotor wrench 3 times instead of 4.
+//!   t + h). The rotor speeds are not RK4 states: RK4's polynomial in h / tau_m = 0.3 would be
+//!   off the exponential by ~(h / tau_m)^5 / 120 = 2e-5 of the lag's remaining gap per step,
+//!   the exact step by nothing, and the rigid body's RK4 sees the same stage inputs up to that
+//!   difference. Stepping them exactly also takes 4 of the 17 states out of every stage and
+//!   evaluates the rotor wrench 3 times instead of 4.
 //! - `SemiImplicitEuler`: v and w step first with the forces at the start of the substep, then p
 //!   and q step with the new v and w (symplectic Euler, first order); the motor lag is stepped
 //!   exactly, O <- O + (1 - exp(-h / tau_m)) (O_cmd - O). About 3x cheaper per substep.
@@ -87,14 +87,14 @@ struct Plant<I: Isa> {
 }
 
 #[inline(always)]
-fn plant_of<I: Isa>(b: &PlantBlock, s: &PlantShared) -> Plant<I> {
-    let lanes3 = |a: &[Lane; 3]| [F::load(&a[0]), F::load(&a[1]), F::load(&a[2])];
+fn plant_of<I: Isa>(isa: I, b: &PlantBlock, s: &PlantShared) -> Plant<I> {
+    let lanes3 = |a: &[Lane; 3]| a.each_ref().map(|l| F::load(isa, l));
     Plant {
-        thrust_over_mass: F::load(&b.thrust_over_mass),
+        thrust_over_mass: F::load(isa, &b.thrust_over_mass),
         rotor_accel: lanes3(&b.rotor_accel),
         euler: lanes3(&b.euler),
         drag_over_mass: lanes3(&b.drag_over_mass),
-        quadratic_over_mass: F::load(&b.quadratic_over_mass),
+        quadratic_over_mass: F::load(isa, &b.quadratic_over_mass),
         has_quadratic: b.drag_quadratic.iter().any(|&c| c != 0.0),
         isotropic: (0..crate::blocks::LANES).all(|l| {
             b.drag_linear[0][l] == b.drag_linear[1][l] && b.drag_linear[0][l] == b.drag_linear[2][l]
@@ -114,13 +114,14 @@ struct Wrench<I: Isa> {
 #[inline(always)]
 fn wrench<I: Isa>(o: &Rotors<I>, p: &Plant<I>) -> Wrench<I> {
     let o2 = [o[0] * o[0], o[1] * o[1], o[2] * o[2], o[3] * o[3]];
-    let (s02, s13) = (o2[0] + o2[2], o2[1] + o2[3]);
+    // Squared speeds of the clockwise pair (rotors 0, 2) and the counter-clockwise pair (1, 3).
+    let (cw, ccw) = (o2[0] + o2[2], o2[1] + o2[3]);
     Wrench {
-        thrust_accel: p.thrust_over_mass * (s02 + s13),
+        thrust_accel: p.thrust_over_mass * (cw + ccw),
         angular_accel: [
             p.rotor_accel[0] * (o2[1] - o2[3]),
             p.rotor_accel[1] * (o2[2] - o2[0]),
-            p.rotor_accel[2] * (s02 - s13),
+            p.rotor_accel[2] * (cw - ccw),
         ],
     }
 }
@@ -139,7 +140,7 @@ fn derivative<I: Isa>(x: &X<I>, p: &Plant<I>, u: &Wrench<I>) -> X<I> {
         [
             d[0].neg_mul_add(v[0], b3[0] * u.thrust_accel),
             d[0].neg_mul_add(v[1], b3[1] * u.thrust_accel),
-            d[0].neg_mul_add(v[2], b3[2].mul_sub(u.thrust_accel, F::splat(p.gravity))),
+            d[0].neg_mul_add(v[2], b3[2].mul_sub(u.thrust_accel, p.gravity)),
         ]
     } else {
         let r = rotation(q);
@@ -259,14 +260,15 @@ fn rk4<I: Isa>(
 }
 
 #[inline(always)]
-fn load<I: Isa>(s: &StateBlock) -> (X<I>, Rotors<I>) {
-    let [p0, p1, p2] = s.position.each_ref().map(F::load);
-    let [v0, v1, v2] = s.velocity.each_ref().map(F::load);
-    let [q0, q1, q2, q3] = s.quaternion.each_ref().map(F::load);
-    let [w0, w1, w2] = s.angular_velocity.each_ref().map(F::load);
+fn load<I: Isa>(isa: I, s: &StateBlock) -> (X<I>, Rotors<I>) {
+    let load = |l: &Lane| F::load(isa, l);
+    let [p0, p1, p2] = s.position.each_ref().map(load);
+    let [v0, v1, v2] = s.velocity.each_ref().map(load);
+    let [q0, q1, q2, q3] = s.quaternion.each_ref().map(load);
+    let [w0, w1, w2] = s.angular_velocity.each_ref().map(load);
     (
         [p0, p1, p2, v0, v1, v2, q0, q1, q2, q3, w0, w1, w2],
-        s.rotor_speed.each_ref().map(F::load),
+        s.rotor_speed.each_ref().map(load),
     )
 }
 
@@ -318,9 +320,11 @@ fn semi_implicit<I: Isa>(
 
 /// Advance every lane of a block by `substeps` steps of `h` seconds under the held rotor
 /// speed command `cmd` (rad/s), with `integrator`. Reads the motor-lag factors of `plant`,
-/// which must have been computed for `h` (`PlantBlock::set_substep`).
+/// which must have been computed for `h` (`PlantBlock::set_substep`). `isa` is the build.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn integrate_block<I: Isa>(
+    isa: I,
     state: &mut StateBlock,
     plant: &PlantBlock,
     shared: &PlantShared,
@@ -329,14 +333,15 @@ pub(crate) fn integrate_block<I: Isa>(
     substeps: usize,
     integrator: Integrator,
 ) {
-    let p = plant_of::<I>(plant, shared);
-    let c = cmd.each_ref().map(F::load);
+    let p = plant_of(isa, plant, shared);
+    let load_lanes = |l: &Lane| F::load(isa, l);
+    let c = cmd.each_ref().map(load_lanes);
     let lag = Lag {
-        decay_half: F::load(&plant.motor_decay_half),
-        decay: F::load(&plant.motor_decay),
-        gain: F::load(&plant.motor_lag_gain),
+        decay_half: load_lanes(&plant.motor_decay_half),
+        decay: load_lanes(&plant.motor_decay),
+        gain: load_lanes(&plant.motor_lag_gain),
     };
-    let (mut x, mut o) = load::<I>(state);
+    let (mut x, mut o) = load(isa, state);
     match integrator {
         Integrator::Rk4 => {
             let mut u = wrench(&o, &p);

@@ -1,6 +1,6 @@
 //! Vehicle, controller and domain-randomisation parameters, with their documented defaults.
 //!
-//! The default vehicle is the "Hummingbird" used by NavRL and OmniDrones (DESIGN.md §5): 0.716 kg,
+//! The default vehicle is the "Hummingbird" used by NavRL and OmniDrones: 0.716 kg,
 //! inertia diag(0.007, 0.007, 0.012) kg m^2, 0.17 m arms in a + layout, thrust coefficient
 //! 8.54858e-6 N/(rad/s)^2, moment coefficient 1.3677728816e-7 N m/(rad/s)^2, 838 rad/s top rotor
 //! speed (6.0 N per rotor, thrust/weight 3.4) and a 33 ms first-order motor lag (the middle of the

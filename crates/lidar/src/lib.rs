@@ -19,6 +19,6 @@ mod tests;
 
 pub use error::LidarError;
 pub use noise::NoiseModel;
-pub use pattern::{MID360_CYCLE_FRAMES, Pattern};
+pub use pattern::{DEFAULT_GRID_AZIMUTH, DEFAULT_GRID_ELEVATION, MID360_CYCLE_FRAMES, Pattern};
 pub use rotation::{Mount, Pose};
 pub use sensor::{Lidar, LidarConfig};

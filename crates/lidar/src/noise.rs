@@ -1,7 +1,7 @@
 //! Range noise and dropout from a counter-based generator: the draw of ray k of frame j of env e
 //! is a hash of (seed, e, j, k), so a scan is reproducible whatever order or subset of rays is
 //! cast (the image path casts only the rays in view), and parallel envs share no state. This is
-//! the "one seeded RNG per env derived from (seed, env index)" of DESIGN.md, made stateless.
+//! one seeded stream per env derived from (seed, env index), made stateless.
 
 /// SplitMix64's finaliser: a bijective 64-bit mix.
 #[inline(always)]

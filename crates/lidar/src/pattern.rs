@@ -2,7 +2,7 @@
 //!
 //! # The Mid-360-like pattern and how it approximates the vendor's
 //!
-//! What Livox publishes about the Mid-360 (DESIGN.md §5): 360 deg azimuth x -7..+52 deg
+//! What Livox publishes about the Mid-360 (its specification sheet): 360 deg azimuth x -7..+52 deg
 //! elevation (zenith 38..97 deg), 200,000 points/s in 10 Hz frames, four emitters firing
 //! together about 3 deg apart in zenith, the azimuth advancing about 1.3 deg per firing, and a
 //! non-repetitive pattern whose bundle drifts through the field of view, so that one frame
@@ -53,6 +53,28 @@ pub enum Pattern {
         azimuth: (f64, f64, f64),
         elevation: (f64, f64, f64),
     },
+}
+
+/// Azimuth (min, max, step) of [`Pattern::default_grid`], rad: -90..90 deg in 3 deg steps.
+pub const DEFAULT_GRID_AZIMUTH: (f64, f64, f64) = (
+    -std::f64::consts::FRAC_PI_2,
+    std::f64::consts::FRAC_PI_2,
+    std::f64::consts::PI / 60.0,
+);
+/// Elevation (min, max, step) of [`Pattern::default_grid`], rad from the xy-plane: -10..55 deg
+/// in 5 deg steps (polar 35..100 deg).
+pub const DEFAULT_GRID_ELEVATION: (f64, f64, f64) =
+    (-10f64.to_radians(), 55f64.to_radians(), 5f64.to_radians());
+
+impl Pattern {
+    /// The grid with one ray through the centre of every pillar of the default image grid
+    /// (`PillarGrid::default()`, 13 x 60).
+    pub fn default_grid() -> Self {
+        Pattern::Grid {
+            azimuth: DEFAULT_GRID_AZIMUTH,
+            elevation: DEFAULT_GRID_ELEVATION,
+        }
+    }
 }
 
 fn bins(what: &str, (lo, hi, step): (f64, f64, f64)) -> Result<usize, LidarError> {

@@ -1,12 +1,15 @@
-//! Unit quaternions (w, x, y, z) as rotation matrices, and rigid poses.
+//! Rigid poses and the checked rotation matrices of their quaternions (w, x, y, z); the
+//! algebra is [`asyncnav_core::geometry`]'s.
+
+use asyncnav_core::geometry;
 
 use crate::error::LidarError;
 
 /// A rotation matrix, rows first.
 pub type Mat3 = [[f32; 3]; 3];
 
-/// The rotation of the quaternion (w, x, y, z), normalised here; a zero or non-finite one is an
-/// error naming `what`.
+/// The rotation of the quaternion (w, x, y, z), normalised here in f64; a zero or non-finite one
+/// is an error naming `what`.
 pub fn quat_to_matrix(q: [f32; 4], what: &str) -> Result<Mat3, LidarError> {
     let n2: f64 = q.iter().map(|&v| f64::from(v).powi(2)).sum();
     if !(n2.is_finite() && n2 > 1e-12) {
@@ -15,40 +18,19 @@ pub fn quat_to_matrix(q: [f32; 4], what: &str) -> Result<Mat3, LidarError> {
         )));
     }
     let n = n2.sqrt();
-    let [w, x, y, z] = q.map(|v| f64::from(v) / n);
-    let m = [
-        [
-            1.0 - 2.0 * (y * y + z * z),
-            2.0 * (x * y - w * z),
-            2.0 * (x * z + w * y),
-        ],
-        [
-            2.0 * (x * y + w * z),
-            1.0 - 2.0 * (x * x + z * z),
-            2.0 * (y * z - w * x),
-        ],
-        [
-            2.0 * (x * z - w * y),
-            2.0 * (y * z + w * x),
-            1.0 - 2.0 * (x * x + y * y),
-        ],
-    ];
+    let m = geometry::rotation(q.map(|v| f64::from(v) / n));
     Ok(m.map(|r| r.map(|v| v as f32)))
 }
 
+/// m v.
 #[inline(always)]
 pub fn apply(m: &Mat3, v: [f32; 3]) -> [f32; 3] {
-    [0, 1, 2].map(|i| m[i][0] * v[0] + m[i][1] * v[1] + m[i][2] * v[2])
+    geometry::mul(m, v)
 }
 
+/// The product a b (apply b, then a).
 pub fn compose(a: &Mat3, b: &Mat3) -> Mat3 {
-    let mut m = [[0.0f32; 3]; 3];
-    for (i, row) in m.iter_mut().enumerate() {
-        for (j, v) in row.iter_mut().enumerate() {
-            *v = (0..3).map(|k| a[i][k] * b[k][j]).sum();
-        }
-    }
-    m
+    geometry::compose(a, b)
 }
 
 /// A body pose in the world: position (metres) and attitude (w, x, y, z), world-from-body.

@@ -2,9 +2,9 @@
 
 use std::sync::OnceLock;
 
+use asyncnav_core::chunked;
 use asyncnav_pillar::{PillarGrid, RayPillarizer};
 use asyncnav_world::World;
-use asyncnav_world::par::chunked;
 
 use crate::error::LidarError;
 use crate::noise::{NoiseModel, frame_key};
@@ -36,7 +36,8 @@ pub struct LidarConfig {
 }
 
 impl Default for LidarConfig {
-    /// The Livox Mid-360 of DESIGN.md §5, noiseless, at the body origin, paper image grid.
+    /// The Livox Mid-360-like sensor (10 Hz, 200,000 points/s, 0.1-40 m), noiseless, at the
+    /// body origin, with the paper's image grid.
     fn default() -> Self {
         Self {
             pattern: Pattern::Mid360,

@@ -4,7 +4,7 @@ use crate::error::PillarError;
 use std::f64::consts::PI;
 
 /// Added before flooring the bin count so that spans that are an exact multiple of the step in
-/// real numbers (pi / (pi/60) = 60) are not lost to rounding (DESIGN.md §4).
+/// real numbers (pi / (pi/60) = 60) are not lost to rounding.
 const BIN_COUNT_SLACK: f64 = 1e-9;
 
 /// A spherical grid over the sensor's field of view.

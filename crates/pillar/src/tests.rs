@@ -3,6 +3,8 @@
 use crate::classify::Isa;
 use crate::{CloudView, PillarGrid, RayPillarizer};
 
+mod properties;
+
 /// The image by every instruction set this CPU has; they must all equal `expected`.
 fn assert_all_isas(grid: &PillarGrid, view: CloudView<'_>, expected: &[f32], what: &str) {
     for isa in Isa::available() {

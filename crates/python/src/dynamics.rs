@@ -363,6 +363,17 @@ impl PyQuadrotorBatch {
     }
 }
 
+/// Every integrator, by the name [`integrator_name`] gives it.
+const INTEGRATORS: [Integrator; 2] = [Integrator::Rk4, Integrator::SemiImplicitEuler];
+
+/// The Python name of an integrator: "rk4" or "semi_implicit_euler".
+fn integrator_name(i: Integrator) -> &'static str {
+    match i {
+        Integrator::Rk4 => "rk4",
+        Integrator::SemiImplicitEuler => "semi_implicit_euler",
+    }
+}
+
 #[pymethods]
 impl PyQuadrotorBatch {
     /// num_envs vehicles (>= 1) from ``params`` (default ``QuadrotorParams()``), physics
@@ -372,22 +383,24 @@ impl PyQuadrotorBatch {
     /// All start at the origin, level, yaw 0, rotors at hover speed.
     #[new]
     #[pyo3(signature = (num_envs, *, params = None, physics_dt = 0.01, seed = 0,
-                        integrator = "rk4"))]
+                        integrator = None))]
     fn new(
         num_envs: usize,
         params: Option<PyRef<'_, PyQuadrotorParams>>,
         physics_dt: f32,
         seed: u64,
-        integrator: &str,
+        integrator: Option<&str>,
     ) -> PyResult<Self> {
         let integrator = match integrator {
-            "rk4" => Integrator::Rk4,
-            "semi_implicit_euler" => Integrator::SemiImplicitEuler,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "integrator must be \"rk4\" or \"semi_implicit_euler\", got {other:?}"
-                )));
-            }
+            None => Integrator::default(),
+            Some(name) => INTEGRATORS
+                .into_iter()
+                .find(|&i| integrator_name(i) == name)
+                .ok_or_else(|| {
+                    PyValueError::new_err(format!(
+                        "integrator must be \"rk4\" or \"semi_implicit_euler\", got {name:?}"
+                    ))
+                })?,
         };
         let params = match params {
             Some(p) => p.clone(),
@@ -510,10 +523,7 @@ impl PyQuadrotorBatch {
     /// ``"rk4"`` or ``"semi_implicit_euler"``.
     #[getter]
     fn integrator(&self) -> &'static str {
-        match self.inner.integrator() {
-            Integrator::Rk4 => "rk4",
-            Integrator::SemiImplicitEuler => "semi_implicit_euler",
-        }
+        integrator_name(self.inner.integrator())
     }
     /// A copy of the parameters the batch was built from.
     #[getter]

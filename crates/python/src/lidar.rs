@@ -1,6 +1,9 @@
 //! Binding of `asyncnav.Lidar`: converts and validates, then calls asyncnav-lidar.
 
-use asyncnav_lidar::{Lidar, LidarConfig, LidarError, Mount, NoiseModel, Pattern, Pose};
+use asyncnav_lidar::{
+    DEFAULT_GRID_AZIMUTH, DEFAULT_GRID_ELEVATION, Lidar, LidarConfig, LidarError, Mount,
+    NoiseModel, Pattern, Pose,
+};
 use asyncnav_pillar::PillarGrid;
 use asyncnav_world::World as CoreWorld;
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
@@ -18,7 +21,8 @@ fn lidar_err(e: LidarError) -> PyErr {
 ///
 /// Lidar(pattern="mid360", *, rate_hz=10.0, points_per_second=200_000, min_range=0.1,
 /// max_range=40.0, range_noise_std=0.0, dropout=0.0, mount=None, seed=0,
-/// azimuth=(-pi/2, pi/2, pi/60), elevation=(-10 deg, 55 deg, 5 deg), image_grid=None)
+/// azimuth=(-pi/2, pi/2, pi/60), elevation=(-10 deg, 55 deg, 5 deg), image_grid=None);
+/// a keyword left out or None takes the sensor crate's default (the values shown).
 ///
 /// pattern "mid360": the Livox Mid-360-like non-repetitive pattern (360 deg x -7..+52 deg,
 /// points_per_second / rate_hz rays per frame in bundles of 4; the asyncnav-lidar crate docs
@@ -99,29 +103,31 @@ fn worlds_of<'py>(worlds: &Bound<'py, PyAny>) -> PyResult<Vec<PyRef<'py, PyWorld
 #[pymethods]
 impl PyLidar {
     #[new]
-    #[pyo3(signature = (pattern="mid360", *, rate_hz=10.0, points_per_second=200_000.0,
-        min_range=0.1, max_range=40.0, range_noise_std=0.0, dropout=0.0, mount=None, seed=0,
-        azimuth=(-std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2, std::f64::consts::PI / 60.0),
-        elevation=(-10f64.to_radians(), 55f64.to_radians(), 5f64.to_radians()),
-        image_grid=None))]
+    #[pyo3(signature = (pattern="mid360", *, rate_hz=None, points_per_second=None,
+        min_range=None, max_range=None, range_noise_std=None, dropout=None, mount=None,
+        seed=None, azimuth=None, elevation=None, image_grid=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         pattern: &str,
-        rate_hz: f64,
-        points_per_second: f64,
-        min_range: f32,
-        max_range: f32,
-        range_noise_std: f32,
-        dropout: f32,
+        rate_hz: Option<f64>,
+        points_per_second: Option<f64>,
+        min_range: Option<f32>,
+        max_range: Option<f32>,
+        range_noise_std: Option<f32>,
+        dropout: Option<f32>,
         mount: Option<(Bound<'_, PyAny>, Bound<'_, PyAny>)>,
-        seed: i128,
-        azimuth: Triple,
-        elevation: Triple,
+        seed: Option<i128>,
+        azimuth: Option<Triple>,
+        elevation: Option<Triple>,
         image_grid: Option<GridTuple>,
     ) -> PyResult<Self> {
+        let defaults = LidarConfig::default();
         let pattern = match pattern {
             "mid360" => Pattern::Mid360,
-            "grid" => Pattern::Grid { azimuth, elevation },
+            "grid" => Pattern::Grid {
+                azimuth: azimuth.unwrap_or(DEFAULT_GRID_AZIMUTH),
+                elevation: elevation.unwrap_or(DEFAULT_GRID_ELEVATION),
+            },
             _ => {
                 return Err(PyValueError::new_err(format!(
                     "pattern must be 'mid360' or 'grid', got {pattern:?}"
@@ -129,7 +135,7 @@ impl PyLidar {
             }
         };
         let mount = match mount {
-            None => Mount::default(),
+            None => defaults.mount,
             Some((t, q)) => {
                 let pose = pose_of(&t, &q)?;
                 Mount {
@@ -139,22 +145,22 @@ impl PyLidar {
             }
         };
         let image_grid = match image_grid {
-            None => PillarGrid::default(),
+            None => defaults.image_grid,
             Some((a, b, c, d, e, f, g, h)) => PillarGrid::new(a, b, c, d, e, f, g, h)
                 .map_err(|e| PyValueError::new_err(e.to_string()))?,
         };
         let config = LidarConfig {
             pattern,
-            rate_hz,
-            points_per_second,
-            min_range,
-            max_range,
+            rate_hz: rate_hz.unwrap_or(defaults.rate_hz),
+            points_per_second: points_per_second.unwrap_or(defaults.points_per_second),
+            min_range: min_range.unwrap_or(defaults.min_range),
+            max_range: max_range.unwrap_or(defaults.max_range),
             noise: NoiseModel {
-                range_std: range_noise_std,
-                dropout,
+                range_std: range_noise_std.unwrap_or(defaults.noise.range_std),
+                dropout: dropout.unwrap_or(defaults.noise.dropout),
             },
             mount,
-            seed: seed_of(seed)?,
+            seed: seed.map_or(Ok(defaults.seed), seed_of)?,
             image_grid,
         };
         Ok(Self {

@@ -30,31 +30,33 @@ pub struct PyPillarGrid {
 
 #[pymethods]
 impl PyPillarGrid {
+    /// Every bound left out (or None) is the default grid's (`PillarGrid()`, the paper's).
     #[new]
     #[pyo3(signature = (
-        *,
-        theta_min = -std::f64::consts::FRAC_PI_2,
-        theta_max = std::f64::consts::FRAC_PI_2,
-        dtheta = std::f64::consts::PI / 60.0,
-        phi_min = 35f64.to_radians(),
-        phi_max = 100f64.to_radians(),
-        dphi = std::f64::consts::PI / 36.0,
-        r_min = 0.1,
-        r_max = 10.0,
+        *, theta_min = None, theta_max = None, dtheta = None, phi_min = None, phi_max = None,
+        dphi = None, r_min = None, r_max = None,
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        theta_min: f64,
-        theta_max: f64,
-        dtheta: f64,
-        phi_min: f64,
-        phi_max: f64,
-        dphi: f64,
-        r_min: f64,
-        r_max: f64,
+        theta_min: Option<f64>,
+        theta_max: Option<f64>,
+        dtheta: Option<f64>,
+        phi_min: Option<f64>,
+        phi_max: Option<f64>,
+        dphi: Option<f64>,
+        r_min: Option<f64>,
+        r_max: Option<f64>,
     ) -> PyResult<Self> {
+        let d = CoreGrid::default();
         CoreGrid::new(
-            theta_min, theta_max, dtheta, phi_min, phi_max, dphi, r_min, r_max,
+            theta_min.unwrap_or(d.theta_min),
+            theta_max.unwrap_or(d.theta_max),
+            dtheta.unwrap_or(d.dtheta),
+            phi_min.unwrap_or(d.phi_min),
+            phi_max.unwrap_or(d.phi_max),
+            dphi.unwrap_or(d.dphi),
+            r_min.unwrap_or(d.r_min),
+            r_max.unwrap_or(d.r_max),
         )
         .map(|grid| Self { grid })
         .map_err(to_py)

@@ -3,16 +3,15 @@
 //! Used by `asyncnav.envs` (the gymnasium environments); not meant to be called directly.
 
 use asyncnav_dynamics::Randomization;
-use asyncnav_lidar::{LidarConfig, NoiseModel, Pattern};
 use asyncnav_sim::{
-    LatencyDistribution, NavBatch as CoreBatch, NavConfig, REWARD_TERMS, STATE_DIM, SimError,
-    Timing, env::grid_pattern_for,
+    LatencyDistribution, NavBatch as CoreBatch, NavConfig, Outcome, REWARD_TERM_NAMES,
+    REWARD_TERMS, STATE_DIM, STATE_LAYOUT, SensorKind, SimError, Timing,
 };
 use numpy::ndarray::{Array1, Array2, Array4};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray4, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyTuple};
 
 use crate::convert::as_f32_rows;
 
@@ -44,123 +43,131 @@ pub struct PyNavBatch {
     inner: CoreBatch,
 }
 
-fn timing_of(name: &str) -> PyResult<Timing> {
-    match name {
-        "ideal" => Ok(Timing::Ideal),
-        "async" => Ok(Timing::Async),
-        "sync" => Ok(Timing::Sync),
-        _ => Err(PyValueError::new_err(format!(
-            "timing must be 'ideal', 'async' or 'sync', got {name:?}"
-        ))),
-    }
-}
-
 impl PyNavBatch {
     fn copy1<'py>(&self, py: Python<'py>, v: &[f32]) -> Bound<'py, PyArray1<f32>> {
         Array1::from(v.to_vec()).into_pyarray(py)
     }
 }
 
+/// `field = v` where a keyword was given.
+fn set<T>(field: &mut T, v: Option<T>) {
+    if let Some(v) = v {
+        *field = v;
+    }
+}
+
+/// An f32 setting as the float it was written as (0.3, not 0.30000001192092896): the shortest
+/// decimal that reads back as the same f32.
+fn decimal(v: f32) -> f64 {
+    v.to_string().parse().unwrap_or(f64::from(v))
+}
+
+fn decimals<const N: usize>(v: [f32; N]) -> [f64; N] {
+    v.map(decimal)
+}
+
 #[pymethods]
 impl PyNavBatch {
+    /// Every keyword left out (or None) takes its default from `nav_defaults()`, which reads
+    /// the simulator's own defaults (`NavConfig::default()`).
     #[new]
     #[pyo3(signature = (
-        num_envs, *, seed = 0, timing = "async", control_hz = 100.0, perception_hz = 10.0,
-        latency = (0.005, 0.030), latency_distribution = "uniform", drop_prob = 0.0, path_length = 20.0, width = 16.0,
-        density = 0.2, side = (0.4, 0.6), height = (3.0, 6.0), v_des = (1.0, 4.0),
-        lidar = "grid", range_noise_std = 0.0, dropout = 0.0, physics_dt = 0.005,
-        v_max = (5.0, 5.0, 2.0), goal_radius = 1.0, vehicle_radius = 0.3, lateral = 2.0,
-        flight_half_width = 5.0,
-        reward_weights = (0.1, 0.1, 0.1, 0.1), terminal_rewards = (20.0, -20.0, -10.0),
-        randomize_vehicle = false,
+        num_envs, *, seed = None, timing = None, control_hz = None, perception_hz = None,
+        latency = None, latency_distribution = None, drop_prob = None, path_length = None,
+        width = None, density = None, side = None, height = None, v_des = None, lidar = None,
+        range_noise_std = None, dropout = None, physics_dt = None, v_max = None,
+        goal_radius = None, vehicle_radius = None, lateral = None, flight_half_width = None,
+        reward_weights = None, terminal_rewards = None, randomize_vehicle = None,
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         num_envs: usize,
-        seed: u64,
-        timing: &str,
-        control_hz: f64,
-        perception_hz: f64,
-        latency: (f64, f64),
-        latency_distribution: &str,
-        drop_prob: f64,
-        path_length: f32,
-        width: f32,
-        density: f32,
-        side: (f32, f32),
-        height: (f32, f32),
-        v_des: (f32, f32),
-        lidar: &str,
-        range_noise_std: f32,
-        dropout: f32,
-        physics_dt: f32,
-        v_max: (f32, f32, f32),
-        goal_radius: f32,
-        vehicle_radius: f32,
-        lateral: f32,
-        flight_half_width: f32,
-        reward_weights: (f32, f32, f32, f32),
-        terminal_rewards: (f32, f32, f32),
-        randomize_vehicle: bool,
+        seed: Option<u64>,
+        timing: Option<&str>,
+        control_hz: Option<f64>,
+        perception_hz: Option<f64>,
+        latency: Option<(f64, f64)>,
+        latency_distribution: Option<&str>,
+        drop_prob: Option<f64>,
+        path_length: Option<f32>,
+        width: Option<f32>,
+        density: Option<f32>,
+        side: Option<(f32, f32)>,
+        height: Option<(f32, f32)>,
+        v_des: Option<(f32, f32)>,
+        lidar: Option<&str>,
+        range_noise_std: Option<f32>,
+        dropout: Option<f32>,
+        physics_dt: Option<f32>,
+        v_max: Option<[f32; 3]>,
+        goal_radius: Option<f32>,
+        vehicle_radius: Option<f32>,
+        lateral: Option<f32>,
+        flight_half_width: Option<f32>,
+        reward_weights: Option<[f32; 4]>,
+        terminal_rewards: Option<(f32, f32, f32)>,
+        randomize_vehicle: Option<bool>,
         py: Python<'_>,
     ) -> PyResult<Self> {
         let mut cfg = NavConfig {
             num_envs,
-            seed,
-            physics_dt,
-            v_max: [v_max.0, v_max.1, v_max.2],
             ..NavConfig::default()
         };
-        cfg.timing.timing = timing_of(timing)?;
-        cfg.timing.control_hz = control_hz;
-        cfg.timing.perception_hz = perception_hz;
-        (cfg.timing.latency_min_s, cfg.timing.latency_max_s) = latency;
-        cfg.timing.latency_distribution = match latency_distribution {
-            "uniform" => LatencyDistribution::Uniform,
-            "normal" => LatencyDistribution::TruncatedNormal,
-            _ => {
-                return Err(PyValueError::new_err(format!(
-                    "latency_distribution must be 'uniform' or 'normal', got {latency_distribution:?}"
-                )));
-            }
-        };
-        cfg.timing.drop_prob = drop_prob;
-        let t = &mut cfg.task;
-        (t.path_length, t.width, t.density, t.side, t.height, t.v_des) =
-            (path_length, width, density, side, height, v_des);
-        (t.goal_radius, t.vehicle_radius, t.lateral) = (goal_radius, vehicle_radius, lateral);
-        t.flight_half_width = flight_half_width;
-        t.clear_radius = t.clear_radius.max(vehicle_radius);
-        let grid = cfg.lidar.image_grid;
-        cfg.lidar = LidarConfig {
-            pattern: match lidar {
-                "grid" => grid_pattern_for(&grid),
-                "mid360" => Pattern::Mid360,
-                _ => {
-                    return Err(PyValueError::new_err(format!(
-                        "lidar must be 'grid' or 'mid360', got {lidar:?}"
-                    )));
-                }
-            },
-            noise: NoiseModel {
-                range_std: range_noise_std,
-                dropout,
-            },
-            rate_hz: perception_hz,
-            max_range: if lidar == "grid" {
-                grid.r_max as f32
-            } else {
-                40.0
-            },
-            seed,
-            ..cfg.lidar
-        };
-        let w = reward_weights;
-        cfg.reward.weights = [w.0, w.1, w.2, w.3];
-        (cfg.reward.goal, cfg.reward.collision, cfg.reward.limit) = terminal_rewards;
-        if randomize_vehicle {
-            cfg.vehicle.randomization = Randomization::default_ranges();
+        set(&mut cfg.seed, seed);
+        set(&mut cfg.physics_dt, physics_dt);
+        set(&mut cfg.v_max, v_max);
+        let tc = &mut cfg.timing;
+        set(
+            &mut tc.timing,
+            timing.map(Timing::from_name).transpose().map_err(to_py)?,
+        );
+        set(&mut tc.control_hz, control_hz);
+        set(&mut tc.perception_hz, perception_hz);
+        if let Some((lo, hi)) = latency {
+            (tc.latency_min_s, tc.latency_max_s) = (lo, hi);
         }
+        set(
+            &mut tc.latency_distribution,
+            latency_distribution
+                .map(LatencyDistribution::from_name)
+                .transpose()
+                .map_err(to_py)?,
+        );
+        set(&mut tc.drop_prob, drop_prob);
+        let t = &mut cfg.task;
+        set(&mut t.path_length, path_length);
+        set(&mut t.width, width);
+        set(&mut t.density, density);
+        set(&mut t.side, side);
+        set(&mut t.height, height);
+        set(&mut t.v_des, v_des);
+        set(&mut t.goal_radius, goal_radius);
+        set(&mut t.lateral, lateral);
+        set(&mut t.flight_half_width, flight_half_width);
+        if let Some(r) = vehicle_radius {
+            t.set_vehicle_radius(r);
+        }
+        let r = &mut cfg.reward;
+        set(&mut r.weights, reward_weights);
+        if let Some(terminal) = terminal_rewards {
+            (r.goal, r.collision, r.limit) = terminal;
+        }
+        if let Some(on) = randomize_vehicle {
+            cfg.vehicle.randomization = if on {
+                Randomization::default_ranges()
+            } else {
+                Randomization::default()
+            };
+        }
+        // The sensor last: it follows the perception rate and the seed set above.
+        let kind = match lidar {
+            Some(name) => SensorKind::from_name(name).map_err(to_py)?,
+            None => SensorKind::of(&cfg.lidar.pattern),
+        };
+        let mut noise = cfg.lidar.noise;
+        set(&mut noise.range_std, range_noise_std);
+        set(&mut noise.dropout, dropout);
+        cfg.fit_sensor(kind, noise);
         let inner = py.detach(|| CoreBatch::new(cfg)).map_err(to_py)?;
         Ok(Self { inner })
     }
@@ -306,7 +313,58 @@ impl PyNavBatch {
     }
 }
 
+/// Every NavBatch keyword's default, as a dict with the keywords' names: the simulator's own
+/// defaults (`NavConfig::default()` and its task, timing, reward, sensor and vehicle parts).
+#[pyfunction]
+fn nav_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let c = NavConfig::default();
+    let (t, tc, r) = (&c.task, &c.timing, &c.reward);
+    let d = PyDict::new(py);
+    d.set_item("seed", c.seed)?;
+    d.set_item("timing", tc.timing.name())?;
+    d.set_item("control_hz", tc.control_hz)?;
+    d.set_item("perception_hz", tc.perception_hz)?;
+    d.set_item("latency", (tc.latency_min_s, tc.latency_max_s))?;
+    d.set_item("latency_distribution", tc.latency_distribution.name())?;
+    d.set_item("drop_prob", tc.drop_prob)?;
+    d.set_item("path_length", decimal(t.path_length))?;
+    d.set_item("width", decimal(t.width))?;
+    d.set_item("density", decimal(t.density))?;
+    d.set_item("side", (decimal(t.side.0), decimal(t.side.1)))?;
+    d.set_item("height", (decimal(t.height.0), decimal(t.height.1)))?;
+    d.set_item("v_des", (decimal(t.v_des.0), decimal(t.v_des.1)))?;
+    d.set_item("lidar", SensorKind::of(&c.lidar.pattern).name())?;
+    d.set_item("range_noise_std", decimal(c.lidar.noise.range_std))?;
+    d.set_item("dropout", decimal(c.lidar.noise.dropout))?;
+    d.set_item("physics_dt", decimal(c.physics_dt))?;
+    let [vx, vy, vz] = decimals(c.v_max);
+    d.set_item("v_max", (vx, vy, vz))?;
+    d.set_item("goal_radius", decimal(t.goal_radius))?;
+    d.set_item("vehicle_radius", decimal(t.vehicle_radius))?;
+    d.set_item("lateral", decimal(t.lateral))?;
+    d.set_item("flight_half_width", decimal(t.flight_half_width))?;
+    let [w0, w1, w2, w3] = decimals(r.weights);
+    d.set_item("reward_weights", (w0, w1, w2, w3))?;
+    let [goal, collision, limit] = decimals([r.goal, r.collision, r.limit]);
+    d.set_item("terminal_rewards", (goal, collision, limit))?;
+    d.set_item("randomize_vehicle", c.vehicle.randomization.is_enabled())?;
+    Ok(d)
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyNavBatch>()?;
+    m.add_function(wrap_pyfunction!(nav_defaults, m)?)?;
+    m.add("STATE_DIM", STATE_DIM)?;
+    let layout = PyDict::new(m.py());
+    for span in STATE_LAYOUT {
+        layout.set_item(span.name, (span.start, span.stop))?;
+    }
+    m.add("STATE_LAYOUT", layout)?;
+    let outcomes = PyDict::new(m.py());
+    for o in Outcome::ENDINGS {
+        outcomes.set_item(o.code(), o.name())?;
+    }
+    m.add("OUTCOMES", outcomes)?;
+    m.add("REWARD_TERMS", PyTuple::new(m.py(), REWARD_TERM_NAMES)?)?;
     Ok(())
 }

@@ -138,28 +138,33 @@ impl PyWorld {
     /// standing on the ground with centres over x in [0, length], y in [-width/2, width/2],
     /// horizontal sides uniform in `side`, heights uniform in `height` (m), yaw uniform; no
     /// footprint touches a keep-clear disc (x, y, radius). The same seed gives the same forest.
+    /// A keyword left out or None takes the world crate's default (the values shown).
     #[staticmethod]
-    #[pyo3(signature = (*, length=20.0, width=10.0, density=0.2, side=(0.4, 0.6), height=(3.0, 6.0), keep_clear=Vec::new(), seed=0))]
+    #[pyo3(signature = (*, length=None, width=None, density=None, side=None, height=None,
+        keep_clear=None, seed=None))]
     #[allow(clippy::too_many_arguments)]
     fn forest(
         py: Python<'_>,
-        length: f32,
-        width: f32,
-        density: f32,
-        side: (f32, f32),
-        height: (f32, f32),
-        keep_clear: Vec<(f32, f32, f32)>,
-        seed: i128,
+        length: Option<f32>,
+        width: Option<f32>,
+        density: Option<f32>,
+        side: Option<(f32, f32)>,
+        height: Option<(f32, f32)>,
+        keep_clear: Option<Vec<(f32, f32, f32)>>,
+        seed: Option<i128>,
     ) -> PyResult<Self> {
-        let seed = seed_of(seed)?;
+        let d = ForestParams::default();
         let params = ForestParams {
-            length,
-            width,
-            density,
-            side: pair(side, "side")?,
-            height: pair(height, "height")?,
-            keep_clear: keep_clear.into_iter().map(|(x, y, r)| [x, y, r]).collect(),
-            seed,
+            length: length.unwrap_or(d.length),
+            width: width.unwrap_or(d.width),
+            density: density.unwrap_or(d.density),
+            side: side.map_or(Ok(d.side), |s| pair(s, "side"))?,
+            height: height.map_or(Ok(d.height), |h| pair(h, "height"))?,
+            keep_clear: match keep_clear {
+                Some(discs) => discs.into_iter().map(|(x, y, r)| [x, y, r]).collect(),
+                None => d.keep_clear,
+            },
+            seed: seed.map_or(Ok(d.seed), seed_of)?,
         };
         let inner = py
             .detach(|| CoreWorld::forest(&params))

@@ -5,10 +5,14 @@
 
 use std::f64::consts::FRAC_PI_2;
 
+use asyncnav_core::geometry;
+use asyncnav_sim::state::{GOAL_OFFSET, QUATERNION, VELOCITY};
+
 use crate::ShieldError;
 
-/// Floats per state row (ForestNav's observation) and per action.
-pub const STATE_DIM: usize = 17;
+/// Floats per state row (the simulator's observation, laid out as
+/// [`asyncnav_sim::STATE_LAYOUT`] says) and per action.
+pub use asyncnav_sim::STATE_DIM;
 pub const ACTION_DIM: usize = 3;
 
 /// Columns whose nearest return is within this of `r_max` are empty.
@@ -240,7 +244,11 @@ pub fn filter_batch(
             (action[0] as f64).clamp(-1.0, 1.0) * p.v_max[0],
             (action[1] as f64).clamp(-1.0, 1.0) * p.v_max[1],
         ];
-        let v0 = [state[7] as f64, state[8] as f64];
+        // The horizontal velocity, body frame (read as the heading frame's: the tilt is small).
+        let v0 = [
+            state[VELOCITY.start] as f64,
+            state[VELOCITY.start + 1] as f64,
+        ];
         let scene = scene(p, image, n_theta, state, aois[env] as f64, v0, command);
         let o = &mut out[env * ACTION_DIM..(env + 1) * ACTION_DIM];
         o.copy_from_slice(action);
@@ -303,12 +311,11 @@ fn scene(
 
 /// (y - y_goal, sin yaw, cos yaw) from the goal offset (body frame) and the attitude.
 fn band_position(state: &[f32]) -> (f64, f64, f64) {
-    let [px, py, pz, w, x, y, z] = std::array::from_fn(|i| state[i] as f64);
-    let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
-    // World-frame y of p_rel: the second row of the rotation matrix of q.
-    let goal_y = 2.0 * (x * y + w * z) * px
-        + (1.0 - 2.0 * (x * x + z * z)) * py
-        + 2.0 * (y * z - w * x) * pz;
+    let goal_offset: [f64; 3] = std::array::from_fn(|i| state[GOAL_OFFSET.start + i] as f64);
+    let q: [f64; 4] = std::array::from_fn(|i| state[QUATERNION.start + i] as f64);
+    let yaw = geometry::yaw(q);
+    // World-frame y of the goal offset: the second row of the attitude's rotation.
+    let goal_y = geometry::dot(geometry::rotation(q)[1], goal_offset);
     (-goal_y, yaw.sin(), yaw.cos())
 }
 

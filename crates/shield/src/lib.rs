@@ -11,9 +11,8 @@
 //! stops only when no moving candidate is safe, and takes the roomiest candidate when none is.
 //!
 //! Frames: the image, velocity and goal offset are body-frame, the action heading-frame; the
-//! filter neglects the tilt between the two. Layout of the state (17 floats): goal offset
-//! p_rel (0..3), attitude quaternion w, x, y, z (3..7), velocity (7..10), body rates (10..13),
-//! previous action (13..16), desired speed (16).
+//! filter neglects the tilt between the two. The state rows are the simulator's, laid out as
+//! [`asyncnav_sim::STATE_LAYOUT`] says.
 
 mod error;
 mod filter;

@@ -4,6 +4,8 @@
 use super::*;
 use std::f64::consts::{FRAC_PI_2, PI};
 
+mod properties;
+
 const N_PHI: usize = 13;
 const N_THETA: usize = 60;
 

@@ -9,136 +9,22 @@
 //! resets that env, ignores its action and returns the first observation of the new episode
 //! with reward 0 and neither flag set.
 
-use asyncnav_core::EnvRng;
-use asyncnav_dynamics::{QuadrotorBatch, QuadrotorParams, StateField};
-use asyncnav_lidar::{Lidar, LidarConfig, Pattern, Pose};
-use asyncnav_pillar::PillarGrid;
+use asyncnav_core::{EnvRng, geometry};
+use asyncnav_dynamics::{QuadrotorBatch, StateField};
+use asyncnav_lidar::{Lidar, Pose};
 use asyncnav_world::{Backend, Origins};
 use rayon::prelude::*;
 
+pub use crate::config::{NavConfig, grid_pattern_for};
 use crate::error::{SimError, invalid};
-use crate::reward::{self, Outcome, RewardConfig, RewardTerms};
-use crate::schedule::{PerceptionSchedule, Timing, TimingConfig};
-use crate::task::{Episode, TaskConfig};
-
-/// Width of the observation's state vector: p_rel (3, body), q (4, w x y z), v (3, body),
-/// omega (3, body), a_prev (3), v_des (1).
-pub const STATE_DIM: usize = 17;
-/// Reward terms reported per env: static safety, velocity, height, attitude, terminal.
-pub const REWARD_TERMS: usize = 5;
-
-/// Everything that defines a batch.
-#[derive(Debug, Clone)]
-pub struct NavConfig {
-    pub num_envs: usize,
-    pub seed: u64,
-    pub task: TaskConfig,
-    pub timing: TimingConfig,
-    pub reward: RewardConfig,
-    /// The sensor; its `image_grid` is the observation's pseudo-image grid.
-    pub lidar: LidarConfig,
-    pub vehicle: QuadrotorParams,
-    /// Longest physics substep, s.
-    pub physics_dt: f32,
-    /// Action scale: the heading-frame velocity command is action * v_max (m/s per axis);
-    /// 5 m/s covers the 4 m/s top desired speed with room to brake and dodge, 2 m/s vertically.
-    pub v_max: [f32; 3],
-    /// Body-frame beams of the static safety reward: azimuth step (rad, over 360 deg) and
-    /// elevations (rad). The default 36 x 3 near-horizontal beams see the prisms and not the
-    /// ground within the 3 m safety range (the height penalty keeps the ground away).
-    pub safety_azimuth_step: f32,
-    pub safety_elevations: Vec<f32>,
-}
-
-/// The paper's grid pattern: one ray through the centre of every pillar of `grid`.
-pub fn grid_pattern_for(grid: &PillarGrid) -> Pattern {
-    let half_pi = std::f64::consts::FRAC_PI_2;
-    Pattern::Grid {
-        azimuth: (
-            grid.theta_min,
-            grid.theta_min + grid.n_theta() as f64 * grid.dtheta,
-            grid.dtheta,
-        ),
-        // Elevation = 90 deg - phi: rows of the grid from phi_max down to phi_min.
-        elevation: (
-            half_pi - (grid.phi_min + grid.n_phi() as f64 * grid.dphi),
-            half_pi - grid.phi_min,
-            grid.dphi,
-        ),
-    }
-}
-
-impl Default for NavConfig {
-    /// The paper's training setup: 20 m forests at 0.2 /m^2, v_des in [1, 4] m/s, async 10 Hz
-    /// perception with 5-30 ms latency, 100 Hz control, and (for cheap training) a grid LiDAR
-    /// with one ray per pillar of the 13 x 60 image, 10 m range.
-    fn default() -> Self {
-        let grid = PillarGrid::default();
-        Self {
-            num_envs: 1,
-            seed: 0,
-            task: TaskConfig::default(),
-            timing: TimingConfig::default(),
-            reward: RewardConfig::default(),
-            lidar: LidarConfig {
-                pattern: grid_pattern_for(&grid),
-                max_range: grid.r_max as f32,
-                image_grid: grid,
-                ..LidarConfig::default()
-            },
-            vehicle: QuadrotorParams::default(),
-            physics_dt: 0.005,
-            v_max: [5.0, 5.0, 2.0],
-            safety_azimuth_step: 10f32.to_radians(),
-            safety_elevations: vec![-5f32.to_radians(), 0.0, 5f32.to_radians()],
-        }
-    }
-}
-
-impl NavConfig {
-    pub fn validate(&self) -> Result<(), SimError> {
-        if self.num_envs == 0 {
-            return invalid("num_envs must be >= 1".into());
-        }
-        self.task.validate()?;
-        self.timing.validate()?;
-        self.reward.validate()?;
-        if !self.v_max.iter().all(|v| v.is_finite() && *v > 0.0) {
-            return invalid(format!(
-                "v_max must be finite and > 0, got {:?}",
-                self.v_max
-            ));
-        }
-        if !(self.safety_azimuth_step.is_finite() && self.safety_azimuth_step > 0.0) {
-            return invalid(format!(
-                "safety_azimuth_step must be > 0, got {}",
-                self.safety_azimuth_step
-            ));
-        }
-        if self.safety_elevations.is_empty()
-            || !self.safety_elevations.iter().all(|e| e.abs() < 1.5)
-        {
-            return invalid(
-                "safety_elevations must be a non-empty list within (-1.5, 1.5) rad".into(),
-            );
-        }
-        Ok(())
-    }
-
-    fn safety_beams(&self) -> Vec<[f32; 3]> {
-        let n_az = (std::f32::consts::TAU / self.safety_azimuth_step)
-            .round()
-            .max(1.0) as usize;
-        let mut beams = Vec::with_capacity(n_az * self.safety_elevations.len());
-        for &el in &self.safety_elevations {
-            for k in 0..n_az {
-                let az = k as f32 * std::f32::consts::TAU / n_az as f32;
-                beams.push([el.cos() * az.cos(), el.cos() * az.sin(), el.sin()]);
-            }
-        }
-        beams
-    }
-}
+pub use crate::reward::REWARD_TERMS;
+use crate::reward::{self, Outcome, RewardTerms};
+use crate::schedule::{PerceptionSchedule, Timing};
+pub use crate::state::STATE_DIM;
+use crate::state::{
+    ANGULAR_VELOCITY, DESIRED_SPEED, GOAL_OFFSET, PREVIOUS_ACTION, QUATERNION, VELOCITY,
+};
+use crate::task::Episode;
 
 /// Running statistics of one episode.
 #[derive(Debug, Clone, Copy, Default)]
@@ -205,7 +91,7 @@ impl EnvSlot {
 pub struct Outputs {
     /// (N, n_phi, n_theta) pseudo-images, metres.
     pub image: Vec<f32>,
-    /// (N, 17) states, see [`STATE_DIM`].
+    /// (N, 17) states, laid out as [`crate::STATE_LAYOUT`] says.
     pub state: Vec<f32>,
     /// (N,) age of information of the image, seconds.
     pub aoi: Vec<f32>,
@@ -214,12 +100,12 @@ pub struct Outputs {
     pub new_frame: Vec<bool>,
     /// (N,) reward of the step (summed over its ticks).
     pub reward: Vec<f32>,
-    /// (N, 5) reward terms of the step (see [`REWARD_TERMS`]).
+    /// (N, 5) reward terms of the step, named by [`crate::REWARD_TERM_NAMES`].
     pub reward_terms: Vec<f32>,
     /// (N,) episode ended by goal, collision or a limit / by the time limit.
     pub terminated: Vec<bool>,
     pub truncated: Vec<bool>,
-    /// (N,) outcome of an ended episode: 1 goal, 2 collision, 3 limit, 4 timeout; 0 running.
+    /// (N,) [`Outcome::code`] of an episode that ended in the step, 0 where it runs on.
     pub outcome: Vec<u8>,
     /// (N,) episode statistics, valid where `outcome` != 0.
     pub path_length: Vec<f32>,
@@ -231,24 +117,6 @@ pub struct Outputs {
     pub v_des: Vec<f32>,
     /// (N, 3) world position, m (for rendering and analysis).
     pub position: Vec<f32>,
-}
-
-fn outcome_code(o: Outcome) -> u8 {
-    match o {
-        Outcome::Running => 0,
-        Outcome::Goal => 1,
-        Outcome::Collision => 2,
-        Outcome::Limit => 3,
-        Outcome::Timeout => 4,
-    }
-}
-
-fn rotate(m: &[[f32; 3]; 3], v: [f32; 3]) -> [f32; 3] {
-    [0, 1, 2].map(|i| m[i][0] * v[0] + m[i][1] * v[1] + m[i][2] * v[2])
-}
-
-fn rotate_back(m: &[[f32; 3]; 3], v: [f32; 3]) -> [f32; 3] {
-    [0, 1, 2].map(|i| m[0][i] * v[0] + m[1][i] * v[1] + m[2][i] * v[2])
 }
 
 /// Vehicle state of every env, read from the dynamics batch once per tick.
@@ -614,14 +482,8 @@ impl NavBatch {
             o.aoi[i] = env.schedule.aoi(env.t) as f32;
             o.new_frame[i] = env.new_frame;
             o.reward[i] = env.step_reward;
-            let t = env.step_terms;
-            o.reward_terms[i * REWARD_TERMS..(i + 1) * REWARD_TERMS].copy_from_slice(&[
-                t.static_safety,
-                t.velocity,
-                t.height,
-                t.attitude,
-                t.terminal,
-            ]);
+            o.reward_terms[i * REWARD_TERMS..(i + 1) * REWARD_TERMS]
+                .copy_from_slice(&env.step_terms.reported());
             o.terminated[i] = terminated[i];
             o.truncated[i] = truncated[i];
             let summary = env.summary.unwrap_or_default();
@@ -642,7 +504,7 @@ impl NavBatch {
     }
 }
 
-/// The observation's state vector of `env` (see [`STATE_DIM`]) into `s`.
+/// The observation's state vector of `env` (laid out as [`crate::STATE_LAYOUT`] says) into `s`.
 fn write_state(env: &EnvSlot, vehicles: &VehicleState, s: &mut [f32]) {
     let (p, q, v, w) = vehicles.pose(env.index);
     let m = Pose {
@@ -652,14 +514,14 @@ fn write_state(env: &EnvSlot, vehicles: &VehicleState, s: &mut [f32]) {
     .rotation()
     .unwrap_or([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
     let g = env.episode.goal;
-    let p_rel = rotate_back(&m, [g[0] - p[0], g[1] - p[1], g[2] - p[2]]);
-    let v_body = rotate_back(&m, v);
-    s[0..3].copy_from_slice(&p_rel);
-    s[3..7].copy_from_slice(&q);
-    s[7..10].copy_from_slice(&v_body);
-    s[10..13].copy_from_slice(&w);
-    s[13..16].copy_from_slice(&env.a_prev);
-    s[16] = env.episode.v_des;
+    let p_rel = geometry::mul_t(&m, [g[0] - p[0], g[1] - p[1], g[2] - p[2]]);
+    let v_body = geometry::mul_t(&m, v);
+    s[GOAL_OFFSET.range()].copy_from_slice(&p_rel);
+    s[QUATERNION.range()].copy_from_slice(&q);
+    s[VELOCITY.range()].copy_from_slice(&v_body);
+    s[ANGULAR_VELOCITY.range()].copy_from_slice(&w);
+    s[PREVIOUS_ACTION.range()].copy_from_slice(&env.a_prev);
+    s[DESIRED_SPEED.range()].copy_from_slice(&[env.episode.v_des]);
 }
 
 /// One tick of one env (see [`NavBatch::tick_all`]).
@@ -719,7 +581,7 @@ fn tick_env(
     };
     // Dense terms at the state after the tick.
     for (d, b) in env.beam_dirs.iter_mut().zip(beams) {
-        *d = rotate(&m, *b);
+        *d = geometry::mul(&m, *b);
     }
     world
         .cast_rays(
@@ -770,7 +632,7 @@ fn tick_env(
     if outcome != Outcome::Running {
         let ticks = env.stats.ticks.max(1) as f64;
         env.summary = Some(EpisodeSummary {
-            outcome_code: outcome_code(outcome),
+            outcome_code: outcome.code(),
             path_length: env.stats.path_length,
             mean_speed: (env.stats.speed_sum / ticks) as f32,
             mean_aoi: (env.stats.aoi_sum / ticks) as f32,

@@ -1,7 +1,7 @@
 //! The paper's reward (Section III-B): dense terms weighted and summed, plus a terminal term.
 //!
 //! The paper gives the forms but not the constants; each default below says why it was chosen.
-//! They are a starting point for training (issue 6) and live in one struct so that a run's
+//! They are a starting point for training and live in one struct so that a run's
 //! configuration records them.
 
 use crate::error::{SimError, invalid};
@@ -97,6 +97,18 @@ impl RewardConfig {
     }
 }
 
+/// Names of the reward terms a batch reports per env, in the order of
+/// [`RewardTerms::reported`].
+pub const REWARD_TERM_NAMES: [&str; 5] = [
+    "static_safety",
+    "velocity",
+    "height",
+    "attitude",
+    "terminal",
+];
+/// Number of reward terms reported per env.
+pub const REWARD_TERMS: usize = REWARD_TERM_NAMES.len();
+
 /// Each term of one step's reward, for `info` and for tests.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct RewardTerms {
@@ -107,6 +119,19 @@ pub struct RewardTerms {
     pub terminal: f32,
     /// sum_i w_i r_i + r_T.
     pub total: f32,
+}
+
+impl RewardTerms {
+    /// The terms named by [`REWARD_TERM_NAMES`], in that order (the total is left out).
+    pub fn reported(&self) -> [f32; REWARD_TERMS] {
+        [
+            self.static_safety,
+            self.velocity,
+            self.height,
+            self.attitude,
+            self.terminal,
+        ]
+    }
 }
 
 /// The q-quantile of `values` with linear interpolation between order statistics (numpy's
@@ -177,24 +202,50 @@ pub fn attitude_penalty(roll: f32, pitch: f32, cfg: &RewardConfig) -> f32 {
     -(pitch.abs() - a).max(0.0).powi(2) - (roll.abs() - a).max(0.0).powi(2)
 }
 
-/// Roll and pitch (rad, ZYX Euler angles) of a unit quaternion (w, x, y, z), world-from-body.
+/// Roll and pitch (rad, ZYX Euler angles) of a unit quaternion (w, x, y, z), world-from-body:
+/// what the attitude penalty reads.
 pub fn roll_pitch(q: [f32; 4]) -> (f32, f32) {
-    let [w, x, y, z] = q;
-    let roll = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
-    let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin();
-    (roll, pitch)
+    asyncnav_core::geometry::roll_pitch(q)
 }
 
-/// How an episode ended, for the terminal reward.
+/// How an episode ended, for the terminal reward; the discriminant is the code the batch
+/// reports per env (0 while the episode runs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
 pub enum Outcome {
-    Running,
-    Goal,
-    Collision,
+    Running = 0,
+    Goal = 1,
+    Collision = 2,
     /// Left the flight area or the height limits.
-    Limit,
+    Limit = 3,
     /// The time limit (truncation: no terminal reward).
-    Timeout,
+    Timeout = 4,
+}
+
+impl Outcome {
+    /// The ways an episode ends, in code order.
+    pub const ENDINGS: [Outcome; 4] = [
+        Outcome::Goal,
+        Outcome::Collision,
+        Outcome::Limit,
+        Outcome::Timeout,
+    ];
+
+    /// The code reported for this outcome (`Outputs::outcome`).
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// Lower-case name: "running", "goal", "collision", "limit" or "timeout".
+    pub const fn name(self) -> &'static str {
+        match self {
+            Outcome::Running => "running",
+            Outcome::Goal => "goal",
+            Outcome::Collision => "collision",
+            Outcome::Limit => "limit",
+            Outcome::Timeout => "timeout",
+        }
+    }
 }
 
 /// The weighted sum of the dense terms plus the terminal reward of `outcome`.

@@ -27,6 +27,40 @@ pub enum Timing {
     Sync,
 }
 
+impl Timing {
+    /// Every timing, with the name [`Timing::name`] gives it.
+    pub const ALL: [Timing; 3] = [Timing::Ideal, Timing::Async, Timing::Sync];
+
+    /// "ideal", "async" or "sync".
+    pub const fn name(self) -> &'static str {
+        match self {
+            Timing::Ideal => "ideal",
+            Timing::Async => "async",
+            Timing::Sync => "sync",
+        }
+    }
+
+    /// The timing called `name` (see [`Timing::name`]); an unknown name is an error listing
+    /// the known ones.
+    pub fn from_name(name: &str) -> Result<Self, SimError> {
+        Self::ALL
+            .into_iter()
+            .find(|t| t.name() == name)
+            .ok_or_else(|| unknown_name("timing", &Self::ALL.map(Self::name), name))
+    }
+}
+
+/// The error for `name`, which is none of `known`: "what must be 'a', 'b' or 'c', got \"x\"".
+pub(crate) fn unknown_name(what: &str, known: &[&str], name: &str) -> SimError {
+    let quoted: Vec<String> = known.iter().map(|k| format!("'{k}'")).collect();
+    let choices = match quoted.split_last() {
+        Some((last, [])) => last.clone(),
+        Some((last, rest)) => format!("{} or {last}", rest.join(", ")),
+        None => String::new(),
+    };
+    SimError::InvalidConfig(format!("{what} must be {choices}, got {name:?}"))
+}
+
 /// How a frame's processing latency is drawn within [latency_min_s, latency_max_s].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LatencyDistribution {
@@ -38,6 +72,26 @@ pub enum LatencyDistribution {
 }
 
 impl LatencyDistribution {
+    /// Every distribution, with the name [`LatencyDistribution::name`] gives it.
+    pub const ALL: [LatencyDistribution; 2] = [Self::Uniform, Self::TruncatedNormal];
+
+    /// "uniform" or "normal" (the truncated normal).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Uniform => "uniform",
+            Self::TruncatedNormal => "normal",
+        }
+    }
+
+    /// The distribution called `name` (see [`LatencyDistribution::name`]); an unknown name is
+    /// an error listing the known ones.
+    pub fn from_name(name: &str) -> Result<Self, SimError> {
+        Self::ALL
+            .into_iter()
+            .find(|d| d.name() == name)
+            .ok_or_else(|| unknown_name("latency_distribution", &Self::ALL.map(Self::name), name))
+    }
+
     fn draw(self, lo: f64, hi: f64, rng: &mut EnvRng) -> f64 {
         match self {
             Self::Uniform => rng.uniform(lo, hi),

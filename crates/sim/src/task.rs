@@ -77,6 +77,14 @@ impl Default for TaskConfig {
 }
 
 impl TaskConfig {
+    /// Make the vehicle a sphere of radius `r` m, raising `clear_radius` to `r` where it is
+    /// smaller: a prism within the vehicle's radius of the start would be a collision before the
+    /// first step ([`Self::validate`] requires clear_radius >= vehicle_radius).
+    pub fn set_vehicle_radius(&mut self, r: f32) {
+        self.vehicle_radius = r;
+        self.clear_radius = self.clear_radius.max(r);
+    }
+
     /// Check every field; the error names the rule broken.
     pub fn validate(&self) -> Result<(), SimError> {
         let rules = [

@@ -1,4 +1,4 @@
-//! Ray kernels on the reference scene: 160 prisms over 40 x 20 m (density 0.2, 10 m
+//! Ray kernels on the reference scene: 160 prisms over 40 x 20 m (density 0.2, 10 m
 //! tall), the sensor at 1.5 m inside the forest, one 20k-ray Mid-360-like frame, 20 m range.
 //! One worker thread, so figures are per core.
 

@@ -30,7 +30,7 @@ pub struct ForestParams {
 }
 
 impl Default for ForestParams {
-    /// The defaults: 20 x 10 m, 0.2 prisms/m^2, sides 0.4..0.6 m, heights 3..6 m.
+    /// The reference forest: 20 x 10 m, 0.2 prisms/m^2, sides 0.4..0.6 m, heights 3..6 m.
     fn default() -> Self {
         Self {
             length: 20.0,

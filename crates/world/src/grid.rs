@@ -117,12 +117,12 @@ impl UniformGrid {
         }
         // Cells sized so that about ENTRIES_PER_CELL prisms are listed in each: a prism is
         // listed in a cell when its centre lies within about half a diagonal of it, so a cell of
-        // side s lists density x (s + diagonal)^2 of them. Rays mostly cross empty space in the
-        // issue's forests, and the cheap circumradius rejection makes a listed prism cost less
+        // side s lists density x (s + diagonal)^2 of them. Rays mostly cross empty space in these
+        // forests, and the cheap circumradius rejection makes a listed prism cost less
         // than a cell step: measured with examples/profile.rs on the reference forest, 1.25
         // diagonals per cell cast at 85 ns/ray, 4 at 67; this rule with 2, 3, 4, 6, 8 entries
-        // per cell at 67, 65, 63, 69, 66. Re-measured with the 4-lane rejection (session 4,
-        // minima of the same example): 3, 4, 6, 8 entries at 49, 46, 54, 50 ns/ray; 8 lanes
+        // per cell at 67, 65, 63, 69, 66. With the 4-lane rejection (minima of the same
+        // example): 3, 4, 6, 8 entries at 49, 46, 54, 50 ns/ray; 8 lanes
         // with 4 or 8 entries at 49 and 51.
         let mean_diag = (diag_sum / prisms.len() as f64) as f32;
         let (w, h) = ((b[2] - b[0]).max(1e-3), (b[3] - b[1]).max(1e-3));

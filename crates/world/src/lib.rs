@@ -3,10 +3,12 @@
 //!
 //! # Representation and kernels
 //!
-//! The prisms are held twice. The `parry_backend` module keeps them as parry3d cuboids in a `Compound`
-//! with its BVH: the general representation, the fallback ([`Backend::Parry`]) and the
-//! cross-check of the tests. The ray kernels exploit what the worlds are, upright
-//! prisms over a plane, and are what [`Backend::Kernel`] (the default) runs:
+//! The ray kernels exploit what the worlds are, upright prisms over a plane, and are what
+//! [`Backend::Kernel`] (the default) runs. The `parry_backend` module puts the same prisms in
+//! parry3d cuboids in a `Compound` with its BVH: the general representation, the fallback
+//! ([`Backend::Parry`]) and the cross-check of the tests, built for each parry query (a
+//! simulator that draws a world per episode and queries the kernels never pays for it).
+//! The kernels:
 //!
 //! * rays from one origin (a LiDAR frame) use a per-scan [`SectorIndex`]: the prisms binned
 //!   by the azimuth interval they subtend from the origin and sorted by distance, so that a ray
@@ -15,14 +17,15 @@
 //!   prisms of each cell crossed with an exact slab test in the prism's yawed frame;
 //! * the ground is analytic.
 //!
-//! Why both: on the reference scene (160 prisms, one 20k-ray Mid-360 frame, 20 m, one
-//! thread, `benches/bench_raycast.py`, 2-core shared Xeon) parry3d's BVH casts about 4-7 M
-//! rays/s, no faster than Open3D's Embree (6-8 M rays/s) and far below the 30 M rays/s
-//! per core. The kernels know the shapes are upright prisms over a plane: the per-scan index
-//! casts 31-36 M rays/s including its build (about 10 us per frame; 4.7x-5.4x Embree in
-//! session 4's runs), the grid walk 16-19 M rays/s from arbitrary origins. Figures and their spread in BENCHMARKS.md;
-//! `cargo bench -p asyncnav-world` and `cargo run --release -p asyncnav-world --example
-//! profile` reproduce the Rust side. A world of other shapes would go through parry3d only.
+//! Why both: on the reference scene (160 prisms, one 20k-ray Mid-360 frame, 20 m, one thread,
+//! `benches/bench_raycast.py`, 2-core shared Xeon) parry3d's BVH casts about 4-7 M rays/s, no
+//! faster than Open3D's Embree (6-8 M rays/s) and far below the 30 M rays/s per core the
+//! simulator targets. The kernels know the shapes are upright prisms over a plane:
+//! the per-scan index casts 31-36 M rays/s including its build (about 10 us per frame; 4.7x-5.4x
+//! Embree), the grid walk 16-19 M rays/s from arbitrary origins. Figures and their spread in
+//! BENCHMARKS.md; `cargo bench -p asyncnav-world` and `cargo run --release -p asyncnav-world
+//! --example profile` reproduce the Rust side. A world of other shapes would go through parry3d
+//! only.
 //!
 //! Moving obstacles are few: the per-scan index includes them at the world's current time; the
 //! grid walk and the parry path test them one by one after the static prisms.
@@ -35,7 +38,6 @@
 mod error;
 mod forest;
 mod grid;
-pub mod par;
 mod parry_backend;
 mod prism;
 mod sector;

@@ -1,7 +1,7 @@
 //! The general representation of a world's prisms: parry3d cuboids in a `Compound`, whose
 //! bounding-volume hierarchy answers ray casts and distance queries for any shape parry knows.
 //!
-//! The forests are upright prisms only, and for them the specialised kernels of
+//! The forests are upright prisms only, and for them the specialised kernels of
 //! `grid.rs` and `sector.rs` are several times faster (BENCHMARKS.md, "parry3d BVH" rows), so
 //! this path serves as the cross-check the tests compare against and as the fallback a caller
 //! can pick with [`crate::Backend::Parry`].
@@ -46,6 +46,11 @@ impl std::fmt::Debug for ParryPrisms {
 }
 
 impl ParryPrisms {
+    /// No prism: every query answers its bound.
+    pub fn empty() -> Self {
+        Self { compound: None }
+    }
+
     pub fn new(prisms: &[Prism]) -> Self {
         let compound = (!prisms.is_empty()).then(|| {
             Compound::new(

@@ -4,7 +4,7 @@ use crate::error::WorldError;
 
 /// A box of full side lengths `size` (x, y, z in its own frame, metres) centred at `center`
 /// (world frame, metres) and turned by `yaw` (radians, about +z, counter-clockwise seen from
-/// above). Boxes are always upright: the worlds are forests of vertical prisms.
+/// above). Boxes are always upright: the worlds are forests of vertical prisms.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Prism {
     pub center: [f32; 3],

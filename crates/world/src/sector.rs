@@ -6,7 +6,7 @@
 //! Azimuth is measured with the "diamond angle" `p(x, y)` in [0, 4), a monotone function of the
 //! true angle that needs one division instead of an atan2: a footprint's interval is the
 //! diamond angles of its two extreme corners, which is exact because the map is monotone.
-//! Building costs O(prisms x buckets covered), microseconds for the forests, and is
+//! Building costs O(prisms x buckets covered), microseconds for the paper's forests, and is
 //! counted in every figure of BENCHMARKS.md.
 
 use crate::prism::{PrismGeometry, fmax, fmin};

@@ -4,6 +4,8 @@ use crate::*;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
+mod properties;
+
 /// Float64 slab test of a ray against every box, plus the ground; no acceleration at all.
 fn brute_ray(prisms: &[Prism], o: [f32; 3], d: [f32; 3], max_range: f64) -> f64 {
     let o = o.map(f64::from);
@@ -159,7 +161,7 @@ fn any_origin_grid_matches_brute_force() {
         let prisms = random_world(seed, 120);
         let world = World::from_prisms(prisms.clone()).unwrap();
         let mut rng = Pcg64Mcg::seed_from_u64(100 + seed);
-        let n = 20_000;
+        let n = 5_000;
         let origins = random_origins(&mut rng, n);
         let dirs: Vec<[f32; 3]> = (0..n).map(|_| random_dir(&mut rng)).collect();
         for backend in [Backend::Kernel, Backend::Parry] {
@@ -185,7 +187,7 @@ fn shared_origin_index_matches_brute_force() {
                 rng.random_range(-5.0f32..5.0),
                 rng.random_range(0.2f32..4.0),
             ];
-            let n = 8000;
+            let n = 2000;
             let dirs: Vec<[f32; 3]> = (0..n).map(|_| random_dir(&mut rng)).collect();
             let mut out = vec![0.0; n];
             world

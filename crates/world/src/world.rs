@@ -1,9 +1,10 @@
 //! The world: static prisms, moving prisms on a clock, the ground z = 0, and its queries.
 
+use asyncnav_core::chunked;
+
 use crate::error::WorldError;
 use crate::forest::{ForestParams, forest};
 use crate::grid::{BLOCK, UniformGrid};
-use crate::par::chunked;
 use crate::parry_backend::{self, ParryPrisms};
 use crate::prism::{Prism, PrismGeometry, PrismKernel};
 use crate::sector::SectorIndex;
@@ -47,7 +48,8 @@ pub enum Origins<'a> {
     PerRay(&'a [[f32; 3]]),
 }
 
-/// Static prisms held in parry3d and in the ray kernels' grid, moving prisms, the ground.
+/// Static prisms held in the ray kernels' grid, moving prisms, the ground. A
+/// [`Backend::Parry`] query builds its own parry3d compound of the static prisms.
 #[derive(Debug, Clone)]
 pub struct World {
     statics: Vec<Prism>,
@@ -56,7 +58,6 @@ pub struct World {
     moving: Vec<MovingObstacle>,
     time: f64,
     grid: UniformGrid,
-    parry: ParryPrisms,
 }
 
 /// Entry time of a unit ray into the ground half-space z <= 0: 0 from below it.
@@ -186,11 +187,22 @@ impl World {
         Ok(Self {
             grid: UniformGrid::new(&prisms),
             static_geometry: prisms.iter().map(PrismGeometry::from).collect(),
-            parry: ParryPrisms::new(&prisms),
             statics: prisms,
             moving: Vec::new(),
             time: 0.0,
         })
+    }
+
+    /// The compound a query on `backend` reads, made once before its loop: a parry3d compound
+    /// of the static prisms for [`Backend::Parry`], an empty one (never read) for the kernels.
+    /// Built per query rather than held by the world: the simulator draws a world per episode
+    /// and queries the kernels only, and holding the compound would be most of the cost of
+    /// drawing one.
+    fn parry_for(&self, backend: Backend) -> ParryPrisms {
+        match backend {
+            Backend::Parry => ParryPrisms::new(&self.statics),
+            Backend::Kernel => ParryPrisms::empty(),
+        }
     }
 
     /// The forest of `params` (see [`crate::forest()`]).
@@ -289,10 +301,17 @@ impl World {
         }
     }
 
-    /// One ray through parry3d's BVH and the moving prisms (`backend="parry"`).
+    /// One ray through parry3d's BVH (`parry`, this world's compound) and the moving prisms
+    /// (`backend="parry"`).
     #[inline(always)]
-    fn cast_parry(&self, movp: &[Prism], o: [f32; 3], d: [f32; 3], max_range: f32) -> f32 {
-        let mut best = self.parry.cast(o, d, ground_hit(o, d).min(max_range));
+    fn cast_parry(
+        parry: &ParryPrisms,
+        movp: &[Prism],
+        o: [f32; 3],
+        d: [f32; 3],
+        max_range: f32,
+    ) -> f32 {
+        let mut best = parry.cast(o, d, ground_hit(o, d).min(max_range));
         for m in movp {
             best = parry_backend::cast_one(m, o, d, best);
         }
@@ -389,6 +408,7 @@ impl World {
             .map(|m| PrismKernel::from(&m.at(self.time)))
             .collect();
         let movp: Vec<Prism> = self.moving.iter().map(|m| m.at(self.time)).collect();
+        let parry = &self.parry_for(backend);
         let index = match (origins, backend) {
             (Origins::Shared(o), Backend::Kernel) => Some(self.sector_index(o, max_range)),
             _ => None,
@@ -404,9 +424,9 @@ impl World {
                 let first = task * RAYS_PER_TASK;
                 match (&index, origins, backend) {
                     (Some(ix), _, _) => cast_index_chunk(out, dirs, ix, max_range),
-                    (None, Origins::Shared(o), _) => {
-                        cast_chunk(out, dirs, |_, d| self.cast_parry(&movp, o, d, max_range))
-                    }
+                    (None, Origins::Shared(o), _) => cast_chunk(out, dirs, |_, d| {
+                        Self::cast_parry(parry, &movp, o, d, max_range)
+                    }),
                     (None, Origins::PerRay(os), backend) => {
                         let os = &os[first..first + dirs.len()];
                         let finite = os.iter().all(|o| o.iter().all(|v| v.is_finite()));
@@ -416,7 +436,7 @@ impl World {
                                     self.cast_grid_chunk(out, os, dirs, &movk, max_range)
                                 }
                                 Backend::Parry => cast_chunk(out, dirs, |k, d| {
-                                    self.cast_parry(&movp, os[k], d, max_range)
+                                    Self::cast_parry(parry, &movp, os[k], d, max_range)
                                 }),
                             }
                     }
@@ -456,6 +476,7 @@ impl World {
         }
         let movp: Vec<Prism> = self.moving.iter().map(|m| m.at(self.time)).collect();
         let movk: Vec<PrismKernel> = movp.iter().map(PrismKernel::from).collect();
+        let parry = &self.parry_for(backend);
         chunked(out, RAYS_PER_TASK, points, RAYS_PER_TASK, |_, out, pts| {
             for (r, p) in out.iter_mut().zip(pts) {
                 let mut best = p[2].max(0.0);
@@ -467,7 +488,7 @@ impl World {
                         }
                     }
                     Backend::Parry => {
-                        best = self.parry.distance(*p, best);
+                        best = parry.distance(*p, best);
                         for m in &movp {
                             best = best.min(parry_backend::distance_one(m, *p));
                         }

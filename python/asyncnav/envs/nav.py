@@ -5,11 +5,12 @@ A policy flies 20 m through a prism forest at 100 Hz on LiDAR pseudo-images that
 The simulation is the Rust ``NavBatch`` (one call per batch step); these classes give it the
 gymnasium API: :class:`ForestNavVectorEnv` (native batch) and :class:`ForestNavEnv` (one env).
 
-Observation (Dict): ``image`` (1, 13, 60) float32 min-range pseudo-image (m, the pillar grid),
-``state`` (17,) = [p_rel (3, body frame), q (4, w x y z), v (3, body), omega (3, body),
-a_prev (3), v_des (1)], ``aoi`` (1,) age of information of the image, seconds.
-Action: Box([-1, 1]^3), times ``v_max`` = (5, 5, 2) m/s: the velocity command in the heading
-frame (x forward, y left, rotated by yaw only; z up).
+Observation (Dict): ``image`` (1, n_phi, n_theta) = (1, 13, 60) float32 min-range
+pseudo-image (m, :data:`asyncnav.spec.DEFAULT_GRID`), ``state`` (17,) = [p_rel (3, body frame),
+q (4, w x y z), v (3, body), omega (3, body), a_prev (3), v_des (1)] (named slices:
+:data:`asyncnav.spec.STATE`), ``aoi`` (1,) age of information of the image, seconds.
+Action: Box([-1, 1]^3), times ``v_max`` (default :data:`asyncnav.spec.V_MAX`, m/s): the
+velocity command in the heading frame (x forward, y left, rotated by yaw only; z up).
 """
 
 from __future__ import annotations
@@ -24,10 +25,27 @@ from gymnasium.vector.utils import batch_space
 
 from asyncnav import _core
 from asyncnav.envs.render import render_topdown
+from asyncnav.spec import (
+    CONTROL_DT,
+    DEFAULT_GRID,
+    OUTCOME_CODES,
+    OUTCOME_NAMES,
+    REWARD_TERM_NAMES,
+    STATE,
+    STATE_DIM,
+    Outcome,
+)
 
-OUTCOMES = {1: "goal", 2: "collision", 3: "limit", 4: "timeout"}
-REWARD_TERM_NAMES = ("static_safety", "velocity", "height", "attitude", "terminal")
-STATE_DIM = 17
+#: {outcome code: name} (:data:`asyncnav.spec.OUTCOME_NAMES`).
+OUTCOMES = OUTCOME_NAMES
+__all__ = [
+    "OUTCOMES",
+    "REWARD_TERM_NAMES",
+    "STATE_DIM",
+    "ForestNavEnv",
+    "ForestNavVectorEnv",
+    "scan_points_world",
+]
 
 
 def _spaces(batch: Any) -> tuple[spaces.Dict, spaces.Box]:
@@ -47,12 +65,12 @@ def _spaces(batch: Any) -> tuple[spaces.Dict, spaces.Box]:
 def _info(batch: Any) -> dict[str, np.ndarray]:
     raw = batch.info()
     outcome = raw["outcome"]
-    ended = outcome != 0
+    ended = np.isin(outcome, OUTCOME_CODES)
     info = {k: raw[k] for k in ("reward_terms", "outcome", "new_frame", "v_des", "position")}
-    info["success"] = outcome == 1
-    info["collision"] = outcome == 2
-    info["limit"] = outcome == 3
-    info["timeout"] = outcome == 4
+    info["success"] = outcome == Outcome.GOAL
+    info["collision"] = outcome == Outcome.COLLISION
+    info["limit"] = outcome == Outcome.LIMIT
+    info["timeout"] = outcome == Outcome.TIMEOUT
     for k in ("path_length", "mean_speed", "mean_aoi", "duration", "episode_return"):
         info[k] = raw[k]
         info[f"_{k}"] = ended  # gymnasium's vector-info mask: valid where an episode ended
@@ -84,13 +102,19 @@ def _quaternion_matrix(q: np.ndarray) -> np.ndarray:
 
 
 def scan_points_world(
-    image: np.ndarray, position: np.ndarray, quaternion: np.ndarray, r_max: float = 10.0
+    image: np.ndarray,
+    position: np.ndarray,
+    quaternion: np.ndarray,
+    r_max: float = DEFAULT_GRID.r_max,
 ) -> np.ndarray:
-    """World points (K, 3) of the returns of a pseudo-image (n_phi, n_theta) of the paper's
-    default grid, each at its pixel's centre direction: what the policy's image shows."""
+    """World points (K, 3) of the returns of a pseudo-image (n_phi, n_theta) of the default
+    grid (:data:`asyncnav.spec.DEFAULT_GRID`), each at its pixel's centre direction: what the
+    policy's image shows. ``position`` (3,) m and ``quaternion`` (4,) w x y z: the vehicle's
+    pose in the world."""
     n_phi, n_theta = image.shape
-    theta = -np.pi / 2 + (np.arange(n_theta) + 0.5) * (np.pi / n_theta)
-    phi = np.radians(35.0) + (np.arange(n_phi) + 0.5) * (np.pi / 36)
+    grid = DEFAULT_GRID
+    theta = grid.theta_min + (np.arange(n_theta) + 0.5) * grid.dtheta
+    phi = grid.phi_min + (np.arange(n_phi) + 0.5) * grid.dphi
     th, ph = np.meshgrid(theta, phi)
     d = np.stack([np.sin(ph) * np.cos(th), np.sin(ph) * np.sin(th), np.cos(ph)], -1)
     hit = image < r_max
@@ -103,7 +127,9 @@ def _render(batch: Any, trace: _Trace, obs: dict[str, np.ndarray] | None, env: i
     position = trace.points[-1] if trace.points else np.asarray(start)
     scan = None
     if obs is not None:
-        scan = scan_points_world(obs["image"][env, 0], position, obs["state"][env, 3:7])
+        scan = scan_points_world(
+            obs["image"][env, 0], position, obs["state"][env, STATE.quaternion]
+        )
     half = batch.forest_width / 2 + 1.0  # every prism, which may stand on the forest's edge
     return render_topdown(
         boxes=batch.boxes(env),
@@ -119,7 +145,8 @@ def _render(batch: Any, trace: _Trace, obs: dict[str, np.ndarray] | None, env: i
 class ForestNavVectorEnv(VectorEnv):
     """N envs in one Rust batch; autoreset in gymnasium's NEXT_STEP mode.
 
-    Keyword arguments configure the task and timing (see ``asyncnav._core.NavBatch``):
+    Keyword arguments configure the task and timing (see ``asyncnav._core.NavBatch``; every
+    default is in :data:`asyncnav.spec.NAV_DEFAULTS`):
     ``timing`` ("ideal" | "async" | "sync"), ``perception_hz``, ``control_hz``, ``latency``
     (min, max) s, ``latency_distribution`` ("uniform" | "normal": truncated to the range),
     ``drop_prob``, ``density``, ``path_length``, ``width`` (of the forest, 16 m),
@@ -152,6 +179,7 @@ class ForestNavVectorEnv(VectorEnv):
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self._batch.control_dt)}
         self._trace = _Trace()
         self._last_obs: dict[str, np.ndarray] | None = None
+        self._new_frame = np.ones(num_envs, dtype=bool)
 
     def _observation(self) -> dict[str, np.ndarray]:
         image, state, aoi = self._batch.observation()
@@ -162,6 +190,7 @@ class ForestNavVectorEnv(VectorEnv):
         super().reset(seed=seed)
         self._batch.reset(seed)
         info = _info(self._batch)
+        self._new_frame = np.ones(self.num_envs, dtype=bool)
         self._trace.restart(info["position"][0])
         return self._observation(), info
 
@@ -172,6 +201,7 @@ class ForestNavVectorEnv(VectorEnv):
         self._batch.step(actions)
         reward, terminated, truncated = self._batch.transition()
         info = _info(self._batch)
+        self._new_frame = np.array(info["new_frame"], dtype=bool)
         self._trace.add(info["position"][0])
         return self._observation(), reward, terminated, truncated, info
 
@@ -185,11 +215,19 @@ class ForestNavVectorEnv(VectorEnv):
         """The Rust batch underneath (boxes, start and goal of each env)."""
         return self._batch
 
+    @property
+    def new_frame(self) -> np.ndarray:
+        """(N,) bool, a copy: which envs' latest observation holds a perception frame the
+        observation before did not. All True after :meth:`reset`; after :meth:`step`, that
+        step's ``info["new_frame"]``. A pilot that keeps a feature per frame
+        (:class:`~asyncnav.pilots.LearnedPilot`) re-computes it only for these envs."""
+        return self._new_frame.copy()
+
 
 class ForestNavEnv(gym.Env):
     """One env of the task (a batch of one); same keyword arguments as the vector env."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": round(1.0 / CONTROL_DT)}
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any):
         self._vec = ForestNavVectorEnv(1, render_mode=render_mode, **kwargs)

@@ -11,6 +11,7 @@ import torch
 from torch import nn
 from torch.distributions import Beta
 
+from asyncnav.spec import DEFAULT_GRID, IMAGE_SHAPE, STATE, STATE_DIM
 from asyncnav.tem import AOI_RESOLUTION_S, TEM_DIM
 
 #: Channel widths of the CNN's three convolutions (the small, PPO-friendly default).
@@ -18,8 +19,6 @@ CNN_CHANNELS = (8, 16, 32)
 
 #: Added after softplus + 1 so that alpha, beta > 1 strictly: a unimodal Beta (no U shape).
 BETA_EPSILON = 1e-6
-#: Length of the env's state vector (ForestNav's ``state`` observation).
-STATE_DIM = 17
 
 
 def temporal_encoding_torch(aoi: torch.Tensor) -> torch.Tensor:
@@ -36,9 +35,9 @@ class PerceptionCNN(nn.Module):
 
     def __init__(
         self,
-        image_shape=(1, 13, 60),
+        image_shape=IMAGE_SHAPE,
         feature_dim: int = 32,
-        r_max: float = 10.0,
+        r_max: float = DEFAULT_GRID.r_max,
         channels: tuple[int, int, int] = CNN_CHANNELS,
     ):
         super().__init__()
@@ -108,8 +107,22 @@ class BetaActionHead(nn.Module):
 
 #: Distance to the goal beyond which the policy sees only its direction, m.
 GOAL_DISTANCE_SCALE = 10.0
-#: Divisors of state[3:17] (q, v body m/s, omega body rad/s, a_prev, v_des m/s): order one.
-_STATE_SCALES = (1.0,) * 4 + (4.0,) * 3 + (2.0,) * 3 + (1.0,) * 3 + (4.0,)
+#: Divisor of each state quantity but the goal offset, bringing it to order one (velocity and
+#: desired speed m/s, angular velocity rad/s).
+STATE_SCALES = {
+    "quaternion": 1.0,
+    "velocity": 4.0,
+    "angular_velocity": 2.0,
+    "previous_action": 1.0,
+    "desired_speed": 4.0,
+}
+#: The divisors per entry, in the order :func:`state_features` lays the quantities out.
+_STATE_SCALES = tuple(
+    STATE_SCALES[name]
+    for name, s in STATE.items()
+    if name != "goal_offset"
+    for _ in range(s.start, s.stop)
+)
 
 
 #: Frames the policy can see the goal offset and the velocity in: "body" (as the env gives
@@ -162,11 +175,16 @@ def state_features(state: torch.Tensor, frame: str = "body") -> torch.Tensor:
     """
     if frame not in FEATURE_FRAMES:
         raise ValueError(f"frame must be one of {FEATURE_FRAMES}, got {frame!r}")
-    p_body, rest = state[..., :3], state[..., 3:]
-    p_rel, q = p_body, rest[..., :4]
-    if frame != "body":
-        p_rel = body_to_heading(q, p_body)
-        rest = torch.cat([q, body_to_heading(q, rest[..., 4:7]), rest[..., 7:]], dim=-1)
+    p_body, q = state[..., STATE.goal_offset], state[..., STATE.quaternion]
+    p_rel = p_body if frame == "body" else body_to_heading(q, p_body)
+    # Every quantity but the goal offset, in the state's order, the velocity in the chosen frame.
+    pieces = []
+    for name, part in STATE.items():
+        if name == "velocity" and frame != "body":
+            pieces.append(body_to_heading(q, state[..., part]))
+        elif name != "goal_offset":
+            pieces.append(state[..., part])
+    rest = torch.cat(pieces, dim=-1)
     dist = p_rel.norm(dim=-1, keepdim=True)
     direction = p_rel / dist.clamp_min(1e-6)
     near = (dist / GOAL_DISTANCE_SCALE).clamp_max(1.0)
@@ -182,19 +200,20 @@ class TEMPolicy(nn.Module):
     """Actor-critic over [z, state, TEM(AoI)] (paper Eq. state vector).
 
     state: (B, state_dim) = [p_rel (3, body), q (4, w x y z), v (3, body), omega (3, body),
-    a_prev (3), v_des (1)] = 17, the env's layout (see :func:`state_features`); aoi: (B,) or
+    a_prev (3), v_des (1)] = 17, the env's layout (:data:`asyncnav.spec.STATE`; see
+    :func:`state_features`); aoi: (B,) or
     (B, 1) seconds. ``use_tem=False`` is the paper's ablation: the AoI is not an input at all.
     """
 
     def __init__(
         self,
         *,
-        image_shape=(1, 13, 60),
+        image_shape=IMAGE_SHAPE,
         action_dim: int = 3,
         feature_dim: int = 32,
         hidden_dims=(256, 256),
         use_tem: bool = True,
-        r_max: float = 10.0,
+        r_max: float = DEFAULT_GRID.r_max,
         cnn_channels: tuple[int, int, int] = CNN_CHANNELS,
         feature_frame: str = "heading",
     ):

@@ -121,10 +121,13 @@ pub(crate) fn classify_chunk(
     debug_assert!(rows.len() <= CHUNK * stride && rows.len().is_multiple_of(stride));
     match fb.isa {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: `Isa::Avx512` is only chosen from `Isa::available`, which checked the CPU.
+        // SAFETY: `avx512::classify_chunk` needs AVX-512F. Every `FastBins` of the crate gets
+        // its `isa` from `Isa::best()` or an element of `Isa::available()`, which hold
+        // `Isa::Avx512` only when `is_x86_feature_detected!("avx512f")` said this CPU has it.
         Isa::Avx512 => unsafe { avx512::classify_chunk(fb, rows, stride, out) },
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: `Isa::Avx2` is only chosen from `Isa::available`, which checked the CPU.
+        // SAFETY: `avx2::classify_chunk` needs AVX2 and FMA; `fb.isa` is `Isa::Avx2` only when
+        // it came from `Isa::best()` / `Isa::available()`, after both were detected (as above).
         Isa::Avx2 => unsafe { avx2::classify_chunk(fb, rows, stride, out) },
         _ => scalar::classify_chunk(fb, rows, stride, out),
     }

@@ -1,4 +1,4 @@
-//! The reference scene, shared by the examples: 160 prisms over 40 x 20 m (density
+//! The reference scene, shared by the examples: 160 prisms over 40 x 20 m (density
 //! 0.2, 10 m tall) and the sensor at 1.5 m inside it, with a keep-clear disc around it.
 use asyncnav_world::{ForestParams, World};
 

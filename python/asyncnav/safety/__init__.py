@@ -1,9 +1,9 @@
 """A run-time safety filter that reads only what the policy reads.
 
-The learnt student collides where its teacher would not (BENCHMARKS.md, issue 6): its failures
-are imitation error, and most are visible in its own pseudo-image a few hundred milliseconds
-before they happen. :class:`SafetyShield` sits between the policy and the low-level controller,
-as a deployment would put it on the vehicle:
+A learnt student collides where its teacher would not: its failures are imitation error, and
+most are visible in its own pseudo-image a few hundred milliseconds before they happen.
+:class:`SafetyShield` sits between the policy and the low-level controller, as a deployment
+would put it on the vehicle:
 
 1. The latest pseudo-image becomes one 2-D obstacle point per azimuth column (the nearest
    return over the rows; the forest's prisms are vertical), moved by ``-v * AoI`` for the
@@ -27,12 +27,12 @@ vehicle's tilt only, which the filter neglects (a few degrees at these speeds).
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from asyncnav import _core
+from asyncnav.spec import DEFAULT_GRID, NAV_DEFAULTS, STATE_DIM, V_MAX
 
 
 @dataclass(frozen=True)
@@ -40,7 +40,7 @@ class SafetyShield:
     """Parameters of the filter (m, s, rad). Defaults suit ForestNav's defaults."""
 
     #: Least predicted distance (m) from the vehicle's centre to any return: the vehicle's
-    #: radius (0.3 m) plus a margin. Chosen on the selection worlds (seed 777), BENCHMARKS.md.
+    #: radius (0.3 m) plus a margin, chosen on the selection worlds (seed 777).
     radius: float = 0.33
     #: How far ahead (s) a command's path is predicted, and the step of that prediction.
     horizon: float = 0.8
@@ -56,13 +56,13 @@ class SafetyShield:
     speed_fractions: tuple[float, ...] = (1.0, 0.7, 0.4)
     #: Half width (m) of the flight band |y - y_goal| (ForestNav's flight area); the path must
     #: keep ``radius`` inside its edges. None: no band.
-    half_width: float | None = 5.0
+    half_width: float | None = float(NAV_DEFAULTS["flight_half_width"])
     #: The image's azimuth grid and empty-bin range: ForestNav's default PillarGrid.
-    theta_min: float = -math.pi / 2
-    dtheta: float = math.pi / 60
-    r_max: float = 10.0
+    theta_min: float = DEFAULT_GRID.theta_min
+    dtheta: float = DEFAULT_GRID.dtheta
+    r_max: float = DEFAULT_GRID.r_max
     #: Action scale of the env (heading-frame m/s per unit action).
-    v_max: tuple[float, float, float] = (5.0, 5.0, 2.0)
+    v_max: tuple[float, float, float] = V_MAX
 
     def __post_init__(self) -> None:
         # The Rust kernel validates the parameters: one rule set, in asyncnav-shield.
@@ -97,8 +97,8 @@ class SafetyShield:
     ) -> tuple[np.ndarray, np.ndarray]:
         """(safe actions (N, 3) float32, overridden (N,) bool) for the policy's actions (N, 3)
         in [-1, 1] on ForestNav observations: image (N, 1, n_phi, n_theta) ranges in m,
-        state (N, 17), aoi (N,) or (N, 1) s. Bad shapes and non-finite inputs raise
-        ValueError."""
+        state (N, 17) (:data:`asyncnav.spec.STATE`), aoi (N,) or (N, 1) s. Bad shapes and
+        non-finite inputs raise ValueError."""
         action, image, state = np.asarray(action), np.asarray(image), np.asarray(state)
         aoi = np.asarray(aoi)
         n = len(action) if action.ndim else -1
@@ -108,13 +108,13 @@ class SafetyShield:
             action.shape != (n, 3)
             or image.ndim != 4
             or image.shape[:2] != (n, 1)
-            or state.shape != (n, 17)
+            or state.shape != (n, STATE_DIM)
             or aoi.shape != (n,)
         ):
             raise ValueError(
-                "expected action (N, 3), image (N, 1, n_phi, n_theta), state (N, 17) and aoi "
-                f"(N,) or (N, 1); got {action.shape}, {image.shape}, {state.shape} and "
-                f"{aoi.shape}"
+                "expected action (N, 3), image (N, 1, n_phi, n_theta), "
+                f"state (N, {STATE_DIM}) and aoi (N,) or (N, 1); got {action.shape}, "
+                f"{image.shape}, {state.shape} and {aoi.shape}"
             )
         if image.shape[-1] != self.columns:
             raise ValueError(

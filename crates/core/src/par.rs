@@ -1,5 +1,6 @@
-//! Chunked loops on the asyncnav team (see `asyncnav_core::team`): the calling thread and the
-//! team's spinning workers claim chunks from a shared counter.
+//! Chunked loops on the asyncnav team (see [`mod@crate::team`]): the calling thread and the
+//! team's spinning workers claim chunks from a shared counter. Safe code only: the team's
+//! [`Claims`] hand each `&mut` chunk to exactly one task.
 //!
 //! A whole LiDAR frame is about half a millisecond of work, so a worker that must be woken up
 //! (tens of microseconds here, milliseconds on a loaded machine) would cost a fixed share a
@@ -8,7 +9,7 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use asyncnav_core::Claims;
+use crate::{Claims, team};
 
 /// Call `f(task, out_chunk, in_chunk)` for matching chunks of `out` (`out_chunk` items each)
 /// and `input` (`in_chunk` items each), on the calling thread and the asyncnav team. True when
@@ -21,7 +22,7 @@ pub fn chunked<T: Sync, U: Send>(
     f: impl Fn(usize, &mut [U], &[T]) -> bool + Sync,
 ) -> bool {
     let (out_chunk, in_chunk) = (out_chunk.max(1), in_chunk.max(1));
-    let team = asyncnav_core::team();
+    let team = team();
     if team.threads() <= 1 {
         return out
             .chunks_mut(out_chunk)
@@ -47,7 +48,7 @@ mod tests {
     #[test]
     fn every_chunk_is_visited_once_with_its_task_index() {
         for threads in [1, 2, 3] {
-            asyncnav_core::set_num_threads(threads).unwrap();
+            crate::set_num_threads(threads).unwrap();
             for n in [0usize, 1, 5, 64, 1000, 1003] {
                 let input: Vec<usize> = (0..n).collect();
                 let mut out = vec![usize::MAX; n];

@@ -1,0 +1,18 @@
+"""Measuring pilots: success rates over fixed worlds, student-teacher disagreement, flights.
+
+- :func:`evaluate` (:mod:`.evaluate`): success, collision, limit and timeout rates over
+  ``trials`` worlds of a seed; :func:`make_eval_env` the env it flies;
+- :func:`disagreement` (:mod:`.diagnostics`): a student's action gaps to a teacher on the
+  student's own flights;
+- :func:`fly` and :func:`flights_picture` (:mod:`.flights`): single episodes and their
+  pictures.
+
+Each takes a :class:`~asyncnav.pilots.Pilot` (or a TEMPolicy or a scripted pilot, adapted by
+:func:`~asyncnav.pilots.as_pilot`).
+"""
+
+from asyncnav.evaluation.diagnostics import disagreement
+from asyncnav.evaluation.evaluate import evaluate, make_eval_env
+from asyncnav.evaluation.flights import flights_picture, fly
+
+__all__ = ["disagreement", "evaluate", "flights_picture", "fly", "make_eval_env"]

@@ -1,0 +1,219 @@
+"""Proximal policy optimisation (clip 0.1, AdamW) with GAE and value normalisation.
+
+Defaults are the paper's (clip 0.1, AdamW) and, where the paper is silent, NavRL's published
+recipe (entropy 1e-3, 4 epochs, 16 minibatches, lr 5e-4, lambda 0.95, grad clip 5). gamma is
+0.995, not NavRL's 0.99: at our 100 Hz control rate 0.99 is a 1 s horizon, 2.5 m at 2.5 m/s,
+too short to see a tree and the goal coming; 0.995 looks 2 s ahead.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from asyncnav.models.policy import BetaActionHead, TEMPolicy
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyper-parameters; every field is validated on construction."""
+
+    clip: float = 0.1
+    learning_rate: float = 5e-4
+    weight_decay: float = 1e-2
+    entropy_coef: float = 1e-3
+    value_coef: float = 1.0
+    epochs: int = 4
+    minibatches: int = 16
+    gamma: float = 0.995
+    gae_lambda: float = 0.95
+    max_grad_norm: float = 5.0
+
+    def __post_init__(self):
+        checks = {
+            "clip": 0 < self.clip < 1,
+            "learning_rate": self.learning_rate > 0,
+            "weight_decay": self.weight_decay >= 0,
+            "entropy_coef": self.entropy_coef >= 0,
+            "value_coef": self.value_coef > 0,
+            "epochs": self.epochs >= 1,
+            "minibatches": self.minibatches >= 1,
+            "gamma": 0 < self.gamma <= 1,
+            "gae_lambda": 0 <= self.gae_lambda <= 1,
+            "max_grad_norm": self.max_grad_norm > 0,
+        }
+        bad = [name for name, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(f"invalid PPOConfig fields: {', '.join(bad)}")
+
+
+def compute_gae(
+    rewards: torch.Tensor,
+    values: torch.Tensor,
+    next_values: torch.Tensor,
+    terminated: torch.Tensor,
+    episode_end: torch.Tensor,
+    gamma: float,
+    lam: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Generalised advantage estimation over a rollout of T steps and N envs.
+
+    All inputs (T, N). ``next_values[t]`` is V(s_{t+1}) of the observation that followed step t
+    (before any autoreset), ``terminated`` cuts the bootstrap (goal, collision), ``episode_end``
+    (terminated or truncated) cuts the advantage chain. Returns (advantages, returns), (T, N).
+    """
+    steps = rewards.shape[0]
+    advantages = torch.zeros_like(rewards)
+    running = torch.zeros_like(rewards[0])
+    not_term = 1.0 - terminated.to(rewards.dtype)
+    not_end = 1.0 - episode_end.to(rewards.dtype)
+    for t in reversed(range(steps)):
+        delta = rewards[t] + gamma * not_term[t] * next_values[t] - values[t]
+        running = delta + gamma * lam * not_end[t] * running
+        advantages[t] = running
+    return advantages, advantages + values
+
+
+class RunningMeanStd:
+    """Running mean and variance of a scalar stream (batched Welford / Chan merge)."""
+
+    def __init__(self, epsilon: float = 1e-4):
+        self.mean = 0.0
+        self.var = 1.0
+        self.count = epsilon
+
+    def update(self, x: torch.Tensor) -> None:
+        x = x.detach().double().reshape(-1)
+        if x.numel() == 0 or not torch.isfinite(x).all():
+            return
+        b_mean, b_var, b_count = x.mean().item(), x.var(unbiased=False).item(), x.numel()
+        delta = b_mean - self.mean
+        total = self.count + b_count
+        self.mean += delta * b_count / total
+        m2 = self.var * self.count + b_var * b_count + delta * delta * self.count * b_count / total
+        self.var = m2 / total
+        self.count = total
+
+    @property
+    def std(self) -> float:
+        return math.sqrt(self.var + 1e-8)
+
+    def normalize(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.mean) / self.std
+
+    def denormalize(self, x: torch.Tensor) -> torch.Tensor:
+        return x * self.std + self.mean
+
+    def state_dict(self) -> dict[str, float]:
+        return {"mean": self.mean, "var": self.var, "count": self.count}
+
+    def load_state_dict(self, state: dict[str, float]) -> None:
+        self.mean, self.var, self.count = state["mean"], state["var"], state["count"]
+
+
+@dataclass
+class RolloutBatch:
+    """A flattened rollout of M control steps that reference F perception frames.
+
+    images (F, 1, n_phi, n_theta) holds each frame once; frame_index (M,) says which frame
+    each step saw, so the CNN runs once per frame. states (M, 17), aoi (M,) seconds,
+    actions (M, 3) in [-1, 1], log_probs (M,), advantages (M,), returns (M,) (not normalised).
+    """
+
+    images: torch.Tensor
+    frame_index: torch.Tensor
+    states: torch.Tensor
+    aoi: torch.Tensor
+    actions: torch.Tensor
+    log_probs: torch.Tensor
+    advantages: torch.Tensor
+    returns: torch.Tensor
+
+    def __len__(self) -> int:
+        return self.states.shape[0]
+
+
+class PPOLearner:
+    """Updates a :class:`TEMPolicy` from rollouts; the critic learns normalised returns."""
+
+    def __init__(self, policy: TEMPolicy, config: PPOConfig | None = None):
+        self.policy = policy
+        self.config = config or PPOConfig()
+        self.optimizer = torch.optim.AdamW(
+            policy.parameters(), lr=self.config.learning_rate, weight_decay=self.config.weight_decay
+        )
+        self.value_normalizer = RunningMeanStd()
+
+    def losses(self, batch: RolloutBatch, idx: torch.Tensor) -> dict[str, torch.Tensor]:
+        """PPO losses on the samples ``idx`` of ``batch``; the CNN runs on their frames only."""
+        frames, inverse = torch.unique(batch.frame_index[idx], return_inverse=True)
+        z = self.policy.encode(batch.images[frames])[inverse]
+        dist, value = self.policy(z, batch.states[idx], batch.aoi[idx])
+        log_prob = BetaActionHead.log_prob(dist, batch.actions[idx])
+        adv = batch.advantages[idx]
+        adv = (adv - adv.mean()) / (adv.std(unbiased=False) + 1e-8)
+        ratio = torch.exp(log_prob - batch.log_probs[idx])
+        clip = self.config.clip
+        policy_loss = -torch.min(ratio * adv, ratio.clamp(1 - clip, 1 + clip) * adv).mean()
+        target = self.value_normalizer.normalize(batch.returns[idx])
+        value_loss = 0.5 * (value - target).pow(2).mean()
+        entropy = dist.entropy().sum(-1).mean()
+        total = (
+            policy_loss + self.config.value_coef * value_loss - self.config.entropy_coef * entropy
+        )
+        return {
+            "loss": total,
+            "policy_loss": policy_loss,
+            "value_loss": value_loss,
+            "entropy": entropy,
+            "clip_fraction": ((ratio - 1).abs() > clip).float().mean(),
+        }
+
+    def update(
+        self,
+        batch: RolloutBatch,
+        generator: torch.Generator | None = None,
+        critic_only: bool = False,
+    ) -> dict:
+        """Epochs x minibatches of clipped PPO steps. A minibatch whose loss or gradient is not
+        finite is skipped (parameters untouched) and counted in ``skipped``. ``critic_only``
+        steps the critic head alone on the value loss: the shared CNN and trunk, and so the
+        actor, stay as they are."""
+        self.value_normalizer.update(batch.returns)
+        cfg = self.config
+        size = len(batch)
+        mb = max(1, size // cfg.minibatches)
+        sums: dict[str, float] = {}
+        steps = skipped = 0
+        critic = {id(p) for p in self.policy.critic.parameters()}
+        for _ in range(cfg.epochs):
+            order = torch.randperm(size, generator=generator)
+            for start in range(0, size - mb + 1, mb):
+                out = self.losses(batch, order[start : start + mb])
+                if critic_only:
+                    out["loss"] = self.config.value_coef * out["value_loss"]
+                if not torch.isfinite(out["loss"]):
+                    skipped += 1
+                    continue
+                self.optimizer.zero_grad(set_to_none=True)
+                out["loss"].backward()
+                if critic_only:
+                    for p in self.policy.parameters():
+                        if id(p) not in critic:
+                            p.grad = None
+                grad_norm = torch.nn.utils.clip_grad_norm_(
+                    self.policy.parameters(), cfg.max_grad_norm
+                )
+                if not torch.isfinite(grad_norm):
+                    self.optimizer.zero_grad(set_to_none=True)
+                    skipped += 1
+                    continue
+                self.optimizer.step()
+                steps += 1
+                for k, v in out.items():
+                    sums[k] = sums.get(k, 0.0) + float(v.detach())
+        stats = {k: v / max(steps, 1) for k, v in sums.items()}
+        stats.update(steps=steps, skipped=skipped)
+        return stats

@@ -1,0 +1,138 @@
+"""Rollout collection that runs the CNN once per perception frame.
+
+With 10 Hz perception and 100 Hz control, nine control steps in ten see the frame the step
+before saw; the collector keeps each env's feature z and recomputes it only where the env
+reports ``new_frame`` (:func:`~asyncnav.pilots.learned.encode_new_frames`, as the
+:class:`~asyncnav.pilots.LearnedPilot` does). It calls the policy itself rather than fly a
+pilot because PPO needs the sampled action's log-probability and the critic's value. Frames
+are stored once, and every step keeps the index of its frame, so the PPO update
+(``RolloutBatch``) runs the CNN on frames, not on steps.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from asyncnav.learning.ppo import RolloutBatch, RunningMeanStd, compute_gae
+from asyncnav.models.policy import TEMPolicy
+from asyncnav.pilots.learned import encode_new_frames
+from asyncnav.spec import Outcome
+
+
+@dataclass
+class EpisodeLog:
+    """Outcomes of the episodes that ended during a rollout."""
+
+    success: int = 0
+    collision: int = 0
+    limit: int = 0
+    timeout: int = 0
+    speed_sum: float = 0.0
+    return_sum: float = 0.0
+
+    @property
+    def episodes(self) -> int:
+        return self.success + self.collision + self.limit + self.timeout
+
+
+class RolloutCollector:
+    """Steps a :class:`~asyncnav.envs.nav.ForestNavVectorEnv` with a policy for T steps."""
+
+    def __init__(self, env, policy: TEMPolicy, seed: int = 0):
+        self.env = env
+        self.policy = policy
+        self.n = env.num_envs
+        obs, info = env.reset(seed=seed)
+        self.obs = obs
+        self.new_frame = np.ones(self.n, dtype=bool)
+        # An env whose episode ended last step is reset by the next step (NEXT_STEP): that
+        # transition's action is ignored, so it is left out of training.
+        self.resetting = np.zeros(self.n, dtype=bool)
+        self.z = torch.zeros(self.n, policy.cnn.feature_dim)
+        self.frame_of_env = np.zeros(self.n, dtype=np.int64)
+        self.sim_seconds = 0.0
+        self.policy_seconds = 0.0
+
+    @torch.no_grad()
+    def collect(
+        self, steps: int, value_norm: RunningMeanStd, gamma: float, lam: float
+    ) -> tuple[RolloutBatch, EpisodeLog]:
+        """Fly ``steps`` batch steps with actions sampled from the policy; returns the
+        rollout (the steps after an episode end, whose action the reset ignores, left out),
+        its advantages and returns from GAE (``gamma``, ``lam``) on the critic's values
+        denormalised by ``value_norm``, and the outcomes of the episodes that ended."""
+        n = self.n
+        frames: list[torch.Tensor] = []
+        frame_index = np.zeros((steps, n), np.int64)
+        states = torch.zeros(steps, n, self.obs["state"].shape[1])
+        aois = torch.zeros(steps, n)
+        actions = torch.zeros(steps, n, 3)
+        log_probs = torch.zeros(steps, n)
+        values = torch.zeros(steps + 1, n)
+        rewards = torch.zeros(steps, n)
+        terminated = torch.zeros(steps, n)
+        ended = torch.zeros(steps, n)
+        valid = torch.ones(steps, n, dtype=torch.bool)
+        log = EpisodeLog()
+        first_frame = True
+        for t in range(steps):
+            t0 = time.perf_counter()
+            fresh = self.new_frame | first_frame
+            first_frame = False
+            idx = encode_new_frames(self.policy, self.z, fresh, self.obs["image"])
+            if len(idx):
+                base = sum(len(f) for f in frames)
+                frames.append(torch.from_numpy(self.obs["image"][idx]))
+                self.frame_of_env[idx] = base + np.arange(len(idx))
+            frame_index[t] = self.frame_of_env
+            state = torch.from_numpy(self.obs["state"])
+            aoi = torch.from_numpy(self.obs["aoi"][:, 0])
+            action, log_prob, value = self.policy.act(self.z, state, aoi)
+            t1 = time.perf_counter()
+            obs, reward, term, trunc, info = self.env.step(action.numpy())
+            t2 = time.perf_counter()
+            self.sim_seconds += t2 - t1
+            self.policy_seconds += t1 - t0
+            states[t], aois[t], actions[t], log_probs[t] = state, aoi, action, log_prob
+            values[t] = value_norm.denormalize(value)
+            rewards[t] = torch.from_numpy(reward)
+            valid[t] = torch.from_numpy(~self.resetting)
+            terminated[t] = torch.from_numpy(term.astype(np.float32))
+            done = term | trunc
+            # The dummy reset transition also cuts the advantage chain.
+            ended[t] = torch.from_numpy((done | self.resetting).astype(np.float32))
+            for k in np.flatnonzero(done):
+                outcome = int(info["outcome"][k])
+                log.success += outcome == Outcome.GOAL
+                log.collision += outcome == Outcome.COLLISION
+                log.limit += outcome == Outcome.LIMIT
+                log.timeout += outcome == Outcome.TIMEOUT
+                log.speed_sum += float(info["mean_speed"][k])
+                log.return_sum += float(info["episode_return"][k])
+            self.resetting = done
+            self.new_frame = info["new_frame"]
+            self.obs = obs
+        # Bootstrap value of the last observation (z of its frame).
+        z = self.z.clone()
+        encode_new_frames(self.policy, z, self.new_frame, self.obs["image"])
+        _, _, last = self.policy.act(
+            z, torch.from_numpy(self.obs["state"]), torch.from_numpy(self.obs["aoi"][:, 0])
+        )
+        values[steps] = value_norm.denormalize(last)
+        adv, ret = compute_gae(rewards, values[:-1], values[1:], terminated, ended, gamma, lam)
+        keep = valid.reshape(-1)
+        batch = RolloutBatch(
+            images=torch.cat(frames),
+            frame_index=torch.from_numpy(frame_index.reshape(-1))[keep],
+            states=states.reshape(steps * n, -1)[keep],
+            aoi=aois.reshape(-1)[keep],
+            actions=actions.reshape(steps * n, 3)[keep],
+            log_probs=log_probs.reshape(-1)[keep],
+            advantages=adv.reshape(-1)[keep],
+            returns=ret.reshape(-1)[keep],
+        )
+        return batch, log

@@ -1,0 +1,250 @@
+"""PPO training with the paper's two-stage curriculum (Section III-E), resumable.
+
+Stage I trains with ideal perception (a new image every control step, AoI = 0) until it
+converges (its success rate over recent episodes reaches ``stage1_success`` or its step budget
+runs out); stage II continues the same network with asynchronous 10 Hz perception. Every
+``checkpoint_every`` updates an atomic checkpoint holds the model, optimiser, value normaliser,
+curriculum stage, step counters and RNG states; ``resume`` continues from it exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import deque
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from asyncnav.envs.nav import ForestNavVectorEnv
+from asyncnav.learning.checkpoint import load_checkpoint, save_checkpoint
+from asyncnav.learning.config_files import config_from_dict, read_config_file
+from asyncnav.learning.ppo import PPOConfig, PPOLearner
+from asyncnav.learning.rollout import RolloutCollector
+from asyncnav.models.policy import CNN_CHANNELS, TEMPolicy
+from asyncnav.spec import NAV_DEFAULTS
+
+STAGES = ("ideal", "async")
+
+
+@dataclass
+class TrainConfig:
+    """Everything a run needs; ``env`` holds extra ForestNav keyword arguments."""
+
+    out_dir: str = "runs/default"
+    seed: int = 0
+    num_envs: int = 64
+    rollout_steps: int = 64
+    stage1_env_steps: int = 3_000_000
+    stage2_env_steps: int = 3_000_000
+    #: Stage I ends early once the success rate over the last 200 episodes reaches this.
+    stage1_success: float = 0.9
+    #: Perception rate of stage II (Hz); the env's default, 10 Hz as in the paper.
+    perception_hz: float = float(NAV_DEFAULTS["perception_hz"])
+    use_tem: bool = True
+    hidden_dims: tuple[int, ...] = (256, 256)
+    cnn_channels: tuple[int, int, int] = CNN_CHANNELS
+    #: Frame of the goal offset and velocity the network sees (models.policy.FEATURE_FRAMES).
+    feature_frame: str = "heading"
+    torch_threads: int = 1
+    checkpoint_every: int = 10
+    #: A policy file (for example from ``asyncnav imitate``) whose weights start the run.
+    init_policy: str | None = None
+    #: PPO updates at the start that train only the critic, so that a warm-started actor is
+    #: not steered by a critic that has not yet seen its returns.
+    critic_warmup_updates: int = 0
+    env: dict[str, Any] = field(default_factory=dict)
+    ppo: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        return config_from_dict(cls, data, "training")
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> TrainConfig:
+        """Read a JSON or TOML file of TrainConfig fields."""
+        return cls.from_dict(read_config_file(path))
+
+    def validate(self) -> None:
+        rules = {
+            "num_envs >= 1": self.num_envs >= 1,
+            "rollout_steps >= 2": self.rollout_steps >= 2,
+            "stage1_env_steps >= 0": self.stage1_env_steps >= 0,
+            "stage2_env_steps >= 0": self.stage2_env_steps >= 0,
+            "0 < stage1_success <= 1": 0 < self.stage1_success <= 1,
+            "perception_hz > 0": self.perception_hz > 0,
+            "torch_threads >= 1": self.torch_threads >= 1,
+            "checkpoint_every >= 1": self.checkpoint_every >= 1,
+            "critic_warmup_updates >= 0": self.critic_warmup_updates >= 0,
+        }
+        bad = [rule for rule, ok in rules.items() if not ok]
+        if bad:
+            raise ValueError(f"invalid training config: {', '.join(bad)}")
+        PPOConfig(**self.ppo)
+
+
+class Trainer:
+    """Runs the curriculum; :meth:`run` trains until both stages' budgets are spent."""
+
+    def __init__(self, config: TrainConfig, *, resume: bool = False, log: bool = True):
+        self.config = config
+        self.out = Path(config.out_dir)
+        self.out.mkdir(parents=True, exist_ok=True)
+        torch.set_num_threads(config.torch_threads)
+        torch.manual_seed(config.seed)
+        self.policy = TEMPolicy(
+            use_tem=config.use_tem,
+            hidden_dims=tuple(config.hidden_dims),
+            cnn_channels=tuple(config.cnn_channels),
+            feature_frame=config.feature_frame,
+        )
+        self.learner = PPOLearner(self.policy, PPOConfig(**config.ppo))
+        self.stage = 0
+        self.stage_steps = [0, 0]
+        self.updates = 0
+        self.recent = deque(maxlen=200)  # 1 success, 0 otherwise
+        self.generator = torch.Generator().manual_seed(config.seed)
+        if resume:
+            self._restore(self.checkpoint_path)
+        elif config.init_policy:
+            self._initialise_from(config.init_policy)
+        self.collector = self._collector()
+        self.writer = None
+        if log:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.writer = SummaryWriter(str(self.out / "tb"))
+        (self.out / "config.json").write_text(json.dumps(asdict(config), indent=2))
+
+    @property
+    def checkpoint_path(self) -> Path:
+        return self.out / "checkpoint.pt"
+
+    def _collector(self) -> RolloutCollector:
+        cfg = self.config
+        env = ForestNavVectorEnv(
+            cfg.num_envs,
+            seed=cfg.seed + 1000 * self.stage,
+            timing=STAGES[self.stage],
+            perception_hz=cfg.perception_hz,
+            **cfg.env,
+        )
+        # The rollout seed moves with progress, so a resumed run sees new worlds, not replays.
+        return RolloutCollector(env, self.policy, seed=cfg.seed + self.updates + 1000 * self.stage)
+
+    def state(self) -> dict[str, Any]:
+        return {
+            "model": self.policy.state_dict(),
+            "optimizer": self.learner.optimizer.state_dict(),
+            "value_normalizer": self.learner.value_normalizer.state_dict(),
+            "stage": self.stage,
+            "stage_steps": list(self.stage_steps),
+            "updates": self.updates,
+            "recent": list(self.recent),
+            "torch_rng": torch.get_rng_state(),
+            "generator": self.generator.get_state(),
+            "config": asdict(self.config),
+        }
+
+    def _restore(self, path: Path) -> None:
+        s = load_checkpoint(path)
+        self.policy.load_state_dict(s["model"])
+        self.learner.optimizer.load_state_dict(s["optimizer"])
+        self.learner.value_normalizer.load_state_dict(s["value_normalizer"])
+        self.stage, self.stage_steps, self.updates = (
+            s["stage"],
+            list(s["stage_steps"]),
+            s["updates"],
+        )
+        self.recent.extend(s["recent"])
+        torch.set_rng_state(s["torch_rng"])
+        self.generator.set_state(s["generator"])
+
+    def _initialise_from(self, path: str) -> None:
+        from asyncnav.models.io import load_weights_into
+
+        load_weights_into(self.policy, path)
+        self.policy.train()
+
+    def budget(self, stage: int) -> int:
+        return (self.config.stage1_env_steps, self.config.stage2_env_steps)[stage]
+
+    def done(self) -> bool:
+        return self.stage >= 1 and self.stage_steps[1] >= self.budget(1)
+
+    def update_once(self) -> dict[str, float]:
+        """One rollout and one PPO update; advances the curriculum when stage I converges."""
+        cfg, ppo = self.config, self.learner.config
+        if self.stage == 0 and self.stage_steps[0] >= self.budget(0):
+            self._advance()  # a stage I budget of 0 (or one spent before a resume): skip it
+        t0 = time.perf_counter()
+        sim0, pol0 = self.collector.sim_seconds, self.collector.policy_seconds
+        batch, episodes = self.collector.collect(
+            cfg.rollout_steps, self.learner.value_normalizer, ppo.gamma, ppo.gae_lambda
+        )
+        t1 = time.perf_counter()
+        critic_only = self.updates < cfg.critic_warmup_updates
+        stats = self.learner.update(batch, generator=self.generator, critic_only=critic_only)
+        t2 = time.perf_counter()
+        steps = cfg.rollout_steps * cfg.num_envs
+        self.stage_steps[self.stage] += steps
+        self.updates += 1
+        self.recent.extend([1] * episodes.success + [0] * (episodes.episodes - episodes.success))
+        sim = self.collector.sim_seconds - sim0
+        stats.update(
+            stage=self.stage,
+            env_steps=sum(self.stage_steps),
+            success_rate=float(np.mean(self.recent)) if self.recent else 0.0,
+            episodes=episodes.episodes,
+            collision_rate=episodes.collision / max(episodes.episodes, 1),
+            mean_speed=episodes.speed_sum / max(episodes.episodes, 1),
+            env_steps_per_s=steps / (t2 - t0),
+            sim_fraction=sim / (t2 - t0),
+            policy_fraction=(self.collector.policy_seconds - pol0) / (t2 - t0),
+            update_fraction=(t2 - t1) / (t2 - t0),
+        )
+        if self.writer is not None:
+            for k, v in stats.items():
+                self.writer.add_scalar(f"train/{k}", v, sum(self.stage_steps))
+        advance = self.stage == 0 and (
+            self.stage_steps[0] >= self.budget(0)
+            or (
+                len(self.recent) == self.recent.maxlen
+                and stats["success_rate"] >= cfg.stage1_success
+            )
+        )
+        if advance:
+            self._advance()
+        return stats
+
+    def _advance(self) -> None:
+        """Stage I -> II: async timing, a fresh collector and success window."""
+        self.stage = 1
+        self.recent.clear()
+        self.collector = self._collector()
+
+    def run(self, progress: bool = True, max_updates: int | None = None) -> None:
+        from tqdm import tqdm
+
+        total = self.budget(0) + self.budget(1)
+        bar = tqdm(total=total, initial=sum(self.stage_steps), unit="step", disable=not progress)
+        done_updates = 0
+        while not self.done() and (max_updates is None or done_updates < max_updates):
+            before = sum(self.stage_steps)
+            stats = self.update_once()
+            done_updates += 1
+            bar.update(sum(self.stage_steps) - before)
+            bar.set_postfix(
+                stage=STAGES[int(stats["stage"])],
+                success=f"{stats['success_rate']:.2f}",
+                sps=f"{stats['env_steps_per_s']:.0f}",
+            )
+            if self.updates % self.config.checkpoint_every == 0:
+                save_checkpoint(self.checkpoint_path, self.state())
+        save_checkpoint(self.checkpoint_path, self.state())
+        bar.close()
+        if self.writer is not None:
+            self.writer.flush()

@@ -1,0 +1,35 @@
+"""Run directories that let a stopped job resume: atomic writes and a claimed config."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+
+def write_atomically(path: Path, write) -> None:
+    """``write(file)`` to a temporary sibling renamed over ``path``: a run stopped mid-write
+    leaves no partial file for a resumed run to trust."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        write(f)
+    os.replace(tmp, path)
+
+
+def claim_work_dir(work_dir: Path, wanted: dict[str, Any]) -> None:
+    """Record the run's settings ``wanted`` (JSON-able) in a new ``work_dir``, or check that
+    an existing one holds a run of the same settings; ValueError naming the differences."""
+    wanted = json.loads(json.dumps(wanted))
+    recorded = work_dir / "config.json"
+    if recorded.is_file():
+        held = json.loads(recorded.read_text())
+        differs = sorted(k for k in set(held) | set(wanted) if held.get(k) != wanted.get(k))
+        if differs:
+            raise ValueError(
+                f"{work_dir} holds a run of another config (it differs in {', '.join(differs)});"
+                " resume with the same config or give a new work directory"
+            )
+        return
+    work_dir.mkdir(parents=True, exist_ok=True)
+    write_atomically(recorded, lambda f: f.write(json.dumps(wanted, indent=1).encode()))

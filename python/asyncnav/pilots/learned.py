@@ -1,0 +1,91 @@
+"""A trained :class:`~asyncnav.models.TEMPolicy` as a pilot, with its CNN run once per frame.
+
+With 10 Hz perception and 100 Hz control, nine control steps in ten see the frame the step
+before saw. :class:`LearnedPilot` keeps each env's perception feature z and re-encodes only the
+envs whose frame is new (``env.new_frame``), as the deployed asynchronous policy does; the
+others reuse their stale z. This is the one place that cache lives.
+"""
+
+from __future__ import annotations
+
+import weakref
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import torch
+
+from asyncnav.models.policy import TEMPolicy
+from asyncnav.pilots.base import frame_is_new
+
+
+@torch.no_grad()
+def encode_new_frames(
+    policy: TEMPolicy, z: torch.Tensor, fresh: np.ndarray, images: np.ndarray
+) -> np.ndarray:
+    """Re-encode ``z[idx] = policy.encode(images[idx])`` in place for the envs whose frame is
+    ``fresh`` (N,) bool; ``images`` (N, 1, n_phi, n_theta) float32. Returns idx (N_new,) int64.
+    The one implementation of "the CNN runs once per perception frame"."""
+    idx = np.flatnonzero(fresh)
+    if len(idx):
+        z[idx] = policy.encode(torch.from_numpy(images[idx]))
+    return idx
+
+
+@torch.no_grad()
+def policy_action(
+    policy: TEMPolicy,
+    z: torch.Tensor,
+    fresh: np.ndarray,
+    obs: Mapping[str, np.ndarray],
+    deterministic: bool = True,
+) -> np.ndarray:
+    """The policy's actions (N, 3) float32 on a vector env's ``obs``, re-encoding the feature
+    z (N, F) in place only for the envs whose frame is ``fresh`` (N,) bool (the others reuse
+    their stale feature). ``deterministic`` takes the Beta's mode, else a sample."""
+    encode_new_frames(policy, z, fresh, obs["image"])
+    return policy.act(
+        z,
+        torch.from_numpy(obs["state"]),
+        torch.from_numpy(obs["aoi"][:, 0]),
+        deterministic=deterministic,
+    )[0].numpy()
+
+
+class LearnedPilot:
+    """A TEMPolicy flying a ForestNavVectorEnv: the Beta's mode (``deterministic``, the
+    default) or a sample from it (torch's global RNG).
+
+    The feature cache is per env of the env flown; a new env, a new number of envs or
+    :meth:`reset` starts it afresh (every env re-encoded, the policy put in eval mode). With
+    ``every_step`` the CNN runs on every env at every call (no cache), as a student trained on
+    single observations is queried.
+    """
+
+    def __init__(self, policy: TEMPolicy, *, deterministic: bool = True, every_step: bool = False):
+        if not isinstance(policy, TEMPolicy):
+            raise TypeError(f"LearnedPilot needs a TEMPolicy, got {type(policy).__name__}")
+        self.policy = policy
+        self.deterministic = bool(deterministic)
+        self.every_step = bool(every_step)
+        self._z: torch.Tensor | None = None
+        self._env: weakref.ref | None = None
+
+    def reset(self) -> None:
+        """Drop the cached features: the next :meth:`act` encodes every env."""
+        self._z, self._env = None, None
+
+    def act(self, obs: Mapping[str, np.ndarray], env: Any) -> np.ndarray:
+        """Actions (N, 3) float32 in [-1, 1]; the CNN runs on the envs whose frame is new."""
+        n = len(obs["state"])
+        same_env = self._env is not None and self._env() is env
+        if self._z is None or not same_env or self._z.shape[0] != n:
+            self.policy.eval()
+            self._z = torch.zeros(n, self.policy.cnn.feature_dim)
+            self._env = weakref.ref(env)
+            fresh = np.ones(n, dtype=bool)
+        elif self.every_step:
+            fresh = np.ones(n, dtype=bool)
+        else:
+            fresh = frame_is_new(env, n)
+        return policy_action(self.policy, self._z, fresh, obs, self.deterministic)
