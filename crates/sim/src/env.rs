@@ -304,6 +304,9 @@ impl NavBatch {
         env.stats = EpisodeStats::default();
         env.outcome = Outcome::Running;
         env.needs_reset = false;
+        // The episode's first image is a frame no pilot has seen: a pilot that re-encodes only
+        // new frames must not fly it on the previous episode's feature.
+        env.new_frame = true;
         env.episode
             .world
             .set_time(0.0)

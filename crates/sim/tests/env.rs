@@ -409,7 +409,6 @@ fn bad_actions_are_errors_and_change_nothing() {
 /// after an autoreset alike (the outputs' documented contract): a pilot that re-encodes only
 /// new frames must not carry the previous episode's feature into the next.
 #[test]
-#[ignore = "NavBatch::begin_episode leaves new_frame as the last step set it"]
 fn a_reset_shows_its_first_frame_as_new() {
     let mut batch = NavBatch::new(empty_course(1, 3.0, 30.0)).unwrap();
     step_until_end(&mut batch, [0.4, 0.0, 0.0], 400);
