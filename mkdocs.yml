@@ -33,6 +33,8 @@ nav:
       - asyncnav.evaluation: api/evaluation.md
       - asyncnav.learning: api/learning.md
       - asyncnav.safety: api/safety.md
+      - asyncnav.geometry: api/geometry.md
+      - asyncnav.checkpoint: api/checkpoint.md
       - asyncnav._core: api/core.md
   - Architecture: architecture.md
   - Benchmarks: benchmarks.md

@@ -81,7 +81,7 @@ def test_a_short_flight_writes_its_pictures(tmp_path):
 
 
 def test_train_then_eval_reports_what_evaluate_gives(tmp_path, capsys):
-    from asyncnav.learning.checkpoint import load_checkpoint
+    from asyncnav.checkpoint import load_checkpoint
 
     run = tmp_path / "run"
     config = tmp_path / "tiny.json"

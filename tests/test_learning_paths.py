@@ -18,7 +18,7 @@ MOVED = {
     "asyncnav.training.trainer": ("asyncnav.learning.trainer", "Trainer"),
     "asyncnav.training.refine": ("asyncnav.learning.refine", "refine"),
     "asyncnav.training.imitation": ("asyncnav.learning.imitation", "imitate"),
-    "asyncnav.training.checkpoint": ("asyncnav.learning.checkpoint", "save_checkpoint"),
+    "asyncnav.training.checkpoint": ("asyncnav.checkpoint", "save_checkpoint"),
     "asyncnav.training.config_io": ("asyncnav.learning.config_files", "read_config_file"),
     "asyncnav.training.work_dir": ("asyncnav.learning.work_dir", "claim_work_dir"),
 }

@@ -154,7 +154,7 @@ def test_heading_offset_features_append_the_scaled_world_goal_offset():
 
 
 def test_old_policy_files_keep_body_frame_features(tmp_path):
-    from asyncnav.learning.checkpoint import save_checkpoint
+    from asyncnav.checkpoint import save_checkpoint
     from asyncnav.models.io import load_policy, load_weights_into
 
     old = TEMPolicy(feature_frame="body")
@@ -174,3 +174,12 @@ def test_wrong_shapes_raise():
         policy.encode(image[:, :, :12])
     with pytest.raises(ValueError, match=r"state must be \(B, 17\)"):
         policy(policy.encode(image), state[:, :16], aoi)
+
+
+def test_importing_the_models_leaves_the_learning_code_unloaded():
+    import subprocess
+    import sys
+
+    code = "import asyncnav.models, sys; print('asyncnav.learning' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

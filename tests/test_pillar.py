@@ -170,9 +170,11 @@ def test_adversarial_points_equal_the_reference(grid):
         np.testing.assert_array_equal(grid.pillarize(p[None]), pillarize_reference(p[None], grid))
 
 
-def test_exactness_claim_away_from_edges():
-    # The promise: exact for points farther than 1e-5 rad from an edge. Our kernel is
-    # exact everywhere; here the clouds concentrate near edges to stress the fallback.
+def test_pillarize_is_exact_for_points_near_bin_edges():
+    # The kernel bins exactly as the float64 reference does, also for points within a few
+    # 1e-5 rad of a bin edge, where its fast float32 angle could fall on the wrong side and it
+    # re-bins with the exact formula: the clouds concentrate there (median distance to an edge
+    # < 1e-4 rad) to exercise that path.
     grid = asyncnav.PillarGrid()
     rng = np.random.default_rng(3)
     n = 50_000

@@ -58,15 +58,18 @@ def test_the_env_reports_which_frames_are_new():
     env = ForestNavVectorEnv(3, seed=2, timing="async")
     obs, _ = env.reset(seed=2)
     assert env.new_frame.all()
-    images, restarted = obs["image"], np.zeros(3, bool)
-    for _ in range(30):
-        obs, _, term, trunc, info = env.step(np.zeros((3, 3), np.float32))
+    images, restarted, restarts = obs["image"], np.zeros(3, bool), 0
+    for _ in range(200):  # full speed ahead: episodes end and restart within these steps
+        restarts += restarted.sum()
+        obs, _, term, trunc, info = env.step(np.ones((3, 3), np.float32))
         np.testing.assert_array_equal(env.new_frame, info["new_frame"])
-        # A frame that is not new is the frame the observation before held (but where the
-        # episode restarted in this step).
-        same = ~env.new_frame & ~restarted
+        # The first frame of every episode is new, after an autoreset too; a frame that is
+        # not new is the frame the observation before held.
+        assert env.new_frame[restarted].all()
+        same = ~env.new_frame
         np.testing.assert_array_equal(obs["image"][same], images[same])
         images, restarted = obs["image"], term | trunc
+    assert restarts > 0
     mask = env.new_frame
     mask[:] = ~mask
     assert not np.array_equal(mask, env.new_frame)  # a copy
@@ -178,6 +181,8 @@ def test_evaluate_flies_a_policy_its_pilot_and_the_shield_the_same_way():
     shielded = evaluate(policy, shield=SafetyShield(), **flight)
     assert shielded == evaluate(ShieldedPilot(LearnedPilot(policy)), **flight)
     assert 0.0 <= shielded["shield_rate"] <= 1.0
+    with pytest.raises(ValueError, match="ShieldedPilot"):  # two shields
+        evaluate(ShieldedPilot(LearnedPilot(policy)), shield=SafetyShield(), **flight)
 
 
 def test_as_pilot_adapts_what_callers_hand_in():
@@ -229,6 +234,25 @@ def test_act_in_still_calls_a_subclass_that_overrides_the_array_form():
         warnings.simplefilter("ignore", DeprecationWarning)
         Recorder().act_in(env, obs)
     assert len(seen) == 1 and seen[0] is obs["image"]
+
+
+def test_evaluate_flies_a_subclass_that_overrides_the_array_form_through_it():
+    calls = []
+
+    class ArrayForm(GapFollower):
+        def act(self, image, state):
+            calls.append(len(state))
+            return super().actions(image, state)
+
+    flight = dict(trials=2, num_envs=2, seed=11, timing="async", path_length=5.0)
+    with pytest.warns(DeprecationWarning, match="actions\\(image, state\\)"):
+        pilot = as_pilot(ArrayForm())
+    assert isinstance(pilot, ActInPilot)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        result = evaluate(ArrayForm(), **flight)
+    assert calls and all(n == 2 for n in calls)  # every action came from the override
+    assert result == evaluate(GapFollower(), **flight)  # it flies as the pilot it extends
 
 
 def test_make_pilot_builds_pilots_by_name_and_from_policy_files(tmp_path):

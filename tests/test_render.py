@@ -66,3 +66,25 @@ def test_files_round_trip(tmp_path):
         write_gif([], tmp_path / "b.gif")
     with pytest.raises(ValueError, match="bounds"):
         render_topdown(boxes=[], bounds=(1, 0, 0, 1))
+
+
+@pytest.mark.parametrize("goal_radius", [1.0, 2.0])
+def test_the_env_pictures_its_own_goal_radius(goal_radius):
+    from asyncnav.envs.nav import ForestNavVectorEnv
+
+    env = ForestNavVectorEnv(
+        1, render_mode="rgb_array", seed=3, density=0.0, goal_radius=goal_radius
+    )
+    env.reset(seed=3)
+    img = env.render()
+    _, goal = env.batch.start_goal(0)
+    half = env.batch.forest_width / 2 + 1.0
+    ppm = 20.0
+
+    def at(x, y):
+        return tuple(img[int((half - y) * ppm), int((x + 2.0) * ppm)])
+
+    assert at(goal[0] - goal_radius, goal[1]) == GOAL  # the ring lies at the env's radius
+    other = 2.0 if goal_radius == 1.0 else 1.0
+    assert at(goal[0] - other, goal[1]) == BACKGROUND
+    env.close()

@@ -11,6 +11,7 @@ import asyncnav
 from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.evaluation.evaluate import evaluate
 from asyncnav.safety import SafetyShield
+from asyncnav.spec import STATE
 
 N_PHI, N_THETA, R_MAX = 13, 60, 10.0
 THETA = -math.pi / 2 + (np.arange(N_THETA) + 0.5) * math.pi / 60
@@ -251,8 +252,9 @@ class _StraightAtTheGoal:
         pass
 
     def act(self, obs, env):
-        p_rel = obs["state"][:, :3].astype(np.float64)
-        command = p_rel / np.linalg.norm(p_rel, axis=1, keepdims=True) * obs["state"][:, 16:17]
+        p_rel = obs["state"][:, STATE.goal_offset].astype(np.float64)
+        speed = obs["state"][:, STATE.desired_speed]  # (N, 1), m/s
+        command = p_rel / np.linalg.norm(p_rel, axis=1, keepdims=True) * speed
         return np.clip(command / env.batch.v_max, -1.0, 1.0).astype(np.float32)
 
 

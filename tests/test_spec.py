@@ -85,6 +85,7 @@ def test_the_outcomes_name_how_episodes_end():
     assert OUTCOME_CODES == (1, 2, 3, 4)
     assert [o.name for o in Outcome] == ["GOAL", "COLLISION", "LIMIT", "TIMEOUT"]
     assert OUTCOME_NAMES == {1: "goal", 2: "collision", 3: "limit", 4: "timeout"}
+    assert OUTCOME_NAMES == dict(_core.OUTCOMES)  # the mirror matches the simulator's table
     # In an empty world a pilot that veers sideways leaves the flight band: a limit violation.
     env = ForestNavVectorEnv(2, seed=1, density=0.0, lateral=0.0)
     env.reset(seed=1)
@@ -112,5 +113,33 @@ def test_the_defaults_are_those_of_the_env():
     plain, explicit = _core.NavBatch(3, seed=4), _core.NavBatch(3, **{**NAV_DEFAULTS, "seed": 4})
     for a, b in zip(plain.observation(), explicit.observation(), strict=True):
         np.testing.assert_array_equal(a, b)
+    # ... and they fly the same: rewards, terminations, truncations and info, step by step.
+    rng = np.random.default_rng(4)
+    ended = 0
+    for _ in range(200):
+        actions = rng.uniform(-1.0, 1.0, (3, 3)).astype(np.float32)
+        actions[:, 0] = 1.0  # full speed ahead, so that episodes end within the steps
+        plain.step(actions)
+        explicit.step(actions)
+        for a, b in zip(plain.observation(), explicit.observation(), strict=True):
+            np.testing.assert_array_equal(a, b)
+        for a, b in zip(plain.transition(), explicit.transition(), strict=True):
+            np.testing.assert_array_equal(a, b)
+        info_plain, info_explicit = plain.info(), explicit.info()
+        assert info_plain.keys() == info_explicit.keys()
+        for key in info_plain:
+            np.testing.assert_array_equal(info_plain[key], info_explicit[key], err_msg=key)
+        ended += int(plain.transition()[1].sum() + plain.transition()[2].sum())
+    assert ended > 0  # the comparison covers episodes that end and restart
     with pytest.raises(TypeError):
         NAV_DEFAULTS["seed"] = 1  # read-only
+
+
+def test_importing_the_spec_fails_where_outcome_differs_from_the_simulator():
+    from asyncnav.spec import _check_outcomes
+
+    _check_outcomes(_core.OUTCOMES)
+    with pytest.raises(ImportError, match="_core.OUTCOMES"):
+        _check_outcomes({**_core.OUTCOMES, 5: "stalled"})
+    with pytest.raises(ImportError, match="_core.OUTCOMES"):
+        _check_outcomes({1: "goal", 2: "limit", 3: "collision", 4: "timeout"})

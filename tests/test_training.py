@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import torch
 
+from asyncnav.checkpoint import load_checkpoint, save_checkpoint
 from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.errors import CheckpointError
 from asyncnav.evaluation.evaluate import evaluate
-from asyncnav.learning.checkpoint import load_checkpoint, save_checkpoint
 from asyncnav.learning.trainer import TrainConfig, Trainer
 from asyncnav.models import TEMPolicy
 from asyncnav.models.io import export_policy, load_policy
@@ -285,3 +285,22 @@ def test_a_tiny_run_learns_to_reach_a_goal_in_an_empty_world(tmp_path):
     for _ in range(80):
         trainer.update_once()
     assert evaluate(trainer.policy, **flight)["success_rate"] >= 0.5
+
+
+def test_training_logs_without_tensorboard_name_the_install_command(tmp_path, monkeypatch, capsys):
+    import importlib.util
+
+    from asyncnav import cli
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util,
+        "find_spec",
+        lambda name, *a: None if name == "tensorboard" else real(name, *a),
+    )
+    with pytest.raises(ImportError, match=r"Trainer\(log=True\).*pip install 'asyncnav\[train\]'"):
+        Trainer(tiny_config(tmp_path / "run"), log=True)
+    assert not (tmp_path / "run").exists()  # it failed before doing any work
+    assert cli.main(["train", "--out", str(tmp_path / "cli")]) == 2
+    err = capsys.readouterr().err
+    assert "asyncnav train" in err and "pip install 'asyncnav[train]'" in err

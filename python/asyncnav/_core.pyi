@@ -286,11 +286,13 @@ class QuadrotorBatch:
         num_envs: int,
         *,
         params: QuadrotorParams | None = None,
-        physics_dt: float = 0.01,
-        seed: int = 0,
+        physics_dt: float | None = None,
+        seed: int | None = None,
         integrator: str | None = None,
     ) -> None:
-        """``integrator``: "rk4" (the default, None) or "semi_implicit_euler"."""
+        """``physics_dt``: longest physics substep, s (None: 0.01); ``seed``: of the per-env
+        randomisation (None: 0); ``integrator``: "rk4" (the default, None) or
+        "semi_implicit_euler"."""
     def reset(
         self,
         positions: ArrayLike,
@@ -303,12 +305,15 @@ class QuadrotorBatch:
         """positions (N, 3) m, yaws (N,) rad; optional velocities (N, 3) m/s world, angular
         velocities (N, 3) rad/s body, rotor thrusts (N, 4) N (default hover)."""
     def step(
-        self, velocity_cmd: ArrayLike, dt: float = 0.01, *, yaw_rate: ArrayLike | None = None
+        self, velocity_cmd: ArrayLike, dt: float | None = None, *, yaw_rate: ArrayLike | None = None
     ) -> None:
-        """velocity_cmd (N, 3) m/s in the heading frame; yaw_rate (N,) rad/s or yaw hold."""
-    def step_rotors(self, thrusts: ArrayLike, dt: float = 0.01) -> None:
-        """Open loop: thrusts (N, 4) N, clamped to [0, max_rotor_thrust]."""
-    def substeps(self, dt: float = 0.01) -> int: ...
+        """velocity_cmd (N, 3) m/s in the heading frame; yaw_rate (N,) rad/s or yaw hold; ``dt``
+        the control step, s (None: 0.01)."""
+    def step_rotors(self, thrusts: ArrayLike, dt: float | None = None) -> None:
+        """Open loop: thrusts (N, 4) N, clamped to [0, max_rotor_thrust], for ``dt`` s
+        (None: 0.01)."""
+    def substeps(self, dt: float | None = None) -> int:
+        """Physics substeps of a control step of ``dt`` s (None: 0.01)."""
     def sampled_params(self) -> dict[str, NDArray[np.float32]]:
         """Per-env vehicles and gains: (N,) or (N, 3) float32 arrays."""
     @property
@@ -442,4 +447,4 @@ class ShieldKernel:
         self, actions: _ArrayLike, images: _ArrayLike, states: _ArrayLike, aois: _ArrayLike
     ) -> tuple[_F32, npt.NDArray[np.bool_]]:
         """(safe actions (N, 3), overridden (N,)) for actions (N, 3), images
-        (N, 1, n_phi, n_theta), states (N, 17) and aois (N,)."""
+        (N, 1, n_phi, n_theta), states (N, STATE_DIM) and aois (N,)."""

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import sys
 from collections.abc import Sequence
 
@@ -58,10 +57,19 @@ def _add_demo(commands) -> None:
     p.add_argument("--out", default="asyncnav-demo", help="folder for flights.png and flight.gif")
 
 
+def _nav_default(name: str) -> object:
+    """The env's default of keyword ``name`` (:data:`asyncnav.spec.NAV_DEFAULTS`)."""
+    from asyncnav.spec import NAV_DEFAULTS
+
+    return NAV_DEFAULTS[name]
+
+
 def _add_env_flags(p: argparse.ArgumentParser, timings: Sequence[str]) -> None:
+    from asyncnav.spec import TABLE_I_SPEED
+
     p.add_argument("--timing", choices=list(timings), default=timings[0], help="perception timing")
-    p.add_argument("--speed", type=float, default=2.5, help="desired speed, m/s")
-    p.add_argument("--density", type=float, default=0.2, help="prisms per m^2")
+    p.add_argument("--speed", type=float, default=TABLE_I_SPEED, help="desired speed, m/s")
+    p.add_argument("--density", type=float, default=_nav_default("density"), help="prisms per m^2")
 
 
 def _add_shield_flag(p: argparse.ArgumentParser) -> None:
@@ -89,7 +97,12 @@ def _add_eval(commands) -> None:
     p.add_argument("--policy", default="pretrained", help=f"who flies: {_POLICY_SOURCES}")
     p.add_argument("--trials", type=int, default=100, help="episodes (worlds) flown")
     _add_env_flags(p, ("async", "ideal", "sync"))
-    p.add_argument("--perception-hz", type=float, default=10.0, help="perception rate, Hz")
+    p.add_argument(
+        "--perception-hz",
+        type=float,
+        default=_nav_default("perception_hz"),
+        help="perception rate, Hz",
+    )
     p.add_argument("--seed", type=int, default=12345, help="evaluation worlds (not training's)")
     p.add_argument("--json", help="also write the result to this file")
     _add_shield_flag(p)
@@ -237,14 +250,12 @@ def _config(cls, path: str | None, overrides: dict):
 def _train(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from asyncnav.learning.trainer import TrainConfig, Trainer
+    from asyncnav.learning.trainer import TrainConfig, Trainer, require_tensorboard
 
-    if importlib.util.find_spec("tensorboard") is None:
-        print(
-            "asyncnav train: its logs need TensorBoard, which is not installed; "
-            "install it with: pip install 'asyncnav[train]'",
-            file=sys.stderr,
-        )
+    try:
+        require_tensorboard("asyncnav train")
+    except ImportError as e:
+        print(e, file=sys.stderr)
         return 2
     overrides = {
         "out_dir": args.out,

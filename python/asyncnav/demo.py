@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 import asyncnav
+from asyncnav.spec import NAV_DEFAULTS, TABLE_I_SPEED
 
 #: (x, y, radius) of the poles, metres, body frame.
 POLES = [(3.0, 0.8, 0.25), (5.0, -1.5, 0.3), (7.5, 2.5, 0.3), (4.0, -4.0, 0.2)]
@@ -108,7 +109,8 @@ def tour(
     pilot = LearnedPilot(load_policy("pretrained"))
     print(
         f"\nthe pretrained policy on {trials} new forests per row "
-        "(density 0.2 /m^2, 2.5 m/s, seed 12345; the paper's Table I setting):"
+        f"(density {NAV_DEFAULTS['density']} /m^2, {TABLE_I_SPEED} m/s, seed 12345; the paper's "
+        "Table I setting):"
     )
     print(f"| perception | success | collision | limit | timeout | mean speed m/s |\n|{'---|' * 6}")
     for timing, label, shielded in _TABLE_ROWS:

@@ -12,7 +12,8 @@ into Python names so that no other module types a number or a raw slice such as
 - :data:`DEFAULT_GRID`: the pillar grid of the env's pseudo-image (``_core.PillarGrid()``);
 - :data:`NAV_DEFAULTS`: every ``NavBatch`` keyword's default; :data:`V_MAX` (= :data:`ACTION_SCALE`,
   heading-frame m/s per unit action) and :data:`CONTROL_DT` (s) among them;
-- :data:`REWARD_TERM_NAMES`: the columns of ``info["reward_terms"]``.
+- :data:`REWARD_TERM_NAMES`: the columns of ``info["reward_terms"]``;
+- :data:`TABLE_I_SPEED`: the desired speed of the paper's Table I evaluation (m/s).
 """
 
 from __future__ import annotations
@@ -75,13 +76,36 @@ STATE: StateLayout = StateLayout.from_table(_core.STATE_LAYOUT, STATE_DIM)
 #: Index of the desired speed (m/s) in the state vector: ``state[:, DESIRED_SPEED]`` is (N,).
 DESIRED_SPEED: int = STATE.desired_speed.start
 
-#: How an episode ended: ``info["outcome"]`` holds one of these codes where an episode ended
-#: in that step, else 0.
-Outcome = IntEnum(
-    "Outcome", {name.upper(): int(code) for code, name in sorted(_core.OUTCOMES.items())}
-)
-Outcome.__doc__ = "How an episode ended (GOAL, COLLISION, LIMIT violation or TIMEOUT)."
-Outcome.__module__ = __name__
+
+class Outcome(IntEnum):
+    """How an episode ended: ``info["outcome"]`` holds one of these codes where an episode
+    ended in that step, else 0. A checked mirror of ``_core.OUTCOMES`` (the simulator's
+    table is the source; importing this module fails if the two differ)."""
+
+    #: The vehicle came within goal_radius (m) of the goal.
+    GOAL = 1
+    #: The vehicle (a sphere of vehicle_radius, m) touched a pillar or the ground.
+    COLLISION = 2
+    #: The vehicle left the flight area or the height limits.
+    LIMIT = 3
+    #: The episode reached its time limit (a truncation: no terminal reward).
+    TIMEOUT = 4
+
+
+def _check_outcomes(table: Mapping[int, str]) -> None:
+    """ImportError unless ``table`` ({code: lower-case name}) is :class:`Outcome`."""
+    expected = {int(o): o.name.lower() for o in Outcome}
+    found = {int(code): str(name) for code, name in table.items()}
+    if found != expected:
+        raise ImportError(
+            f"asyncnav.spec.Outcome {expected} differs from the simulator's outcome table "
+            f"_core.OUTCOMES {found}: the extension and the Python package do not match "
+            "(rebuild the extension, or update Outcome to the simulator's table)"
+        )
+
+
+_check_outcomes(_core.OUTCOMES)
+
 #: The outcome codes, for ``np.isin(info["outcome"], OUTCOME_CODES)``.
 OUTCOME_CODES: tuple[int, ...] = tuple(int(o) for o in Outcome)
 #: {code: lower-case name}, e.g. {1: "goal", ...}.
@@ -103,6 +127,10 @@ ACTION_SCALE = V_MAX
 #: Control period, s (the policy acts once per control step).
 CONTROL_DT: float = 1.0 / float(NAV_DEFAULTS["control_hz"])
 
+#: The fixed desired speed (m/s) of the paper's Table I evaluation, the default speed of
+#: evaluations and flights. Not an env default: the env draws v_des from ``NAV_DEFAULTS["v_des"]``.
+TABLE_I_SPEED: float = 2.5
+
 __all__ = [
     "ACTION_SCALE",
     "CONTROL_DT",
@@ -117,5 +145,6 @@ __all__ = [
     "STATE",
     "STATE_DIM",
     "StateLayout",
+    "TABLE_I_SPEED",
     "V_MAX",
 ]

@@ -17,6 +17,14 @@ use crate::params::QuadrotorParams;
 const BLOCKS_PER_TASK: usize = 16;
 /// Most physics substeps one control step may take.
 pub const MAX_SUBSTEPS: usize = 1000;
+/// Default longest physics substep of a standalone [`QuadrotorBatch`], s (100 Hz physics).
+pub const DEFAULT_PHYSICS_DT: f32 = 0.01;
+/// Default control step of a standalone [`QuadrotorBatch`], s (100 Hz control): the `dt` of
+/// [`QuadrotorBatch::step`], [`QuadrotorBatch::step_rotors`] and [`QuadrotorBatch::substeps`]
+/// where the caller names none.
+pub const DEFAULT_CONTROL_DT: f32 = 0.01;
+/// Default seed of the per-env vehicle randomisation of a standalone [`QuadrotorBatch`].
+pub const DEFAULT_SEED: u64 = 0;
 
 /// A state array that [`QuadrotorBatch::write_state`] can copy out, row-major (num_envs, columns).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -25,7 +25,10 @@ mod params;
 mod simd;
 
 pub use asyncnav_core::EnvRng;
-pub use batch::{MAX_SUBSTEPS, QuadrotorBatch, ResetState, Schedule, StateField};
+pub use batch::{
+    DEFAULT_CONTROL_DT, DEFAULT_PHYSICS_DT, DEFAULT_SEED, MAX_SUBSTEPS, QuadrotorBatch, ResetState,
+    Schedule, StateField,
+};
 pub use blocks::{LANES, SampledParam};
 pub use error::DynamicsError;
 pub use model::Integrator;

@@ -5,8 +5,9 @@
 //! the GIL released.
 
 use asyncnav_dynamics::{
-    ControllerParams, DynamicsError, Integrator, QuadrotorBatch as CoreBatch,
-    QuadrotorParams as CoreParams, Randomization, ResetState, SampledParam, StateField,
+    ControllerParams, DEFAULT_CONTROL_DT, DEFAULT_PHYSICS_DT, DEFAULT_SEED, DynamicsError,
+    Integrator, QuadrotorBatch as CoreBatch, QuadrotorParams as CoreParams, Randomization,
+    ResetState, SampledParam, StateField,
 };
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArrayDyn};
 use pyo3::exceptions::PyValueError;
@@ -377,18 +378,19 @@ fn integrator_name(i: Integrator) -> &'static str {
 #[pymethods]
 impl PyQuadrotorBatch {
     /// num_envs vehicles (>= 1) from ``params`` (default ``QuadrotorParams()``), physics
-    /// substeps of about ``physics_dt`` s, per-env randomisation seeded by (``seed``, env index).
+    /// substeps of about ``physics_dt`` s, per-env randomisation seeded by (``seed``, env index);
+    /// None takes the dynamics crate's ``DEFAULT_PHYSICS_DT`` and ``DEFAULT_SEED``.
     /// ``integrator`` is ``"rk4"`` (classical RK4 per substep) or ``"semi_implicit_euler"``
     /// (symplectic Euler with an exact motor lag; first order, about 3x cheaper per substep).
     /// All start at the origin, level, yaw 0, rotors at hover speed.
     #[new]
-    #[pyo3(signature = (num_envs, *, params = None, physics_dt = 0.01, seed = 0,
+    #[pyo3(signature = (num_envs, *, params = None, physics_dt = None, seed = None,
                         integrator = None))]
     fn new(
         num_envs: usize,
         params: Option<PyRef<'_, PyQuadrotorParams>>,
-        physics_dt: f32,
-        seed: u64,
+        physics_dt: Option<f32>,
+        seed: Option<u64>,
         integrator: Option<&str>,
     ) -> PyResult<Self> {
         let integrator = match integrator {
@@ -407,6 +409,8 @@ impl PyQuadrotorBatch {
             None => PyQuadrotorParams::from_core(&CoreParams::default()),
         };
         let core = params.to_core()?;
+        let physics_dt = physics_dt.unwrap_or(DEFAULT_PHYSICS_DT);
+        let seed = seed.unwrap_or(DEFAULT_SEED);
         let mut inner = CoreBatch::new(num_envs, core, physics_dt, seed).map_err(to_py)?;
         inner.set_integrator(integrator);
         Ok(Self { inner, params })
@@ -450,14 +454,14 @@ impl PyQuadrotorBatch {
         py.detach(|| inner.reset(&init)).map_err(to_py)
     }
 
-    /// One control step of ``dt`` s: track ``velocity_cmd`` (N, 3) m/s in each vehicle's heading
+    /// One control step of ``dt`` s (None: ``DEFAULT_CONTROL_DT``): track ``velocity_cmd`` (N, 3) m/s in each vehicle's heading
     /// frame, holding yaw, or turning it at ``yaw_rate`` (N,) rad/s (about world z) when given.
-    #[pyo3(signature = (velocity_cmd, dt = 0.01, *, yaw_rate = None))]
+    #[pyo3(signature = (velocity_cmd, dt = None, *, yaw_rate = None))]
     fn step(
         &mut self,
         py: Python<'_>,
         velocity_cmd: &Bound<'_, PyAny>,
-        dt: f32,
+        dt: Option<f32>,
         yaw_rate: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
         let n = self.inner.num_envs();
@@ -468,13 +472,20 @@ impl PyQuadrotorBatch {
         let cmd = slice(&cmd)?;
         let yaw = yaw.as_ref().map(slice).transpose()?;
         let inner = &mut self.inner;
+        let dt = dt.unwrap_or(DEFAULT_CONTROL_DT);
         py.detach(|| inner.step(cmd, yaw, dt)).map_err(to_py)
     }
 
-    /// One open-loop step of ``dt`` s: rotor speed commands whose nominal thrusts are
+    /// One open-loop step of ``dt`` s (None: ``DEFAULT_CONTROL_DT``): rotor speed commands whose nominal thrusts are
     /// ``thrusts`` (N, 4) N (clamped to [0, max_rotor_thrust]); the rotors follow with their lag.
-    #[pyo3(signature = (thrusts, dt = 0.01))]
-    fn step_rotors(&mut self, py: Python<'_>, thrusts: &Bound<'_, PyAny>, dt: f32) -> PyResult<()> {
+    #[pyo3(signature = (thrusts, dt = None))]
+    fn step_rotors(
+        &mut self,
+        py: Python<'_>,
+        thrusts: &Bound<'_, PyAny>,
+        dt: Option<f32>,
+    ) -> PyResult<()> {
+        let dt = dt.unwrap_or(DEFAULT_CONTROL_DT);
         let n = self.inner.num_envs();
         let t = as_f32_shaped(thrusts, "thrusts", &[n, 4])?;
         let t = slice(&t)?;
@@ -482,10 +493,10 @@ impl PyQuadrotorBatch {
         py.detach(|| inner.step_rotors(t, dt)).map_err(to_py)
     }
 
-    /// Physics substeps one control step of ``dt`` s takes.
-    #[pyo3(signature = (dt = 0.01))]
-    fn substeps(&self, dt: f32) -> usize {
-        self.inner.substeps(dt)
+    /// Physics substeps one control step of ``dt`` s (None: ``DEFAULT_CONTROL_DT``) takes.
+    #[pyo3(signature = (dt = None))]
+    fn substeps(&self, dt: Option<f32>) -> usize {
+        self.inner.substeps(dt.unwrap_or(DEFAULT_CONTROL_DT))
     }
 
     /// The per-env (possibly randomised) vehicles and gains: a dict of float32 arrays, (N,) for

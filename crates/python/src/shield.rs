@@ -63,7 +63,7 @@ impl PyShieldKernel {
     }
 
     /// (safe actions float32 (N, 3), overridden bool (N,)) for actions (N, 3), images
-    /// (N, 1, n_phi, n_theta) ranges in m, states (N, 17) and aois (N,) s.
+    /// (N, 1, n_phi, n_theta) ranges in m, states (N, STATE_DIM) and aois (N,) s.
     fn filter<'py>(
         &self,
         py: Python<'py>,

@@ -159,7 +159,6 @@ impl PyNavBatch {
                 Randomization::default()
             };
         }
-        // The sensor last: it follows the perception rate and the seed set above.
         let kind = match lidar {
             Some(name) => SensorKind::from_name(name).map_err(to_py)?,
             None => SensorKind::of(&cfg.lidar.pattern),
@@ -167,7 +166,7 @@ impl PyNavBatch {
         let mut noise = cfg.lidar.noise;
         set(&mut noise.range_std, range_noise_std);
         set(&mut noise.dropout, dropout);
-        cfg.fit_sensor(kind, noise);
+        cfg.set_sensor(kind, noise);
         let inner = py.detach(|| CoreBatch::new(cfg)).map_err(to_py)?;
         Ok(Self { inner })
     }
@@ -231,7 +230,7 @@ impl PyNavBatch {
         py.detach(|| self.inner.step(a)).map_err(to_py)
     }
 
-    /// (image (N, 1, n_phi, n_theta), state (N, 17), aoi (N, 1)) of the last reset or step,
+    /// (image (N, 1, n_phi, n_theta), state (N, STATE_DIM), aoi (N, 1)) of the last reset or step,
     /// new float32 arrays.
     fn observation<'py>(&self, py: Python<'py>) -> PyResult<Observation<'py>> {
         let o = self.inner.outputs();
@@ -258,8 +257,9 @@ impl PyNavBatch {
         )
     }
 
-    /// Per-env details of the last step as a dict of new arrays: reward terms (N, 5) and their
-    /// names, outcome codes, episode statistics (valid where an episode ended), v_des, position.
+    /// Per-env details of the last step as a dict of new arrays: reward terms
+    /// (N, len(REWARD_TERMS)) and their names, outcome codes, episode statistics (valid where an
+    /// episode ended), v_des, position.
     fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let o = self.inner.outputs();
         let n = self.inner.num_envs();

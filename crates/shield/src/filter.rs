@@ -186,7 +186,7 @@ impl Scene {
 }
 
 /// The filter over a batch: `actions` (N, 3) in [-1, 1], `images` (N, n_phi, n_theta) ranges
-/// (m), `states` (N, 17), `aois` (N,) s. Writes the safe actions to `out` (N, 3) and whether
+/// (m), `states` (N, [`STATE_DIM`]), `aois` (N,) s. Writes the safe actions to `out` (N, 3) and whether
 /// each was changed to `overridden` (N,). The vertical command always passes.
 #[allow(clippy::too_many_arguments)]
 pub fn filter_batch(

@@ -42,6 +42,24 @@ impl SensorKind {
             .ok_or_else(|| unknown_name("lidar", &Self::ALL.map(Self::name), name))
     }
 
+    /// The pattern a sensor of this kind casts for the image grid `grid`: one ray through the
+    /// centre of every pillar ([`grid_pattern_for`]) or the Mid-360-like pattern.
+    pub fn pattern(self, grid: &PillarGrid) -> Pattern {
+        match self {
+            SensorKind::Grid => grid_pattern_for(grid),
+            SensorKind::Mid360 => Pattern::Mid360,
+        }
+    }
+
+    /// How far a sensor of this kind casts, m: the grid's r_max for the grid sensor, the
+    /// sensor's own range ([`LidarConfig::default`]'s `max_range`) for the Mid-360.
+    pub fn max_range(self, grid: &PillarGrid) -> f32 {
+        match self {
+            SensorKind::Grid => grid.r_max as f32,
+            SensorKind::Mid360 => LidarConfig::default().max_range,
+        }
+    }
+
     /// The kind of a sensor casting `pattern`.
     pub fn of(pattern: &Pattern) -> Self {
         match pattern {
@@ -59,7 +77,10 @@ pub struct NavConfig {
     pub task: TaskConfig,
     pub timing: TimingConfig,
     pub reward: RewardConfig,
-    /// The sensor; its `image_grid` is the observation's pseudo-image grid.
+    /// The sensor; its `image_grid` is the observation's pseudo-image grid. Only its pattern's
+    /// kind, noise, mount, blind zone and image grid are read: the batch derives the pattern,
+    /// range, frame rate and noise seed from them and the rest of the config
+    /// ([`NavConfig::fitted_lidar`]).
     pub lidar: LidarConfig,
     pub vehicle: QuadrotorParams,
     /// Longest physics substep, s.
@@ -97,13 +118,14 @@ impl Default for NavConfig {
     /// perception with 5-30 ms latency, 100 Hz control, and (for cheap training) a grid LiDAR
     /// with one ray per pillar of the 13 x 60 image, 10 m range.
     fn default() -> Self {
-        let mut config = Self {
+        let config = Self {
             num_envs: 1,
             seed: 0,
             task: TaskConfig::default(),
             timing: TimingConfig::default(),
             reward: RewardConfig::default(),
             lidar: LidarConfig {
+                pattern: SensorKind::Grid.pattern(&PillarGrid::default()),
                 image_grid: PillarGrid::default(),
                 ..LidarConfig::default()
             },
@@ -113,31 +135,41 @@ impl Default for NavConfig {
             safety_azimuth_step: 10f32.to_radians(),
             safety_elevations: vec![-5f32.to_radians(), 0.0, 5f32.to_radians()],
         };
-        config.fit_sensor(SensorKind::Grid, config.lidar.noise);
-        config
+        Self {
+            lidar: config.fitted_lidar(),
+            ..config
+        }
     }
 }
 
 impl NavConfig {
-    /// Give the envs a sensor of `kind` with `noise`, fitted to the rest of the config: the
-    /// grid sensor casts one ray per pillar of `lidar.image_grid` to its r_max, the Mid-360
-    /// its own pattern to its own range; the frame rate is `timing.perception_hz` and the noise
-    /// stream's seed is `seed`. The other sensor settings (mount, blind zone, image grid) are
-    /// kept. Call it after setting the timing and the seed, which it reads.
-    pub fn fit_sensor(&mut self, kind: SensorKind, noise: NoiseModel) {
-        let grid = self.lidar.image_grid;
-        let (pattern, max_range) = match kind {
-            SensorKind::Grid => (grid_pattern_for(&grid), grid.r_max as f32),
-            SensorKind::Mid360 => (Pattern::Mid360, LidarConfig::default().max_range),
-        };
-        self.lidar = LidarConfig {
-            pattern,
-            noise,
+    /// The sensor the envs carry: `lidar` fitted to the rest of the config. The pattern's
+    /// kind, the noise, the mount, the blind zone and the image grid are kept from `lidar`;
+    /// the rest follows from them and the config: the pattern and range are the kind's
+    /// ([`SensorKind::pattern`], [`SensorKind::max_range`]) for `lidar.image_grid`, the frame
+    /// rate is `timing.perception_hz` (Hz) and the noise stream's seed is `seed`.
+    /// [`NavBatch::new`](crate::NavBatch::new) builds its sensor from this, so a config made
+    /// with struct-update syntax gets a sensor that matches its seed and timing. Fitting a
+    /// fitted config changes nothing.
+    pub fn fitted_lidar(&self) -> LidarConfig {
+        let kind = SensorKind::of(&self.lidar.pattern);
+        let grid = &self.lidar.image_grid;
+        LidarConfig {
+            pattern: kind.pattern(grid),
             rate_hz: self.timing.perception_hz,
-            max_range,
+            max_range: kind.max_range(grid),
             seed: self.seed,
             ..self.lidar.clone()
-        };
+        }
+    }
+
+    /// Give the envs a sensor of `kind` with `noise`; the rest of the sensor follows from the
+    /// config when the batch is built ([`NavConfig::fitted_lidar`]), so the order in which
+    /// the seed, the timing and the sensor are set does not matter.
+    pub fn set_sensor(&mut self, kind: SensorKind, noise: NoiseModel) {
+        self.lidar.pattern = kind.pattern(&self.lidar.image_grid);
+        self.lidar.noise = noise;
+        self.lidar = self.fitted_lidar();
     }
 
     /// Check every field; the error names the field and the rule.

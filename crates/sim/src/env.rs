@@ -91,7 +91,7 @@ impl EnvSlot {
 pub struct Outputs {
     /// (N, n_phi, n_theta) pseudo-images, metres.
     pub image: Vec<f32>,
-    /// (N, 17) states, laid out as [`crate::STATE_LAYOUT`] says.
+    /// (N, [`STATE_DIM`]) states, laid out as [`crate::STATE_LAYOUT`] says.
     pub state: Vec<f32>,
     /// (N,) age of information of the image, seconds.
     pub aoi: Vec<f32>,
@@ -100,7 +100,7 @@ pub struct Outputs {
     pub new_frame: Vec<bool>,
     /// (N,) reward of the step (summed over its ticks).
     pub reward: Vec<f32>,
-    /// (N, 5) reward terms of the step, named by [`crate::REWARD_TERM_NAMES`].
+    /// (N, [`REWARD_TERMS`]) reward terms of the step, named by [`crate::REWARD_TERM_NAMES`].
     pub reward_terms: Vec<f32>,
     /// (N,) episode ended by goal, collision or a limit / by the time limit.
     pub terminated: Vec<bool>,
@@ -169,8 +169,12 @@ pub struct NavBatch {
 }
 
 impl NavBatch {
-    /// Build and reset every env (episode k of env i draws from the stream (seed, i, k)).
-    pub fn new(config: NavConfig) -> Result<Self, SimError> {
+    /// Build and reset every env (episode k of env i draws from the stream (seed, i, k)). The
+    /// sensor is `config.lidar` fitted to the config ([`NavConfig::fitted_lidar`]: frame rate,
+    /// noise seed, pattern and range follow the timing, the seed and the image grid), and
+    /// [`NavBatch::config`] shows it fitted.
+    pub fn new(mut config: NavConfig) -> Result<Self, SimError> {
+        config.lidar = config.fitted_lidar();
         config.validate()?;
         let lidar =
             Lidar::new(config.lidar.clone()).map_err(|e| SimError::component("lidar", e))?;

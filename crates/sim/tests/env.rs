@@ -5,8 +5,8 @@
 
 use asyncnav_sim::state::{DESIRED_SPEED, GOAL_OFFSET, PREVIOUS_ACTION, QUATERNION};
 use asyncnav_sim::{
-    NavBatch, NavConfig, Outcome, Outputs, REWARD_TERMS, RewardConfig, STATE_DIM, SimError,
-    TaskConfig, Timing, TimingConfig,
+    NavBatch, NavConfig, Outcome, Outputs, REWARD_TERMS, RewardConfig, STATE_DIM, SensorKind,
+    SimError, TaskConfig, Timing, TimingConfig, grid_pattern_for,
 };
 
 /// Image pixels of the default grid (13 x 60).
@@ -419,4 +419,76 @@ fn a_reset_shows_its_first_frame_as_new() {
     }
     batch.reset_all(Some(3)).unwrap();
     assert!(batch.outputs().new_frame[0], "reset_all");
+}
+
+/// Assert that `batch`'s sensor casts `kind`'s pattern for its image grid, to the kind's range,
+/// at `rate_hz` frames per second, with its noise drawn from `seed`.
+fn assert_sensor(batch: &NavBatch, kind: SensorKind, rate_hz: f64, seed: u64) {
+    let lidar = &batch.config().lidar;
+    let grid = lidar.image_grid;
+    let (pattern, range) = match kind {
+        SensorKind::Grid => (grid_pattern_for(&grid), grid.r_max as f32),
+        SensorKind::Mid360 => (asyncnav_lidar::Pattern::Mid360, 40.0),
+    };
+    assert_eq!(lidar.pattern, pattern, "pattern");
+    assert_eq!(lidar.max_range, range, "max_range");
+    assert_eq!(lidar.rate_hz, rate_hz, "frame rate");
+    assert_eq!(lidar.seed, seed, "noise seed");
+}
+
+#[test]
+fn the_sensor_follows_the_seed_and_perception_rate_however_the_config_is_built() {
+    let (seed, perception_hz) = (7, 20.0);
+    let noise = asyncnav_lidar::NoiseModel {
+        range_std: 0.05,
+        dropout: 0.1,
+    };
+    // Struct-update syntax: the sensor is the default's, fitted to seed 0 and 10 Hz.
+    let mut updated = NavConfig {
+        num_envs: 2,
+        seed,
+        timing: TimingConfig {
+            perception_hz,
+            ..TimingConfig::default()
+        },
+        ..NavConfig::default()
+    };
+    assert_ne!(updated.lidar.seed, seed);
+    assert_ne!(updated.lidar.rate_hz, perception_hz);
+    updated.lidar.noise = noise;
+    // The sensor chosen before the seed and the timing are set.
+    let mut sensor_first = NavConfig {
+        num_envs: 2,
+        ..NavConfig::default()
+    };
+    sensor_first.set_sensor(SensorKind::Grid, noise);
+    sensor_first.seed = seed;
+    sensor_first.timing.perception_hz = perception_hz;
+
+    let run = |config: NavConfig| {
+        let mut batch = NavBatch::new(config).unwrap();
+        assert_sensor(&batch, SensorKind::Grid, perception_hz, seed);
+        let actions = [0.5, 0.1, 0.0].repeat(batch.num_envs());
+        (0..30)
+            .map(|_| {
+                batch.step(&actions).unwrap();
+                snapshot(batch.outputs())
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_same_run(
+        &run(updated.clone()),
+        &run(sensor_first),
+        "struct update vs sensor first",
+    );
+
+    // The Mid-360 keeps its own range and follows a rate set after it was chosen.
+    let mut mid360 = NavConfig {
+        num_envs: 1,
+        ..updated
+    };
+    mid360.set_sensor(SensorKind::Mid360, noise);
+    mid360.timing.perception_hz = 15.0;
+    let batch = NavBatch::new(mid360).unwrap();
+    assert_sensor(&batch, SensorKind::Mid360, 15.0, seed);
 }

@@ -25,9 +25,11 @@ from gymnasium.vector.utils import batch_space
 
 from asyncnav import _core
 from asyncnav.envs.render import render_topdown
+from asyncnav.geometry import quaternion_matrix
 from asyncnav.spec import (
     CONTROL_DT,
     DEFAULT_GRID,
+    NAV_DEFAULTS,
     OUTCOME_CODES,
     OUTCOME_NAMES,
     REWARD_TERM_NAMES,
@@ -90,17 +92,6 @@ class _Trace:
         self.points.append(position.copy())
 
 
-def _quaternion_matrix(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = np.asarray(q, np.float64) / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def scan_points_world(
     image: np.ndarray,
     position: np.ndarray,
@@ -119,10 +110,17 @@ def scan_points_world(
     d = np.stack([np.sin(ph) * np.cos(th), np.sin(ph) * np.sin(th), np.cos(ph)], -1)
     hit = image < r_max
     body = d[hit] * image[hit][:, None]
-    return body @ _quaternion_matrix(quaternion).T + np.asarray(position)
+    return body @ quaternion_matrix(quaternion).T + np.asarray(position)
 
 
-def _render(batch: Any, trace: _Trace, obs: dict[str, np.ndarray] | None, env: int = 0):
+def _render(
+    batch: Any,
+    trace: _Trace,
+    obs: dict[str, np.ndarray] | None,
+    radii: tuple[float, float],
+    env: int = 0,
+):
+    """The top-down picture of env ``env``; ``radii`` (vehicle, goal), m, as the env flies."""
     start, goal = batch.start_goal(env)
     position = trace.points[-1] if trace.points else np.asarray(start)
     scan = None
@@ -137,6 +135,8 @@ def _render(batch: Any, trace: _Trace, obs: dict[str, np.ndarray] | None, env: i
         position=position,
         trajectory=np.asarray(trace.points) if trace.points else None,
         goal=goal,
+        vehicle_radius=radii[0],
+        goal_radius=radii[1],
         scan=scan,
         band=(goal[1] - batch.flight_half_width, goal[1] + batch.flight_half_width),
     )
@@ -171,6 +171,11 @@ class ForestNavVectorEnv(VectorEnv):
         if isinstance(v_des, int | float):
             kwargs["v_des"] = (float(v_des), float(v_des))
         self._batch = _core.NavBatch(num_envs, **kwargs)
+        # (vehicle, goal) radius, m, for the pictures (the batch does not report them).
+        self._radii = tuple(
+            float(NAV_DEFAULTS[k] if kwargs.get(k) is None else kwargs[k])
+            for k in ("vehicle_radius", "goal_radius")
+        )
         self.num_envs = num_envs
         self.render_mode = render_mode
         self.single_observation_space, self.single_action_space = _spaces(self._batch)
@@ -207,7 +212,7 @@ class ForestNavVectorEnv(VectorEnv):
 
     def render(self):
         if self.render_mode == "rgb_array":
-            return _render(self._batch, self._trace, self._last_obs)
+            return _render(self._batch, self._trace, self._last_obs, self._radii)
         return None
 
     @property

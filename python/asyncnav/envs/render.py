@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from asyncnav.spec import NAV_DEFAULTS
+
 BACKGROUND = (245, 245, 240)
 OBSTACLE = (70, 80, 90)
 TRAJECTORY = (30, 110, 220)
@@ -85,10 +87,10 @@ def render_topdown(
     bounds: Sequence[float],
     position: Sequence[float] | None = None,
     yaw: float = 0.0,
-    vehicle_radius: float = 0.3,
+    vehicle_radius: float = NAV_DEFAULTS["vehicle_radius"],
     trajectory: npt.ArrayLike | None = None,
     goal: Sequence[float] | None = None,
-    goal_radius: float = 1.0,
+    goal_radius: float = NAV_DEFAULTS["goal_radius"],
     scan: npt.ArrayLike | None = None,
     band: Sequence[float] | None = None,
     pixels_per_meter: float = 20.0,

@@ -16,6 +16,7 @@ import numpy as np
 
 from asyncnav.evaluation.evaluate import make_eval_env
 from asyncnav.pilots import Pilot, as_pilot
+from asyncnav.spec import NAV_DEFAULTS, TABLE_I_SPEED
 
 
 def disagreement(
@@ -24,10 +25,10 @@ def disagreement(
     *,
     num_envs: int = 64,
     steps: int = 600,
-    density: float = 0.2,
-    speed: float = 2.5,
+    density: float = NAV_DEFAULTS["density"],
+    speed: float = TABLE_I_SPEED,
     timing: str = "async",
-    perception_hz: float = 10.0,
+    perception_hz: float = NAV_DEFAULTS["perception_hz"],
     seed: int = 777,
     threshold: float = 0.3,
     before_collision_s: float = 0.5,

@@ -14,7 +14,7 @@ import numpy as np
 from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.pilots import Pilot, ShieldedPilot, as_pilot
 from asyncnav.safety import SafetyShield
-from asyncnav.spec import Outcome
+from asyncnav.spec import NAV_DEFAULTS, TABLE_I_SPEED, Outcome
 
 
 def make_eval_env(
@@ -44,10 +44,10 @@ def evaluate(
     policy: Pilot | Any,
     *,
     trials: int = 100,
-    density: float = 0.2,
-    speed: float = 2.5,
+    density: float = NAV_DEFAULTS["density"],
+    speed: float = TABLE_I_SPEED,
     timing: str = "async",
-    perception_hz: float = 10.0,
+    perception_hz: float = NAV_DEFAULTS["perception_hz"],
     seed: int = 0,
     num_envs: int | None = None,
     deterministic: bool = True,
@@ -56,19 +56,28 @@ def evaluate(
 ) -> dict[str, float | int]:
     """Fly ``trials`` episodes with ``policy``: a :class:`~asyncnav.pilots.Pilot`, or anything
     :func:`~asyncnav.pilots.as_pilot` adapts (a TEMPolicy flies its Beta's mode unless not
-    ``deterministic``; a scripted pilot with ``act_in``).
+    ``deterministic``; a scripted pilot with ``act_in``). ``deterministic`` applies only to a
+    TEMPolicy: a ready Pilot (a :class:`~asyncnav.pilots.LearnedPilot` included) flies as it
+    was built.
 
     Returns success_rate, collision_rate, timeout_rate (limit violations count as neither and
     are reported as limit_rate), mean_speed (m/s, over all episodes), mean_aoi (s) and trials.
     With a ``shield`` (or a :class:`~asyncnav.pilots.ShieldedPilot` as ``policy``) every action
     passes through the shield first, and shield_rate is the fraction of the scored control
-    steps whose action it changed. Worlds: ``min(trials, num_envs or 64)`` envs of
-    :func:`make_eval_env`; ``env_kwargs`` go to the env.
+    steps whose action it changed; a ShieldedPilot together with a ``shield`` is a ValueError
+    (the actions would pass through two shields). Worlds: ``min(trials, num_envs or 64)`` envs
+    of :func:`make_eval_env` (density in prisms per m^2, speed in m/s, perception_hz in Hz);
+    ``env_kwargs`` go to the env.
     """
     if trials < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
     pilot = as_pilot(policy, deterministic=deterministic)
     if shield is not None:
+        if isinstance(pilot, ShieldedPilot):
+            raise ValueError(
+                "policy is a ShieldedPilot, which applies its own shield: pass shield=None, "
+                "or the unshielded pilot with shield=..."
+            )
         pilot = ShieldedPilot(pilot, shield)
     shielded = pilot if isinstance(pilot, ShieldedPilot) else None
     envs = min(trials, num_envs or 64)

@@ -40,8 +40,9 @@ import numpy as np
 import torch
 from torch.distributions import Beta, kl_divergence
 
+from asyncnav.checkpoint import load_checkpoint, save_checkpoint
 from asyncnav.envs.nav import ForestNavVectorEnv
-from asyncnav.learning.checkpoint import load_checkpoint, save_checkpoint
+from asyncnav.geometry import quaternion_yaw_torch
 from asyncnav.learning.config_files import config_from_dict
 from asyncnav.learning.imitation.fit import beta_mode
 from asyncnav.learning.work_dir import claim_work_dir, write_atomically
@@ -66,7 +67,7 @@ def _scene(shield: SafetyShield, image: torch.Tensor, state: torch.Tensor, aoi: 
     points = torch.stack([r * torch.cos(theta), r * torch.sin(theta)], -1) - moved[:, None, :]
     px, py, pz = s[:, STATE.goal_offset].unbind(-1)
     w, x, y, z = s[:, STATE.quaternion].unbind(-1)
-    yaw = torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    yaw = quaternion_yaw_torch(s[:, STATE.quaternion])
     goal_y = 2 * (x * y + w * z) * px + (1 - 2 * (x * x + z * z)) * py + 2 * (y * z - w * x) * pz
     return points, valid, v0, (-goal_y, torch.sin(yaw), torch.cos(yaw))
 

@@ -9,6 +9,7 @@ curriculum stage, step counters and RNG states; ``resume`` continues from it exa
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import time
 from collections import deque
@@ -19,8 +20,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from asyncnav.checkpoint import load_checkpoint, save_checkpoint
 from asyncnav.envs.nav import ForestNavVectorEnv
-from asyncnav.learning.checkpoint import load_checkpoint, save_checkpoint
 from asyncnav.learning.config_files import config_from_dict, read_config_file
 from asyncnav.learning.ppo import PPOConfig, PPOLearner
 from asyncnav.learning.rollout import RolloutCollector
@@ -28,6 +29,16 @@ from asyncnav.models.policy import CNN_CHANNELS, TEMPolicy
 from asyncnav.spec import NAV_DEFAULTS
 
 STAGES = ("ideal", "async")
+
+
+def require_tensorboard(who: str) -> None:
+    """ImportError naming the install command unless TensorBoard (which ``who``, the code
+    that writes training logs, needs) is installed."""
+    if importlib.util.find_spec("tensorboard") is None:
+        raise ImportError(
+            f"{who} writes TensorBoard logs, which need the tensorboard package; install it "
+            "with: pip install 'asyncnav[train]'"
+        )
 
 
 @dataclass
@@ -90,6 +101,8 @@ class Trainer:
     """Runs the curriculum; :meth:`run` trains until both stages' budgets are spent."""
 
     def __init__(self, config: TrainConfig, *, resume: bool = False, log: bool = True):
+        if log:
+            require_tensorboard("Trainer(log=True)")  # before any work: fail at once
         self.config = config
         self.out = Path(config.out_dir)
         self.out.mkdir(parents=True, exist_ok=True)

@@ -10,8 +10,8 @@ from typing import Any
 
 import torch
 
+from asyncnav.checkpoint import load_checkpoint, save_checkpoint
 from asyncnav.errors import CheckpointError
-from asyncnav.learning.checkpoint import load_checkpoint, save_checkpoint
 from asyncnav.models.policy import CNN_CHANNELS, TEMPolicy
 
 PRETRAINED = "pretrained"

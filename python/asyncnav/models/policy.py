@@ -11,6 +11,7 @@ import torch
 from torch import nn
 from torch.distributions import Beta
 
+from asyncnav.geometry import body_to_world, quaternion_yaw_torch
 from asyncnav.spec import DEFAULT_GRID, IMAGE_SHAPE, STATE, STATE_DIM
 from asyncnav.tem import AOI_RESOLUTION_S, TEM_DIM
 
@@ -142,19 +143,11 @@ def feature_width(frame: str) -> int:
     return STATE_DIM + 1 + (2 if frame == "heading_offset" else 0)
 
 
-def body_to_world(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """Body-frame vectors v (..., 3) in the world frame, attitudes q (..., 4) w x y z."""
-    w, u = q[..., :1], q[..., 1:]
-    t = 2.0 * torch.linalg.cross(u, v, dim=-1)
-    return v + w * t + torch.linalg.cross(u, t, dim=-1)
-
-
 def body_to_heading(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     """Body-frame vectors v (..., 3) in the heading frame (x forward, y left, z up, rotated by
     yaw only) of attitudes q (..., 4) (w x y z, world-from-body): R_z(-yaw) R(q) v."""
     world = body_to_world(q, v)
-    qw, qx, qy, qz = q.unbind(-1)
-    yaw = torch.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    yaw = quaternion_yaw_torch(q)
     c, s = torch.cos(yaw), torch.sin(yaw)
     x, y = world[..., 0], world[..., 1]
     return torch.stack([c * x + s * y, -s * x + c * y, world[..., 2]], dim=-1)

@@ -46,7 +46,20 @@ def as_pilot(obj: Any, *, deterministic: bool = True) -> Pilot:
     """``obj`` as a :class:`Pilot`: a Pilot as it is; a :class:`~asyncnav.models.TEMPolicy`
     as a :class:`~asyncnav.pilots.LearnedPilot` (its Beta's mode unless not
     ``deterministic``); an object with ``act_in(env, obs)`` (deprecated) or a function
-    ``(obs, env) -> actions`` wrapped. TypeError for anything else."""
+    ``(obs, env) -> actions`` wrapped. A :class:`~asyncnav.pilots.GapFollower` subclass that
+    overrides the array form ``act(image, state)`` is flown through its ``act_in``, which
+    calls that override (deprecated: override ``actions(image, state)`` instead). TypeError
+    for anything else."""
+    from asyncnav.pilots.gap import GapFollower
+
+    if isinstance(obj, GapFollower) and type(obj).act is not GapFollower.act:
+        warnings.warn(
+            f"{type(obj).__name__} overrides GapFollower.act(image, state), which is deprecated: "
+            "override actions(image, state) instead (act(obs, env) calls it)",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        return ActInPilot(obj)
     if isinstance(obj, Pilot):
         return obj
     if callable(getattr(obj, "act_in", None)):

@@ -35,6 +35,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from asyncnav.geometry import quaternion_yaw
 from asyncnav.spec import DESIRED_SPEED, NAV_DEFAULTS, STATE, V_MAX
 
 #: The 8-neighbourhood as four undirected offsets (row, column), rows never negative.
@@ -271,5 +272,4 @@ def visible_boxes(
 
 def _yaw(state: np.ndarray) -> float:
     """Heading (rad) of a ForestNav state's attitude quaternion (w x y z)."""
-    w, x, y, z = state[STATE.quaternion]
-    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+    return float(quaternion_yaw(state[STATE.quaternion]))

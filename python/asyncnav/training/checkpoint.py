@@ -1,5 +1,5 @@
-"""Deprecated alias of :mod:`asyncnav.learning.checkpoint`."""
+"""Deprecated alias of :mod:`asyncnav.checkpoint`."""
 
 from asyncnav.training import moved_module
 
-__getattr__, __dir__ = moved_module(__name__, "asyncnav.learning.checkpoint")
+__getattr__, __dir__ = moved_module(__name__, "asyncnav.checkpoint")

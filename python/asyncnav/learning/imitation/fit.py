@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from asyncnav.learning.checkpoint import load_checkpoint, save_checkpoint
+from asyncnav.checkpoint import load_checkpoint, save_checkpoint
 from asyncnav.learning.imitation.config import ImitationConfig
 from asyncnav.learning.imitation.dataset import mirror_samples
 from asyncnav.learning.imitation.history import loss_text
