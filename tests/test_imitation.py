@@ -554,3 +554,33 @@ def test_finished_collection_workers_are_not_flown_again(tmp_path):
     # Everything done: a teacher that would fail is never asked, the fit is not redone.
     done, _ = imitate(cfg, FailingTeacher(), log=lambda _: None, work_dir=tmp_path)
     assert _weights_equal(done, reference)
+
+
+def test_imitate_gives_the_callers_torch_thread_count_back(monkeypatch):
+    # torch's thread count is process-wide; a run may set its own but must restore the caller's.
+    calls: list[int] = []
+    monkeypatch.setattr(torch, "get_num_threads", lambda: 7)
+    monkeypatch.setattr(torch, "set_num_threads", calls.append)
+    cfg = ImitationConfig(
+        num_envs=2,
+        iterations=1,
+        steps_per_iteration=20,
+        gradient_steps=1,
+        hidden_dims=(16,),
+        torch_threads=2,
+        env={"density": 0.0, "v_des": 1.0},
+    )
+    imitate(cfg, log=lambda _: None)
+    assert calls[0] == 2 and calls[-1] == 7
+    calls.clear()
+
+    class Failing:
+        def reset(self):
+            pass
+
+        def act(self, obs, env):
+            raise RuntimeError("teacher failed")
+
+    with pytest.raises(RuntimeError, match="teacher failed"):
+        imitate(cfg, Failing(), log=lambda _: None)
+    assert calls[-1] == 7

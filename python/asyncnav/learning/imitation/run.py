@@ -58,7 +58,23 @@ def imitate(
         claim_work_dir(Path(work_dir), dataclasses.asdict(config))
     teacher = as_pilot(make_teacher(config) if expert is None else expert)
     teacher.reset()
+    # torch's thread count is process-wide: the run sets its own and gives the caller's back.
+    threads = torch.get_num_threads()
     torch.set_num_threads(config.torch_threads)
+    try:
+        return _run(config, teacher, log, work_dir, checkpoint_every)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _run(
+    config: ImitationConfig,
+    teacher: Pilot,
+    log,
+    work_dir: str | Path | None,
+    checkpoint_every: int,
+) -> tuple[TEMPolicy, list[dict[str, float | None]]]:
+    """:func:`imitate` after its checks, on the run's torch threads."""
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     policy = make_student(config).eval()
