@@ -24,7 +24,6 @@ from asyncnav.pilots import (
     as_pilot,
     make_pilot,
     pilot_description,
-    policy_action,
 )
 from asyncnav.safety import SafetyShield
 
@@ -267,25 +266,11 @@ def test_make_pilot_builds_pilots_by_name_and_from_policy_files(tmp_path):
         make_pilot(str(tmp_path / "missing.pt"))
 
 
-MOVES = {
-    "asyncnav.training.expert": ("asyncnav.pilots.gap", "GapFollower"),
-    "asyncnav.training.planner": ("asyncnav.pilots.planner", "ForestPlanner"),
-    "asyncnav.training.pilots": ("asyncnav.pilots", "scripted_pilot"),
-    "asyncnav.training.evaluate": ("asyncnav.evaluation.evaluate", "evaluate"),
-    "asyncnav.training.diagnostics": ("asyncnav.evaluation.diagnostics", "disagreement"),
-    "asyncnav.training.policy_io": ("asyncnav.models.io", "load_policy"),
-    "asyncnav.flight_demo": ("asyncnav.evaluation.flights", "fly"),
-}
-
-
-@pytest.mark.parametrize("old", sorted(MOVES))
-def test_the_old_module_paths_warn_with_the_new_path_and_give_the_same_objects(old):
-    new, name = MOVES[old]
-    sys.modules.pop(old, None)  # import it afresh: the warning comes with the import
+def test_the_old_flight_demo_path_warns_with_the_new_path_and_gives_the_same_objects():
+    sys.modules.pop("asyncnav.flight_demo", None)  # import it afresh: the warning comes with it
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        module = importlib.import_module(old)
+        module = importlib.import_module("asyncnav.flight_demo")
+    new = "asyncnav.evaluation.flights"
     assert any(w.category is DeprecationWarning and new in str(w.message) for w in caught)
-    assert getattr(module, name) is getattr(importlib.import_module(new), name)
-    if old == "asyncnav.training.evaluate":
-        assert module.policy_action is policy_action
+    assert module.fly is importlib.import_module(new).fly

@@ -195,7 +195,7 @@ class ForestNavVectorEnv(VectorEnv):
         super().reset(seed=seed)
         self._batch.reset(seed)
         info = _info(self._batch)
-        self._new_frame = np.ones(self.num_envs, dtype=bool)
+        self._new_frame = info["new_frame"]  # all True: every env shows its first frame
         self._trace.restart(info["position"][0])
         return self._observation(), info
 
@@ -206,7 +206,7 @@ class ForestNavVectorEnv(VectorEnv):
         self._batch.step(actions)
         reward, terminated, truncated = self._batch.transition()
         info = _info(self._batch)
-        self._new_frame = np.array(info["new_frame"], dtype=bool)
+        self._new_frame = info["new_frame"]
         self._trace.add(info["position"][0])
         return self._observation(), reward, terminated, truncated, info
 

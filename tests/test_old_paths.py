@@ -1,5 +1,5 @@
-"""The learning modules' old import paths under asyncnav.training: same objects as the new
-paths, and a DeprecationWarning that names the new path and points at the importing line."""
+"""The old import paths under asyncnav.training: same objects as the new paths, and a
+DeprecationWarning that names the new path and points at the importing line."""
 
 from __future__ import annotations
 
@@ -21,6 +21,12 @@ MOVED = {
     "asyncnav.training.checkpoint": ("asyncnav.checkpoint", "save_checkpoint"),
     "asyncnav.training.config_io": ("asyncnav.learning.config_files", "read_config_file"),
     "asyncnav.training.work_dir": ("asyncnav.learning.work_dir", "claim_work_dir"),
+    "asyncnav.training.expert": ("asyncnav.pilots.gap", "GapFollower"),
+    "asyncnav.training.planner": ("asyncnav.pilots.planner", "ForestPlanner"),
+    "asyncnav.training.pilots": ("asyncnav.pilots", "scripted_pilot"),
+    "asyncnav.training.evaluate": ("asyncnav.evaluation.evaluate", "evaluate"),
+    "asyncnav.training.diagnostics": ("asyncnav.evaluation.diagnostics", "disagreement"),
+    "asyncnav.training.policy_io": ("asyncnav.models.io", "load_policy"),
 }
 
 
@@ -72,3 +78,11 @@ def test_the_old_package_exports_warn_and_resolve_to_asyncnav_learning():
     assert compute_gae is asyncnav.learning.compute_gae
     with pytest.raises(AttributeError):
         importlib.import_module("asyncnav.training").no_such_name  # noqa: B018
+
+
+def test_the_old_evaluate_module_still_serves_policy_action():
+    from asyncnav.pilots.learned import policy_action
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        assert _fresh_import("asyncnav.training.evaluate").policy_action is policy_action
