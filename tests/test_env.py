@@ -145,7 +145,7 @@ def test_bad_actions_raise_and_change_nothing():
     for action in (np.zeros(4, np.float32), np.zeros((1, 3), np.float32)):
         with pytest.raises(ValueError, match=r"action must be \(3,\)"):
             env.step(action)
-    with pytest.raises(ValueError, match="actions must be finite"):
+    with pytest.raises(ValueError, match="action must be finite"):
         env.step(np.array([0.5, np.nan, 0.0], np.float32))
     _assert_same(_snapshot(env.vector), before)
     got, want = env.step(forward(1)[0]), single_twin.step(forward(1)[0])
@@ -297,17 +297,17 @@ def test_rgb_array_render():
 
 
 def test_bad_configuration_raises():
-    with pytest.raises(ValueError, match="timing must be"):
+    with pytest.raises(ValueError, match=r"\(timing\) must be"):
         ForestNavVectorEnv(1, timing="fast")
     with pytest.raises(ValueError, match="perception_hz"):
         ForestNavVectorEnv(1, perception_hz=0.0)
-    with pytest.raises(ValueError, match="lidar must be"):
+    with pytest.raises(ValueError, match=r"\(lidar\) must be"):
         ForestNavVectorEnv(1, lidar="velodyne")
     with pytest.raises(ValueError, match="num_envs"):
         ForestNavVectorEnv(0)
-    with pytest.raises(ValueError, match="latency_distribution must be"):
+    with pytest.raises(ValueError, match=r"\(latency_distribution\) must be"):
         ForestNavVectorEnv(1, latency_distribution="poisson")
-    with pytest.raises(ValueError, match="2 lateral < flight_half_width"):
+    with pytest.raises(ValueError, match=r"lateral.*must be < flight_half_width / 2"):
         ForestNavVectorEnv(1, lateral=2.0, flight_half_width=3.5)
 
 
@@ -352,5 +352,5 @@ def test_reward_weights_and_terminal_rewards_are_configurable():
         1, seed=0, latency=[0.01, 0.02], terminal_rewards=[5.0, -50.0, -1.0]
     )
     as_lists.close()
-    with pytest.raises(ValueError, match="finite weights"):
+    with pytest.raises(ValueError, match=r"reward_weights\) must be finite"):
         ForestNavVectorEnv(1, reward_weights=(float("nan"), 1.0, 1.0, 1.0))

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import queue
 import threading
 
 import numpy as np
@@ -31,6 +32,7 @@ from asyncnav.learning.trainer import TrainConfig, Trainer
 from asyncnav.models import TEMPolicy
 from asyncnav.models.io import load_policy, save_policy
 from asyncnav.pilots import GapFollower
+from asyncnav.workers import Channel
 
 from test_ppo import fixed_batch
 from test_training import tiny_config
@@ -461,7 +463,8 @@ def test_a_failing_collection_worker_raises_its_error_and_stops_the_others(tmp_p
     stop = threading.Event()
     stop.set()
     worker_cfg = dataclasses.replace(cfg, collect_workers=1)
-    stopped = collect_worker(worker_cfg, make_teacher(cfg), 0, str(tmp_path), None, stop)
+    channel = Channel(queue.Queue(), stop)
+    stopped = collect_worker(worker_cfg, make_teacher(cfg), 0, str(tmp_path), channel)
     assert stopped is None
     assert list(tmp_path.iterdir()) == []
 

@@ -1,14 +1,16 @@
-"""The ``asyncnav`` command line: demo, fly, eval, train, imitate and refine."""
+"""The ``asyncnav`` command line: demo, fly, eval, experiment, train, imitate and refine."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 _POLICY_SOURCES = (
     "'pretrained' (the shipped policy), a policy file or a training checkpoint, or a scripted "
-    "pilot: 'gap' (the gap follower) or 'planner' (the privileged planner, sees the true world)"
+    "pilot: 'gap' (the gap follower), 'mapping' (the classical mapping planner, sees only the "
+    "LiDAR frames) or 'planner' (the privileged planner, sees the true world)"
 )
 
 
@@ -34,6 +36,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_demo(commands)
     _add_fly(commands)
     _add_eval(commands)
+    _add_experiment(commands)
     _add_train(commands)
     _add_imitate(commands)
     _add_refine(commands)
@@ -67,9 +70,54 @@ def _nav_default(name: str) -> object:
 def _add_env_flags(p: argparse.ArgumentParser, timings: Sequence[str]) -> None:
     from asyncnav.spec import TABLE_I_SPEED
 
-    p.add_argument("--timing", choices=list(timings), default=timings[0], help="perception timing")
+    p.add_argument(
+        "--timing",
+        choices=list(timings),
+        default=timings[0],
+        help="perception timing: 'async' (control every 10 ms on the latest, stale frame), "
+        "'ideal' (a fresh frame every control step), 'sync' (one decision per frame, held)",
+    )
     p.add_argument("--speed", type=float, default=TABLE_I_SPEED, help="desired speed, m/s")
-    p.add_argument("--density", type=float, default=_nav_default("density"), help="prisms per m^2")
+    p.add_argument(
+        "--density", type=float, default=_nav_default("density"), help="obstacles per m^2"
+    )
+    _add_lidar_flag(p)
+
+
+def _add_lidar_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--lidar",
+        choices=["grid", "mid360"],
+        default=_nav_default("lidar"),
+        help="the LiDAR: 'grid' (one ray through each pillar's centre) or 'mid360' (the Livox "
+        "Mid-360-like non-repetitive pattern)",
+    )
+
+
+def _add_scale_flags(p: argparse.ArgumentParser) -> None:
+    """--workers, --num-envs, --ray and --quiet of the commands that fly many trials."""
+    p.add_argument(
+        "--workers",
+        type=int,
+        help="processes that fly the trials, one core each (default: one per available core "
+        "when there are enough trials to pay for starting them, else 1); with --ray, the "
+        "number of Ray tasks",
+    )
+    p.add_argument(
+        "--num-envs",
+        type=int,
+        help="envs flown at once, over all workers (default: 256 or the trials, if fewer); "
+        "results do not depend on it beyond float rounding",
+    )
+    p.add_argument(
+        "--ray",
+        metavar="ADDRESS",
+        help="fly on the Ray cluster at ADDRESS ('auto': the cluster this machine is in; "
+        "'local': start one here); needs the ray extra",
+    )
+    p.add_argument(
+        "--quiet", action="store_true", help="no progress bar (none is shown off a terminal)"
+    )
 
 
 def _add_shield_flag(p: argparse.ArgumentParser) -> None:
@@ -104,8 +152,41 @@ def _add_eval(commands) -> None:
         help="perception rate, Hz",
     )
     p.add_argument("--seed", type=int, default=12345, help="evaluation worlds (not training's)")
-    p.add_argument("--json", help="also write the result to this file")
+    p.add_argument("--json", help="also write the result to this file (checked before flying)")
     _add_shield_flag(p)
+    _add_scale_flags(p)
+
+
+def _add_experiment(commands) -> None:
+    p = _command(
+        commands,
+        "experiment",
+        "the paper's Table I and Fig. 4 sweeps: CSV, JSON, markdown, plots, significance tests",
+        "Cells already in --out with the same provenance are not flown again, so a stopped "
+        "run resumes with the same command.",
+    )
+    p.add_argument(
+        "name",
+        choices=["table1", "fig4-speed", "fig4-density", "all"],
+        help="table1: 0.2 /m^2, 2.5 m/s, 100 Hz vs 10 Hz perception; fig4-speed: 1-4 m/s at "
+        "0.25 /m^2; fig4-density: 0.1-0.3 /m^2 at 4 m/s; all: the three",
+    )
+    p.add_argument("--trials", type=int, default=1000, help="worlds per cell")
+    p.add_argument("--out", default="experiments", help="folder of the results and cache")
+    p.add_argument(
+        "--seed", type=int, default=12345, help="the worlds (a seed no training or tuning used)"
+    )
+    p.add_argument(
+        "--model",
+        action="append",
+        dest="models",
+        metavar="[LABEL=]SOURCE[@TIMING]",
+        help=f"a model to fly, repeatable (default: the shipped models and the baselines). "
+        f"SOURCE: {_POLICY_SOURCES}; TIMING: async (default), sync (one decision per frame) "
+        "or ideal (flies with ideal perception in Fig. 4)",
+    )
+    _add_lidar_flag(p)
+    _add_scale_flags(p)
 
 
 def _add_train(commands) -> None:
@@ -144,6 +225,12 @@ def _add_imitate(commands) -> None:
         help="keep the run's flown data and the final fit's checkpoints here, so that the same "
         "command resumes a stopped run; delete it once the policy is written (it holds the "
         "whole data set)",
+    )
+    p.add_argument(
+        "--ray",
+        metavar="ADDRESS",
+        help="fly the workers' data as tasks on the Ray cluster at ADDRESS ('auto' or "
+        "'local'); --work-dir must then be a folder every node sees",
     )
 
 
@@ -189,6 +276,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     run = {
         "train": _train,
         "eval": _eval,
+        "experiment": _experiment,
         "imitate": _imitate,
         "refine": _refine,
         "demo": _demo,
@@ -197,30 +285,42 @@ def main(argv: Sequence[str] | None = None) -> int:
     if run is None:
         parser.print_help()
         return 2
+    import warnings
+
     from asyncnav.errors import AsyncnavError
 
-    try:
-        return run(args)
-    except (FileNotFoundError, AsyncnavError, ValueError) as e:
-        print(f"asyncnav {args.command}: {e}", file=sys.stderr)
-        return 2
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        print(f"asyncnav {args.command}: warning: {message}", file=sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.showwarning = show
+        try:
+            return run(args)
+        except (FileNotFoundError, AsyncnavError, ValueError, ImportError) as e:
+            print(f"asyncnav {args.command}: {e}", file=sys.stderr)
+            return 2
 
 
 def _fly(args: argparse.Namespace) -> int:
     from asyncnav.evaluation.flights import fly
     from asyncnav.pilots import make_pilot, pilot_description
+    from asyncnav.threads import thread_counts
 
+    _writable_folder(args.out, "--out")
     pilot = make_pilot(args.pilot, shield=args.shield)
+    _warn_outside_training(args.pilot, args.density, args.speed)
     name = pilot_description(args.pilot, shield=args.shield)
     print(f"flying one ForestNav episode ({args.timing} perception, {args.speed} m/s, {name})")
-    result = fly(
-        pilot,
-        seed=args.seed,
-        out_dir=args.out,
-        timing=args.timing,
-        v_des=args.speed,
-        density=args.density,
-    )
+    with thread_counts(torch_threads=1):
+        result = fly(
+            pilot,
+            seed=args.seed,
+            out_dir=args.out,
+            timing=args.timing,
+            v_des=args.speed,
+            density=args.density,
+            lidar=args.lidar,
+        )
     result.pop("frame")
     print(
         " ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in result.items())
@@ -289,7 +389,9 @@ def _imitate(args: argparse.Namespace) -> int:
         "collect_workers": args.workers,
     }
     cfg = _config(ImitationConfig, args.config, overrides)
-    policy, history = imitate(cfg, log=lambda line: print(line, flush=True), work_dir=args.work_dir)
+    policy, history = imitate(
+        cfg, log=lambda line: print(line, flush=True), work_dir=args.work_dir, ray_address=args.ray
+    )
     out = save_policy(
         policy,
         args.out,
@@ -336,25 +438,121 @@ def _refine(args: argparse.Namespace) -> int:
     return 0
 
 
+def _writable_file(path: str | None, flag: str) -> None:
+    """Refuse an output file that cannot be written, before any flying."""
+    import os
+    from pathlib import Path
+
+    if path is None:
+        return
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    if target.is_dir():
+        raise ValueError(f"{flag} {path} is a folder; give a file name")
+    if not folder.is_dir():
+        raise ValueError(f"{flag} {path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK) or (target.exists() and not os.access(target, os.W_OK)):
+        raise ValueError(f"{flag} {path} cannot be written")
+
+
+def _writable_folder(path: str, flag: str) -> None:
+    """Make an output folder now (refusing one that cannot be made or written), before any
+    flying."""
+    import os
+    from pathlib import Path
+
+    folder = Path(path)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ValueError(f"{flag} {path} cannot be made: {e.strerror}") from e
+    if not os.access(folder, os.W_OK):
+        raise ValueError(f"{flag} {path} cannot be written")
+
+
+def _scale(args: argparse.Namespace, trials: int) -> dict:
+    """The evaluation keywords of --workers, --num-envs, --ray and --quiet."""
+    from asyncnav.threads import available_cores
+
+    for flag, value in (("--workers", args.workers), ("--num-envs", args.num_envs)):
+        if value is not None and value < 1:
+            raise ValueError(f"{flag} must be >= 1, got {value}")
+    workers = args.workers
+    if workers is None:
+        # Starting a worker costs seconds (importing torch): worth it from a few hundred trials.
+        workers = available_cores() if args.ray is None and trials >= 200 else 1
+    return {
+        "workers": workers,
+        "num_envs": args.num_envs,
+        "ray_address": args.ray,
+        "progress": False if args.quiet else None,
+    }
+
+
+def _warn_outside_training(source: str, density: float, speed: float) -> None:
+    """Warn when a learned policy flies outside the densities and speeds it was trained on."""
+    from asyncnav.models.io import check_envelope
+    from asyncnav.pilots import SCRIPTED
+
+    if source not in SCRIPTED:
+        check_envelope(source, density=density, speed=speed)
+
+
 def _eval(args: argparse.Namespace) -> int:
     import json
 
     from asyncnav.evaluation.evaluate import evaluate
     from asyncnav.pilots import make_pilot
+    from asyncnav.threads import thread_counts
 
-    result = evaluate(
-        make_pilot(args.policy, shield=args.shield),
-        trials=args.trials,
-        density=args.density,
-        speed=args.speed,
-        timing=args.timing,
-        perception_hz=args.perception_hz,
-        seed=args.seed,
-    )
+    if args.trials < 1:
+        raise ValueError(f"--trials must be >= 1, got {args.trials}")
+    _writable_file(args.json, "--json")
+    scale = _scale(args, args.trials)
+    pilot = make_pilot(args.policy, shield=args.shield)
+    _warn_outside_training(args.policy, args.density, args.speed)
+    with thread_counts(torch_threads=1):
+        result = evaluate(
+            pilot,
+            trials=args.trials,
+            density=args.density,
+            speed=args.speed,
+            timing=args.timing,
+            perception_hz=args.perception_hz,
+            seed=args.seed,
+            lidar=args.lidar,
+            **scale,
+        )
     print(json.dumps(result, indent=2))
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(result, f, indent=2)
+        from asyncnav.experiments.cells import write_json
+
+        write_json(Path(args.json), result)
+    return 0
+
+
+def _experiment(args: argparse.Namespace) -> int:
+    from asyncnav.experiments import CellRun, parse_model, run_experiments
+    from asyncnav.threads import thread_counts
+
+    if args.trials < 1:
+        raise ValueError(f"--trials must be >= 1, got {args.trials}")
+    _writable_folder(args.out, "--out")
+    models = [parse_model(m) for m in args.models] if args.models else None
+    scale = _scale(args, args.trials)
+    run = CellRun(
+        trials=args.trials,
+        seed=args.seed,
+        lidar=args.lidar,
+        workers=scale["workers"],
+        num_envs=scale["num_envs"],
+        ray_address=scale["ray_address"],
+    )
+    with thread_counts(torch_threads=1):
+        written = run_experiments(args.name, run, args.out, models, progress=scale["progress"])
+    for name, paths in written.items():
+        print(f"{name}: " + ", ".join(str(p) for p in paths.values()))
+    print(f"summary: {Path(args.out) / 'summary.md'}")
     return 0
 
 

@@ -4,8 +4,8 @@
 
 use asyncnav_dynamics::Randomization;
 use asyncnav_sim::{
-    LatencyDistribution, NavBatch as CoreBatch, NavConfig, Outcome, REWARD_TERM_NAMES,
-    REWARD_TERMS, STATE_DIM, STATE_LAYOUT, SensorKind, SimError, Timing,
+    EpisodeStreams, LatencyDistribution, NavBatch as CoreBatch, NavConfig, Outcome,
+    REWARD_TERM_NAMES, REWARD_TERMS, STATE_DIM, STATE_LAYOUT, SensorKind, SimError, Timing,
 };
 use numpy::ndarray::{Array1, Array2, Array4};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray4, PyUntypedArrayMethods};
@@ -78,6 +78,7 @@ impl PyNavBatch {
         range_noise_std = None, dropout = None, physics_dt = None, v_max = None,
         goal_radius = None, vehicle_radius = None, lateral = None, flight_half_width = None,
         reward_weights = None, terminal_rewards = None, randomize_vehicle = None,
+        trial_streams = None,
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -107,6 +108,7 @@ impl PyNavBatch {
         reward_weights: Option<[f32; 4]>,
         terminal_rewards: Option<(f32, f32, f32)>,
         randomize_vehicle: Option<bool>,
+        trial_streams: Option<(u64, u64)>,
         py: Python<'_>,
     ) -> PyResult<Self> {
         let mut cfg = NavConfig {
@@ -114,6 +116,9 @@ impl PyNavBatch {
             ..NavConfig::default()
         };
         set(&mut cfg.seed, seed);
+        if let Some((first, stride)) = trial_streams {
+            cfg.streams = EpisodeStreams::Trials { first, stride };
+        }
         set(&mut cfg.physics_dt, physics_dt);
         set(&mut cfg.v_max, v_max);
         let tc = &mut cfg.timing;
@@ -321,6 +326,8 @@ fn nav_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let (t, tc, r) = (&c.task, &c.timing, &c.reward);
     let d = PyDict::new(py);
     d.set_item("seed", c.seed)?;
+    // None: episode k of env i draws from (seed, i, k) (`EpisodeStreams::PerEnv`).
+    d.set_item("trial_streams", py.None())?;
     d.set_item("timing", tc.timing.name())?;
     d.set_item("control_hz", tc.control_hz)?;
     d.set_item("perception_hz", tc.perception_hz)?;

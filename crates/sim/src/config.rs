@@ -69,11 +69,51 @@ impl SensorKind {
     }
 }
 
+/// Which random stream each episode draws its world, timing and sensor noise from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum EpisodeStreams {
+    /// Episode k of env i draws from the stream (seed, i, k): the training default.
+    #[default]
+    PerEnv,
+    /// Episode k of env i is trial `first + i + k * stride` and draws from the stream
+    /// (seed, trial, 0). An evaluation's worlds then depend only on which trials it flies, not
+    /// on how many envs fly them in how many batches: a process whose envs are the trials
+    /// first..first + num_envs of a `stride`-env layout meets the same worlds as one batch of
+    /// `stride` envs would.
+    Trials { first: u64, stride: u64 },
+}
+
+impl EpisodeStreams {
+    /// (stream, episode) of the stream that episode `episode` of env `env` draws from.
+    pub fn stream_of(self, env: u64, episode: u64) -> (u64, u64) {
+        match self {
+            EpisodeStreams::PerEnv => (env, episode),
+            EpisodeStreams::Trials { first, stride } => (
+                first
+                    .wrapping_add(env)
+                    .wrapping_add(episode.wrapping_mul(stride)),
+                0,
+            ),
+        }
+    }
+
+    fn validate(self, num_envs: usize) -> Result<(), SimError> {
+        match self {
+            EpisodeStreams::Trials { stride, .. } if stride < num_envs as u64 => invalid(format!(
+                "trial_streams' stride must be >= num_envs ({num_envs}) so that no two envs fly \
+                 the same trial, got {stride}"
+            )),
+            _ => Ok(()),
+        }
+    }
+}
+
 /// Everything that defines a batch.
 #[derive(Debug, Clone)]
 pub struct NavConfig {
     pub num_envs: usize,
     pub seed: u64,
+    pub streams: EpisodeStreams,
     pub task: TaskConfig,
     pub timing: TimingConfig,
     pub reward: RewardConfig,
@@ -121,6 +161,7 @@ impl Default for NavConfig {
         let config = Self {
             num_envs: 1,
             seed: 0,
+            streams: EpisodeStreams::PerEnv,
             task: TaskConfig::default(),
             timing: TimingConfig::default(),
             reward: RewardConfig::default(),
@@ -177,6 +218,7 @@ impl NavConfig {
         if self.num_envs == 0 {
             return invalid("num_envs must be >= 1".into());
         }
+        self.streams.validate(self.num_envs)?;
         self.task.validate()?;
         self.timing.validate()?;
         self.reward.validate()?;

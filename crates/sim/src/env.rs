@@ -15,6 +15,8 @@ use asyncnav_lidar::{Lidar, Pose};
 use asyncnav_world::{Backend, Origins};
 use rayon::prelude::*;
 
+#[cfg(doc)]
+use crate::config::EpisodeStreams;
 pub use crate::config::{NavConfig, grid_pattern_for};
 use crate::error::{SimError, invalid};
 pub use crate::reward::REWARD_TERMS;
@@ -53,6 +55,8 @@ struct EnvSlot {
     index: usize,
     /// The current episode's stream (see [`NavBatch::begin_episode`]).
     rng: EnvRng,
+    /// Key of the current episode's LiDAR noise, from its stream (see [`EpisodeStreams`]).
+    noise_key: u64,
     episode: Episode,
     episode_number: u64,
     schedule: PerceptionSchedule,
@@ -81,7 +85,7 @@ struct EnvSlot {
 impl EnvSlot {
     /// The LiDAR noise stream of this env's current episode.
     fn noise_key(&self) -> u64 {
-        (self.index as u64) << 32 | self.episode_number
+        self.noise_key
     }
 }
 
@@ -169,7 +173,8 @@ pub struct NavBatch {
 }
 
 impl NavBatch {
-    /// Build and reset every env (episode k of env i draws from the stream (seed, i, k)). The
+    /// Build and reset every env (episode k of env i draws from the stream
+    /// [`EpisodeStreams::stream_of`] names). The
     /// sensor is `config.lidar` fitted to the config ([`NavConfig::fitted_lidar`]: frame rate,
     /// noise seed, pattern and range follow the timing, the seed and the image grid), and
     /// [`NavBatch::config`] shows it fitted.
@@ -190,12 +195,14 @@ impl NavBatch {
         let slots = config.timing.slots();
         let mut envs = Vec::with_capacity(config.num_envs);
         for index in 0..config.num_envs {
-            let mut rng = EnvRng::for_episode(config.seed, index as u64, 0);
+            let (stream, episode) = config.streams.stream_of(index as u64, 0);
+            let mut rng = EnvRng::for_episode(config.seed, stream, episode);
             let episode = Episode::draw(&config.task, &mut rng)?;
             let schedule = PerceptionSchedule::new(config.timing, 0.0, &mut rng)?;
             envs.push(EnvSlot {
                 index,
                 rng,
+                noise_key: 0,
                 episode,
                 episode_number: 0,
                 schedule,
@@ -292,15 +299,17 @@ impl NavBatch {
     }
 
     /// Draw env `i`'s next episode and put its vehicle at the start, at rest, facing the goal.
-    /// Episode k of env i draws from the stream (seed, i, k) alone, so its world does not depend
-    /// on what any policy did in earlier episodes; the same stream then drives the episode's
-    /// perception timing.
+    /// Episode k of env i draws from its stream ([`EpisodeStreams`]) alone, so its world does
+    /// not depend on what any policy did in earlier episodes; the same stream then drives the
+    /// episode's perception timing and keys its LiDAR noise.
     fn begin_episode(&mut self, i: usize) -> Result<(), SimError> {
         let cfg = &self.config;
         let env = &mut self.envs[i];
-        env.rng = EnvRng::for_episode(cfg.seed, i as u64, env.episode_number);
+        let (stream, episode) = cfg.streams.stream_of(i as u64, env.episode_number);
+        env.rng = EnvRng::for_episode(cfg.seed, stream, episode);
         env.episode = Episode::draw(&cfg.task, &mut env.rng)?;
         env.episode_number += 1;
+        env.noise_key = stream << 32 | (episode + 1);
         env.schedule = PerceptionSchedule::new(cfg.timing, 0.0, &mut env.rng)?;
         env.t = 0.0;
         env.a_prev = [0.0; 3];

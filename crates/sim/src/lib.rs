@@ -9,7 +9,7 @@ pub mod schedule;
 pub mod state;
 pub mod task;
 
-pub use config::{NavConfig, SensorKind, grid_pattern_for};
+pub use config::{EpisodeStreams, NavConfig, SensorKind, grid_pattern_for};
 pub use env::{NavBatch, Outputs};
 pub use error::SimError;
 pub use reward::{Outcome, REWARD_TERM_NAMES, REWARD_TERMS, RewardConfig, RewardTerms};

@@ -24,6 +24,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from asyncnav import _core
+from asyncnav.envs.keywords import check_keywords, explain
 from asyncnav.envs.render import render_topdown
 from asyncnav.geometry import quaternion_matrix
 from asyncnav.spec import (
@@ -77,6 +78,24 @@ def _info(batch: Any) -> dict[str, np.ndarray]:
         info[k] = raw[k]
         info[f"_{k}"] = ended  # gymnasium's vector-info mask: valid where an episode ended
     return info
+
+
+def _check_finite(actions: np.ndarray, name: str) -> None:
+    """ValueError, naming the envs and their rows, unless every entry of ``actions`` (N, 3)
+    is finite; raised before anything is stepped."""
+    finite = np.isfinite(actions)
+    if finite.all():
+        return
+    bad = np.flatnonzero(~finite.all(axis=1))
+    expected = (
+        f"{name} must be finite numbers in [-1, 1] (the heading-frame velocity command / "
+        "v_max; larger ones are clipped)"
+    )
+    if name == "action":
+        raise ValueError(f"{expected}, got {actions[0].tolist()}; the env is unchanged")
+    rows = "; ".join(f"env {i}: {actions[i].tolist()}" for i in bad[:4])
+    more = f" and {bad.size - 4} more" if bad.size > 4 else ""
+    raise ValueError(f"{expected}, got NaN or inf in {rows}{more}; the envs are unchanged")
 
 
 class _Trace:
@@ -165,12 +184,13 @@ class ForestNavVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs: Any):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        # Pairs and tuples may come as lists (JSON and TOML configs have no tuples).
-        kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in kwargs.items()}
-        v_des = kwargs.get("v_des")
-        if isinstance(v_des, int | float):
-            kwargs["v_des"] = (float(v_des), float(v_des))
-        self._batch = _core.NavBatch(num_envs, **kwargs)
+        given = kwargs
+        kwargs = check_keywords(num_envs, given)
+        try:
+            self._batch = _core.NavBatch(num_envs, **kwargs)
+        except ValueError as e:
+            # The simulator names its own fields and rules; say it in the keywords' terms.
+            raise ValueError(explain(str(e), given)) from e
         # (vehicle, goal) radius, m, for the pictures (the batch does not report them).
         self._radii = tuple(
             float(NAV_DEFAULTS[k] if kwargs.get(k) is None else kwargs[k])
@@ -200,9 +220,16 @@ class ForestNavVectorEnv(VectorEnv):
         return self._observation(), info
 
     def step(self, actions):
-        actions = np.asarray(actions, dtype=np.float32)
+        actions = np.asarray(actions)
         if actions.shape != (self.num_envs, 3):
             raise ValueError(f"actions must be ({self.num_envs}, 3), got {actions.shape}")
+        if actions.dtype != np.float32:
+            actions = actions.astype(np.float64)
+        _check_finite(actions, "actions")
+        if actions.dtype != np.float32:
+            # Clipped here as the simulator would, so that a huge finite command does not
+            # become inf in float32.
+            actions = np.clip(actions, -1.0, 1.0).astype(np.float32)
         self._batch.step(actions)
         reward, terminated, truncated = self._batch.transition()
         info = _info(self._batch)
@@ -254,9 +281,12 @@ class ForestNavEnv(gym.Env):
         return self._first(obs), self._first_info(info)
 
     def step(self, action):
-        action = np.asarray(action, dtype=np.float32)
+        action = np.asarray(action)
         if action.shape != (3,):
             raise ValueError(f"action must be (3,), got {action.shape}")
+        if action.dtype != np.float32:
+            action = action.astype(np.float64)
+        _check_finite(action[None], "action")
         obs, reward, terminated, truncated, info = self._vec.step(action[None])
         return (
             self._first(obs),

@@ -1,7 +1,8 @@
 """Measuring pilots: success rates over fixed worlds, student-teacher disagreement, flights.
 
 - :func:`evaluate` (:mod:`.evaluate`): success, collision, limit and timeout rates over
-  ``trials`` worlds of a seed; :func:`make_eval_env` the env it flies;
+  ``trials`` worlds of a seed, and :func:`evaluate_trials` what each trial ended with
+  (:class:`TrialResults`), on local processes or a Ray cluster (:mod:`.parallel`);
 - :func:`disagreement` (:mod:`.diagnostics`): a student's action gaps to a teacher on the
   student's own flights;
 - :func:`fly` and :func:`flights_picture` (:mod:`.flights`): single episodes and their
@@ -12,7 +13,16 @@ Each takes a :class:`~asyncnav.pilots.Pilot` (or a TEMPolicy or a scripted pilot
 """
 
 from asyncnav.evaluation.diagnostics import disagreement
-from asyncnav.evaluation.evaluate import evaluate, make_eval_env
+from asyncnav.evaluation.evaluate import evaluate, evaluate_trials, make_eval_env
 from asyncnav.evaluation.flights import flights_picture, fly
+from asyncnav.evaluation.trials import TrialResults
 
-__all__ = ["disagreement", "evaluate", "flights_picture", "fly", "make_eval_env"]
+__all__ = [
+    "TrialResults",
+    "disagreement",
+    "evaluate",
+    "evaluate_trials",
+    "flights_picture",
+    "fly",
+    "make_eval_env",
+]

@@ -1,20 +1,25 @@
 """Success, collision, limit and timeout rates of a pilot over a fixed set of worlds.
 
-Each of E envs flies a fixed quota of episodes (``trials`` in all), and env e's k-th episode
-always has the world drawn from the stream (seed, e) at episode k: every pilot evaluated with
-the same seed meets the same worlds, whatever order its episodes end in.
+Trial t of an evaluation with seed s always flies the world of the stream (s, t)
+(:mod:`asyncnav.evaluation.trials`): every pilot evaluated with the same seed meets the same
+worlds, whatever the number of envs, of worker processes or the order episodes end in.
 """
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
-import numpy as np
-
 from asyncnav.envs.nav import ForestNavVectorEnv
+from asyncnav.evaluation.parallel import run_shards, shards
+from asyncnav.evaluation.trials import TrialResults
 from asyncnav.pilots import Pilot, ShieldedPilot, as_pilot
 from asyncnav.safety import SafetyShield
-from asyncnav.spec import NAV_DEFAULTS, TABLE_I_SPEED, Outcome
+from asyncnav.spec import NAV_DEFAULTS, TABLE_I_SPEED
+
+#: Envs flown at once when an evaluation does not say: enough for the CNN and the simulator
+#: to run in large batches (env-steps/s in BENCHMARKS.md), split over the workers.
+DEFAULT_EVAL_ENVS = 256
 
 
 def make_eval_env(
@@ -40,6 +45,62 @@ def make_eval_env(
     )
 
 
+def evaluate_trials(
+    policy: Pilot | Any,
+    *,
+    trials: int = 100,
+    density: float = NAV_DEFAULTS["density"],
+    speed: float = TABLE_I_SPEED,
+    timing: str = "async",
+    perception_hz: float = NAV_DEFAULTS["perception_hz"],
+    seed: int = 0,
+    num_envs: int | None = None,
+    deterministic: bool = True,
+    shield: SafetyShield | None = None,
+    workers: int = 1,
+    ray_address: str | None = None,
+    progress: bool | None = False,
+    description: str = "trials",
+    **env_kwargs: Any,
+) -> TrialResults:
+    """Fly trials 0 .. ``trials`` - 1 of ``seed`` with ``policy`` and return what each ended
+    with (:class:`~asyncnav.evaluation.trials.TrialResults`); :func:`evaluate` tells the
+    arguments. ``workers`` > 1 spreads the envs over that many local processes,
+    ``ray_address`` over a Ray cluster's CPUs (one task per worker; ``workers`` then says how
+    many tasks). ``progress``: a progress bar of trials (tqdm, on stderr) when True, when None
+    only if stderr is a terminal; ``description`` labels it."""
+    if trials < 1:
+        raise ValueError(f"trials must be >= 1, got {trials}")
+    if num_envs is not None and num_envs < 1:
+        raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    pilot = as_pilot(policy, deterministic=deterministic)
+    if shield is not None:
+        if isinstance(pilot, ShieldedPilot):
+            raise ValueError(
+                "policy is a ShieldedPilot, which applies its own shield: pass shield=None, "
+                "or the unshielded pilot with shield=..."
+            )
+        pilot = ShieldedPilot(pilot, shield)
+    env_kwargs = {
+        "timing": timing,
+        "perception_hz": perception_hz,
+        "density": density,
+        "v_des": float(speed),
+        **env_kwargs,
+    }
+    parts = shards(trials, num_envs or DEFAULT_EVAL_ENVS, workers, seed, env_kwargs)
+    if progress is None:
+        progress = sys.stderr.isatty()
+    from tqdm import tqdm
+
+    with tqdm(
+        total=trials, desc=description, unit="trial", disable=not progress, leave=False
+    ) as bar:
+        return run_shards(pilot, parts, workers=workers, ray_address=ray_address, report=bar.update)
+
+
 def evaluate(
     policy: Pilot | Any,
     *,
@@ -52,6 +113,9 @@ def evaluate(
     num_envs: int | None = None,
     deterministic: bool = True,
     shield: SafetyShield | None = None,
+    workers: int = 1,
+    ray_address: str | None = None,
+    progress: bool | None = False,
     **env_kwargs: Any,
 ) -> dict[str, float | int]:
     """Fly ``trials`` episodes with ``policy``: a :class:`~asyncnav.pilots.Pilot`, or anything
@@ -65,66 +129,28 @@ def evaluate(
     With a ``shield`` (or a :class:`~asyncnav.pilots.ShieldedPilot` as ``policy``) every action
     passes through the shield first, and shield_rate is the fraction of the scored control
     steps whose action it changed; a ShieldedPilot together with a ``shield`` is a ValueError
-    (the actions would pass through two shields). Worlds: ``min(trials, num_envs or 64)`` envs
-    of :func:`make_eval_env` (density in prisms per m^2, speed in m/s, perception_hz in Hz);
-    ``env_kwargs`` go to the env.
+    (the actions would pass through two shields). Worlds: trial t flies the world (seed, t) at
+    ``density`` (prisms per m^2) and the fixed desired speed ``speed`` (m/s), with
+    ``perception_hz`` (Hz) perception under ``timing``; ``min(trials, num_envs or``
+    :data:`DEFAULT_EVAL_ENVS` ``)`` envs fly at once, spread over ``workers`` local processes
+    or, with ``ray_address``, Ray tasks; ``progress`` shows a bar (None: on a terminal).
+    ``env_kwargs`` go to the env (:class:`~asyncnav.envs.nav.ForestNavVectorEnv`).
     """
-    if trials < 1:
-        raise ValueError(f"trials must be >= 1, got {trials}")
-    pilot = as_pilot(policy, deterministic=deterministic)
-    if shield is not None:
-        if isinstance(pilot, ShieldedPilot):
-            raise ValueError(
-                "policy is a ShieldedPilot, which applies its own shield: pass shield=None, "
-                "or the unshielded pilot with shield=..."
-            )
-        pilot = ShieldedPilot(pilot, shield)
-    shielded = pilot if isinstance(pilot, ShieldedPilot) else None
-    envs = min(trials, num_envs or 64)
-    quota = np.full(envs, trials // envs)
-    quota[: trials % envs] += 1
-    env = make_eval_env(
-        envs,
-        seed=seed,
-        timing=timing,
-        perception_hz=perception_hz,
+    results = evaluate_trials(
+        policy,
+        trials=trials,
         density=density,
         speed=speed,
+        timing=timing,
+        perception_hz=perception_hz,
+        seed=seed,
+        num_envs=num_envs,
+        deterministic=deterministic,
+        shield=shield,
+        workers=workers,
+        ray_address=ray_address,
+        progress=progress,
         **env_kwargs,
     )
-    try:
-        obs, _ = env.reset(seed=seed)
-        pilot.reset()
-        flown = np.zeros(envs, dtype=np.int64)
-        counts = dict.fromkeys(Outcome, 0)
-        speeds, aois = [], []
-        steps = overridden = 0
-        while (flown < quota).any():
-            action = pilot.act(obs, env)
-            if shielded is not None:
-                # Count only the steps of episodes that are scored (an env past its quota
-                # flies on).
-                scored = flown < quota
-                steps += int(scored.sum())
-                overridden += int((shielded.last_overridden & scored).sum())
-            obs, _, term, trunc, info = env.step(action)
-            for k in np.flatnonzero(term | trunc):
-                if flown[k] < quota[k]:
-                    counts[Outcome(int(info["outcome"][k]))] += 1
-                    speeds.append(float(info["mean_speed"][k]))
-                    aois.append(float(info["mean_aoi"][k]))
-                flown[k] += 1
-    finally:
-        env.close()
-    result = {
-        "success_rate": counts[Outcome.GOAL] / trials,
-        "collision_rate": counts[Outcome.COLLISION] / trials,
-        "limit_rate": counts[Outcome.LIMIT] / trials,
-        "timeout_rate": counts[Outcome.TIMEOUT] / trials,
-        "mean_speed": float(np.mean(speeds)),
-        "mean_aoi": float(np.mean(aois)),
-        "trials": trials,
-    }
-    if shielded is not None:
-        result["shield_rate"] = overridden / max(steps, 1)
-    return result
+    shielded = shield is not None or isinstance(as_pilot(policy), ShieldedPilot)
+    return results.summary(shielded=shielded)

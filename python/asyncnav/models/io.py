@@ -1,24 +1,42 @@
 """Policy files: saving a TEMPolicy, loading one (a policy file, a training checkpoint or
-"pretrained", the policy shipped with the package), their provenance and export from a
+"pretrained", the policy shipped with the package), their provenance, the conditions they
+were trained in (:func:`training_envelope`, :func:`check_envelope`) and export from a
 checkpoint."""
 
 from __future__ import annotations
 
+import json
+import math
+import pickle
+import warnings
+import zipfile
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from asyncnav.checkpoint import load_checkpoint, save_checkpoint
-from asyncnav.errors import CheckpointError
+from asyncnav.checkpoint import FORMAT, load_checkpoint, save_checkpoint
+from asyncnav.errors import CheckpointError, OutsideTrainingWarning, PolicyFileError
 from asyncnav.models.policy import CNN_CHANNELS, TEMPolicy
+from asyncnav.spec import NAV_DEFAULTS
 
 PRETRAINED = "pretrained"
 
 
-def _pretrained_path() -> Path:
-    return Path(str(resources.files("asyncnav") / "data" / "pretrained_policy.pt"))
+#: The policy files shipped in the package's data folder, by the name :func:`load_policy`
+#: takes.
+SHIPPED_POLICIES = {PRETRAINED: "pretrained_policy.pt"}
+
+
+def _shipped_path(name: str) -> Path:
+    return Path(str(resources.files("asyncnav") / "data" / SHIPPED_POLICIES[name]))
+
+
+def shipped_policies() -> list[str]:
+    """The names of :data:`SHIPPED_POLICIES` whose files this build has."""
+    return [name for name in SHIPPED_POLICIES if _shipped_path(name).is_file()]
 
 
 def save_policy(
@@ -57,47 +75,108 @@ def export_policy(checkpoint: str | Path, out: str | Path) -> Path:
     )
 
 
-def _policy_path(source: str | Path) -> Path:
-    """The file behind a policy source: a path, or the shipped file for "pretrained"."""
-    if str(source) != PRETRAINED:
+def policy_file(source: str | Path) -> Path:
+    """The file behind a policy source: a path (its existence is not checked), or the shipped
+    file of a name in :data:`SHIPPED_POLICIES` ("pretrained")."""
+    name = str(source)
+    if name not in SHIPPED_POLICIES:
         return Path(source)
-    path = _pretrained_path()
+    path = _shipped_path(name)
     if not path.is_file():
         raise FileNotFoundError(
-            "this build of asyncnav ships no pretrained policy yet; train one with "
-            "`asyncnav train` and pass its checkpoint path instead"
+            f"this build of asyncnav ships no {name!r} policy; train one with `asyncnav "
+            "imitate` or `asyncnav train` and pass its file instead"
         )
     return path
+
+
+#: What a policy source must be, for the messages of a file that is not one.
+EXPECTED = (
+    "expected a policy file written by asyncnav.save_policy (as `asyncnav imitate` and "
+    "`asyncnav refine` write them), a training checkpoint (checkpoint.pt of `asyncnav train`) "
+    'or "pretrained"'
+)
+
+
+def _unreadable(path: Path, error: CheckpointError) -> str:
+    """Why the checkpoint reader refused ``path``, in words (torch's own text, with its advice
+    to load with ``weights_only=False``, stays in the exception's cause only)."""
+    cause = error.__cause__
+    if cause is None:  # the reader's own checks, whose message names the file
+        return "it " + str(error).removeprefix(f"{path} ")
+    if isinstance(cause, pickle.UnpicklingError):
+        return (
+            "it holds pickled Python objects (such as a whole pickled model), which asyncnav "
+            "does not load: its files hold weights only, and loading one runs no code"
+        )
+    with open(path, "rb") as f:
+        zip_magic = f.read(4) == b"PK\x03\x04"
+    if zip_magic and not zipfile.is_zipfile(path):
+        return "it is cut short or damaged (an incomplete archive)"
+    if not zip_magic:
+        return "it is not a torch file (a file of another format, or damaged)"
+    return "torch cannot read it (damaged, or a torch file of another kind)"
+
+
+def _read(source: str | Path) -> tuple[Path, dict[str, Any]]:
+    """(path, contents) of a policy source; FileNotFoundError or :class:`PolicyFileError`
+    naming the file, what is wrong with it and what was expected."""
+    path = policy_file(source)
+    if not path.exists():
+        raise FileNotFoundError(f"no policy file at {path}: {EXPECTED}")
+    if not path.is_file():
+        raise PolicyFileError(f"{path} is a folder, not a policy file: {EXPECTED}")
+    if path.stat().st_size == 0:
+        raise PolicyFileError(f"cannot load a policy from {path}: it is empty; {EXPECTED}")
+    try:
+        with warnings.catch_warnings():
+            # torch's remark on a foreign file's pickle protocol: the error below says more.
+            warnings.filterwarnings("ignore", "Detected pickle protocol", UserWarning)
+            state = load_checkpoint(path)
+    except CheckpointError as e:
+        raise PolicyFileError(
+            f"cannot load a policy from {path}: {_unreadable(path, e)}; {EXPECTED}"
+        ) from e
+    if not isinstance(state, dict) or not ("config" in state or "use_tem" in state):
+        raise PolicyFileError(
+            f"cannot load a policy from {path}: it is an {FORMAT} file that holds no policy "
+            f"(no model with its architecture, no training run); {EXPECTED}"
+        )
+    return path, state
 
 
 def policy_provenance(source: str | Path = PRETRAINED) -> tuple[int, str]:
     """(env steps it was trained on, its recipe string; "" where none was recorded) of a
     policy file, a training checkpoint or "pretrained"."""
-    state = load_checkpoint(_policy_path(source))
+    _, state = _read(source)
     if "config" in state:  # a training checkpoint
         return int(sum(state["stage_steps"])), ""
     return int(state.get("trained_env_steps", 0)), str(state.get("recipe", ""))
 
 
 def load_policy(source: str | Path = PRETRAINED) -> TEMPolicy:
-    """A TEMPolicy in eval mode from a policy file, a training checkpoint, or "pretrained"."""
-    path = _policy_path(source)
-    state: dict[str, Any] = load_checkpoint(path)
-    if "config" in state:  # a training checkpoint
-        arch = state["config"]
-    elif "use_tem" in state:
-        arch = state
-    else:
-        raise CheckpointError(f"{path} holds no policy")
-    # A file that names no CNN widths or feature frame holds the default widths and
-    # body-frame features.
-    policy = TEMPolicy(
-        use_tem=bool(arch["use_tem"]),
-        hidden_dims=tuple(arch["hidden_dims"]),
-        cnn_channels=tuple(arch.get("cnn_channels", CNN_CHANNELS)),
-        feature_frame=arch.get("feature_frame", "body"),
-    )
-    policy.load_state_dict(state["model"])
+    """A TEMPolicy in eval mode from a policy file, a training checkpoint, or "pretrained";
+    its ``training_envelope`` attribute holds :func:`training_envelope` of the file.
+    FileNotFoundError or :class:`~asyncnav.errors.PolicyFileError` for a file that holds no
+    loadable policy."""
+    path, state = _read(source)
+    arch = state["config"] if "config" in state else state  # a training checkpoint or a policy
+    try:
+        # A file that names no CNN widths or feature frame holds the default widths and
+        # body-frame features.
+        policy = TEMPolicy(
+            use_tem=bool(arch["use_tem"]),
+            hidden_dims=tuple(arch["hidden_dims"]),
+            cnn_channels=tuple(arch.get("cnn_channels", CNN_CHANNELS)),
+            feature_frame=arch.get("feature_frame", "body"),
+        )
+        policy.load_state_dict(state["model"])
+    except (KeyError, TypeError, ValueError, RuntimeError) as e:
+        raise PolicyFileError(
+            f"cannot load a policy from {path}: its weights and the architecture it records "
+            f"do not fit ({type(e).__name__}: {e}); {EXPECTED}"
+        ) from e
+    policy.training_envelope = _envelope(state)
     return policy.eval()
 
 
@@ -116,3 +195,148 @@ def load_weights_into(policy: TEMPolicy, source: str | Path) -> None:
         policy.load_state_dict(other.state_dict())
     except RuntimeError as e:  # other layer widths
         raise ValueError(f"init_policy {source} does not fit this run's network: {e}") from e
+
+
+#: Obstacle densities (prisms per m^2) the task documents a policy for, where its file
+#: records none: around the paper's 0.2 /m^2 training forest.
+DOCUMENTED_DENSITY: tuple[float, float] = (0.1, 0.3)
+#: Desired speeds (m/s) the task documents, where a file records none: the paper's training
+#: range, the env's default v_des.
+DOCUMENTED_SPEED: tuple[float, float] = tuple(float(v) for v in NAV_DEFAULTS["v_des"])
+
+
+@dataclass(frozen=True)
+class TrainingEnvelope:
+    """The conditions a policy was trained in: ``density`` (lo, hi) prisms per m^2 and
+    ``speed`` (lo, hi) desired speed, m/s, each with where it comes from (``density_source``,
+    ``speed_source``): "recorded" (the training settings its file records) or "documented"
+    (:data:`DOCUMENTED_DENSITY` / :data:`DOCUMENTED_SPEED`, where the file records none)."""
+
+    density: tuple[float, float]
+    speed: tuple[float, float]
+    density_source: str
+    speed_source: str
+
+
+def _json_objects(text: str) -> list[dict[str, Any]]:
+    """The JSON objects written into a recipe string (each stage's settings), in order."""
+    decoder, found, i = json.JSONDecoder(), [], text.find("{")
+    while i >= 0:
+        try:
+            obj, end = decoder.raw_decode(text, i)
+        except ValueError:
+            end = i + 1
+        else:
+            if isinstance(obj, dict):
+                found.append(obj)
+        i = text.find("{", end)
+    return found
+
+
+def _as_range(value: Any) -> tuple[float, float] | None:
+    """(lo, hi) of a setting written as one number or a pair; None for anything else."""
+    pair = value if isinstance(value, list | tuple) else [value]
+    if len(pair) not in (1, 2) or not all(
+        isinstance(v, int | float) and not isinstance(v, bool) for v in pair
+    ):
+        return None
+    lo, hi = float(min(pair)), float(max(pair))
+    return (lo, hi) if math.isfinite(lo) and math.isfinite(hi) else None
+
+
+def _recorded(settings: list[dict[str, Any]], key: str) -> tuple[float, float] | None:
+    """The hull of the ranges of ``key`` (an env keyword: "density" or "v_des") that the
+    stages' ``settings`` record, top-level (a refinement's ``v_des``) or in their ``env``;
+    None where no stage records one (it flew the env's default)."""
+    ranges = []
+    for stage in settings:
+        env = stage.get("env")
+        for value in (stage.get(key), env.get(key) if isinstance(env, dict) else None):
+            r = _as_range(value)
+            if r is not None:
+                ranges.append(r)
+    if not ranges:
+        return None
+    return min(r[0] for r in ranges), max(r[1] for r in ranges)
+
+
+def _envelope(state: dict[str, Any]) -> TrainingEnvelope:
+    """The training envelope of a file's contents (a policy file or a training checkpoint)."""
+    if "config" in state:  # a training checkpoint: its run's settings
+        settings = [state["config"]] if isinstance(state["config"], dict) else []
+    else:
+        settings = _json_objects(str(state.get("recipe", "")))
+    density, speed = _recorded(settings, "density"), _recorded(settings, "v_des")
+    return TrainingEnvelope(
+        density=density or DOCUMENTED_DENSITY,
+        speed=speed or DOCUMENTED_SPEED,
+        density_source="recorded" if density else "documented",
+        speed_source="recorded" if speed else "documented",
+    )
+
+
+def training_envelope(policy_or_path: Any = PRETRAINED) -> TrainingEnvelope:
+    """The obstacle densities and desired speeds a policy was trained in: of a policy file, a
+    training checkpoint or "pretrained" (read from the settings the file records; a quantity
+    it records none of, because training flew the env's default, takes the documented
+    envelope), or of a policy (a :class:`TEMPolicy` from :func:`load_policy`, or a pilot
+    whose ``policy`` is one); a policy that does not come from a file has the documented
+    envelope."""
+    if isinstance(policy_or_path, str | Path):
+        return _envelope(_read(policy_or_path)[1])
+    for obj in (policy_or_path, getattr(policy_or_path, "policy", None)):
+        envelope = getattr(obj, "training_envelope", None)
+        if isinstance(envelope, TrainingEnvelope):
+            return envelope
+    return TrainingEnvelope(DOCUMENTED_DENSITY, DOCUMENTED_SPEED, "documented", "documented")
+
+
+def _outside(value: tuple[float, float], inside: tuple[float, float]) -> bool:
+    slack = 1e-9 * max(1.0, abs(inside[1]))  # a setting written as the bound it equals
+    return value[0] < inside[0] - slack or value[1] > inside[1] + slack
+
+
+def check_envelope(
+    policy_or_path: Any = PRETRAINED,
+    *,
+    density: float,
+    speed: float | tuple[float, float],
+) -> list[str]:
+    """Warn (:class:`~asyncnav.errors.OutsideTrainingWarning`) for each of ``density``
+    (prisms per m^2) and ``speed`` (desired speed, m/s: one speed or a (lo, hi) range) that
+    lies outside :func:`training_envelope` of ``policy_or_path``; returns the warnings'
+    messages (empty inside the envelope). For a command to call before it flies."""
+    asked = {"density": _as_range(density), "speed": _as_range(speed)}
+    for name, value in asked.items():
+        if value is None:
+            given = density if name == "density" else speed
+            raise ValueError(f"{name} must be a finite number or (lo, hi), got {given!r}")
+    envelope = training_envelope(policy_or_path)
+    if str(policy_or_path) == PRETRAINED:
+        what = "the pretrained policy"
+    elif isinstance(policy_or_path, str | Path):
+        what = f"the policy in {policy_or_path}"
+    else:
+        what = "the policy"
+    quantities = (
+        ("obstacle density", "density", "/m^2", envelope.density, envelope.density_source),
+        ("desired speed", "speed", "m/s", envelope.speed, envelope.speed_source),
+    )
+    messages = []
+    for words, name, unit, inside, source in quantities:
+        value = asked[name]
+        if not _outside(value, inside):
+            continue
+        shown = f"{value[0]:g}" if value[0] == value[1] else f"{value[0]:g}-{value[1]:g}"
+        origin = (
+            f"the range {what} was trained on"
+            if source == "recorded"
+            else f"the task's documented envelope ({what} records no training {name})"
+        )
+        messages.append(
+            f"{words} {shown} {unit} lies outside {inside[0]:g}-{inside[1]:g} {unit}, "
+            f"{origin}: the policy was never trained or checked there"
+        )
+    for message in messages:
+        warnings.warn(message, OutsideTrainingWarning, stacklevel=2)
+    return messages

@@ -87,11 +87,21 @@ class BetaActionHead(nn.Module):
         self.linear = nn.Linear(hidden_dim, 2 * action_dim)
         self.action_dim = action_dim
 
-    def forward(self, hidden: torch.Tensor) -> Beta:
+    def concentrations(self, hidden: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(alpha, beta), each (..., action_dim), both > 1."""
         alpha, beta = (nn.functional.softplus(self.linear(hidden)) + 1.0 + BETA_EPSILON).chunk(
             2, dim=-1
         )
-        return Beta(alpha, beta)
+        return alpha, beta
+
+    def forward(self, hidden: torch.Tensor) -> Beta:
+        return Beta(*self.concentrations(hidden))
+
+    @staticmethod
+    def mode(alpha: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
+        """The Beta's mode (alpha - 1) / (alpha + beta - 2) in (0, 1), defined since both
+        exceed 1."""
+        return (alpha - 1) / (alpha + beta - 2)
 
     @staticmethod
     def to_action(unit: torch.Tensor) -> torch.Tensor:
@@ -258,9 +268,16 @@ class TEMPolicy(nn.Module):
         """
         dist, value = self(z, state, aoi)
         if deterministic:
-            a, b = dist.concentration1, dist.concentration0
-            unit = (a - 1) / (a + b - 2)
+            unit = BetaActionHead.mode(dist.concentration1, dist.concentration0)
         else:
             unit = dist.sample()
         action = BetaActionHead.to_action(unit)
         return action, BetaActionHead.log_prob(dist, action), value
+
+    @torch.inference_mode()
+    def mode_action(self, z: torch.Tensor, state: torch.Tensor, aoi: torch.Tensor) -> torch.Tensor:
+        """The deterministic action (B, action_dim) in [-1, 1] (the Beta's mode), the same
+        numbers as ``act(..., deterministic=True)[0]`` without the distribution object, the
+        log-probability or the critic: the evaluation's and the flight's hot path."""
+        alpha, beta = self.actor.concentrations(self.hidden(z, state, aoi))
+        return BetaActionHead.to_action(BetaActionHead.mode(alpha, beta))

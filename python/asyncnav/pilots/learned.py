@@ -44,12 +44,10 @@ def policy_action(
     z (N, F) in place only for the envs whose frame is ``fresh`` (N,) bool (the others reuse
     their stale feature). ``deterministic`` takes the Beta's mode, else a sample."""
     encode_new_frames(policy, z, fresh, obs["image"])
-    return policy.act(
-        z,
-        torch.from_numpy(obs["state"]),
-        torch.from_numpy(obs["aoi"][:, 0]),
-        deterministic=deterministic,
-    )[0].numpy()
+    state, aoi = torch.from_numpy(obs["state"]), torch.from_numpy(obs["aoi"][:, 0])
+    if deterministic:
+        return policy.mode_action(z, state, aoi).numpy()
+    return policy.act(z, state, aoi, deterministic=False)[0].numpy()
 
 
 class LearnedPilot:

@@ -35,6 +35,7 @@ def imitate(
     log=print,
     work_dir: str | Path | None = None,
     checkpoint_every: int = 5000,
+    ray_address: str | None = None,
 ) -> tuple[TEMPolicy, list[dict[str, float | None]]]:
     """Run DAgger (or DART); returns the student and one stats dict per iteration (episodes
     flown in it, their success and collision rates, the loss after training, env steps), the
@@ -42,7 +43,9 @@ def imitate(
 
     ``expert`` is the teacher, a :class:`~asyncnav.pilots.Pilot` (anything
     :func:`~asyncnav.pilots.as_pilot` adapts); None: :func:`make_teacher` of ``config``. It is
-    reset before it flies. With ``collect_workers`` > 1 it is pickled to each worker.
+    reset before it flies. With ``collect_workers`` > 1 it is pickled to each worker: local
+    processes, or Ray tasks on the cluster at ``ray_address`` (:func:`asyncnav.workers.run_tasks`;
+    ``work_dir`` must then be a folder every node sees).
 
     With ``work_dir`` a stopped run resumes when called again with the same config and
     directory: the directory keeps the workers' data sets (``collect_workers`` > 1; those
@@ -62,7 +65,7 @@ def imitate(
     threads = torch.get_num_threads()
     torch.set_num_threads(config.torch_threads)
     try:
-        return _run(config, teacher, log, work_dir, checkpoint_every)
+        return _run(config, teacher, log, work_dir, checkpoint_every, ray_address)
     finally:
         torch.set_num_threads(threads)
 
@@ -73,6 +76,7 @@ def _run(
     log,
     work_dir: str | Path | None,
     checkpoint_every: int,
+    ray_address: str | None = None,
 ) -> tuple[TEMPolicy, list[dict[str, float | None]]]:
     """:func:`imitate` after its checks, on the run's torch threads."""
     torch.manual_seed(config.seed)
@@ -81,7 +85,7 @@ def _run(
     optimizer = torch.optim.AdamW(policy.parameters(), lr=config.learning_rate)
     if config.collect_workers > 1:
         data_dir = None if work_dir is None else Path(work_dir) / "data"
-        arrays, history = collect_in_workers(config, teacher, log, data_dir)
+        arrays, history = collect_in_workers(config, teacher, log, data_dir, ray_address)
         for stats in history:
             log_iteration(config, stats, log)
     else:

@@ -1,0 +1,173 @@
+"""Flying numbered trials: the one evaluation loop, and what it records per trial.
+
+Trial t of an evaluation with seed s flies the world of the stream (s, t) (the simulator's
+``trial_streams``), so which world a trial meets depends on t alone: not on how many envs fly
+the trials, in how many batches or processes, nor on the order episodes end in. A batch of E
+envs that is the slice ``first .. first + E`` of a ``stride``-env layout flies, with env i,
+the trials first + i, first + i + stride, first + i + 2 stride, ... below ``trials``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from asyncnav.envs.nav import ForestNavVectorEnv
+from asyncnav.pilots import Pilot, ShieldedPilot
+from asyncnav.spec import CONTROL_DT, Outcome
+
+#: The per-trial records, each (T,) float64 except ``outcome`` (int64 outcome codes).
+RECORDS = ("outcome", "mean_speed", "mean_aoi", "path_length", "duration")
+
+
+@dataclass(frozen=True)
+class TrialResults:
+    """What each of T trials ended with, in trial order: ``trial`` (T,) int64 numbers,
+    ``outcome`` (T,) int64 codes (:class:`~asyncnav.spec.Outcome`), ``mean_speed`` (T,) m/s,
+    ``mean_aoi`` (T,) s, ``path_length`` (T,) m, ``duration`` (T,) s; with a shield, the
+    scored control steps and those whose action it changed."""
+
+    trial: np.ndarray
+    outcome: np.ndarray
+    mean_speed: np.ndarray
+    mean_aoi: np.ndarray
+    path_length: np.ndarray
+    duration: np.ndarray
+    shield_steps: int = 0
+    shield_overrides: int = 0
+
+    @property
+    def trials(self) -> int:
+        return len(self.trial)
+
+    def count(self, outcome: Outcome) -> int:
+        """How many trials ended with ``outcome``."""
+        return int(np.count_nonzero(self.outcome == int(outcome)))
+
+    def rate(self, outcome: Outcome) -> float:
+        """The fraction of trials that ended with ``outcome``."""
+        return self.count(outcome) / max(self.trials, 1)
+
+    def summary(self, shielded: bool = False) -> dict[str, float | int]:
+        """success_rate, collision_rate, limit_rate, timeout_rate, mean_speed (m/s, over all
+        trials), mean_aoi (s), trials; with ``shielded``, shield_rate (the fraction of scored
+        control steps whose action the shield changed)."""
+        result: dict[str, float | int] = {
+            "success_rate": self.rate(Outcome.GOAL),
+            "collision_rate": self.rate(Outcome.COLLISION),
+            "limit_rate": self.rate(Outcome.LIMIT),
+            "timeout_rate": self.rate(Outcome.TIMEOUT),
+            "mean_speed": float(np.mean(self.mean_speed)),
+            "mean_aoi": float(np.mean(self.mean_aoi)),
+            "trials": self.trials,
+        }
+        if shielded:
+            result["shield_rate"] = self.shield_overrides / max(self.shield_steps, 1)
+        return result
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain lists, for JSON."""
+        out: dict[str, Any] = {k: getattr(self, k).tolist() for k in ("trial", *RECORDS)}
+        out["shield_steps"], out["shield_overrides"] = self.shield_steps, self.shield_overrides
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrialResults:
+        """The inverse of :meth:`to_dict`."""
+        return cls(
+            trial=np.asarray(data["trial"], np.int64),
+            outcome=np.asarray(data["outcome"], np.int64),
+            **{k: np.asarray(data[k], np.float64) for k in RECORDS[1:]},
+            shield_steps=int(data.get("shield_steps", 0)),
+            shield_overrides=int(data.get("shield_overrides", 0)),
+        )
+
+    @classmethod
+    def merge(cls, parts: Sequence[TrialResults]) -> TrialResults:
+        """The parts' trials together, in trial order; a trial in two parts is a ValueError."""
+        trial = np.concatenate([p.trial for p in parts])
+        order = np.argsort(trial, kind="stable")
+        if len(np.unique(trial)) != len(trial):
+            raise ValueError("the parts share trials: each trial must be flown once")
+        return cls(
+            trial=trial[order],
+            **{k: np.concatenate([getattr(p, k) for p in parts])[order] for k in RECORDS},
+            shield_steps=sum(p.shield_steps for p in parts),
+            shield_overrides=sum(p.shield_overrides for p in parts),
+        )
+
+    @property
+    def env_steps(self) -> int:
+        """Control steps the trials took (their durations over the control period)."""
+        return int(np.rint(self.duration / CONTROL_DT).sum())
+
+
+def trials_of_slot(slot: int, stride: int, trials: int) -> int:
+    """How many of ``trials`` env ``slot`` of a ``stride``-env layout flies."""
+    return max(0, -(-(trials - slot) // stride))
+
+
+def fly_trials(
+    pilot: Pilot,
+    *,
+    trials: int,
+    first: int,
+    stride: int,
+    num_envs: int,
+    seed: int,
+    env_kwargs: dict[str, Any],
+    report: Callable[[int], None] | None = None,
+) -> TrialResults:
+    """Fly envs ``first .. first + num_envs`` of a ``stride``-env layout over ``trials``
+    trials with ``pilot`` (module docstring); ``env_kwargs`` configure the
+    :class:`~asyncnav.envs.nav.ForestNavVectorEnv`. ``report(n)`` is called with the number of
+    trials each step ended."""
+    if first < 0 or num_envs < 1 or first + num_envs > stride:
+        raise ValueError(
+            f"envs {first}..{first + num_envs} do not lie in a layout of {stride} envs"
+        )
+    quota = np.array([trials_of_slot(first + i, stride, trials) for i in range(num_envs)])
+    if quota.sum() == 0:
+        raise ValueError(
+            f"envs {first}..{first + num_envs} of {stride} fly none of {trials} trials"
+        )
+    shielded = pilot if isinstance(pilot, ShieldedPilot) else None
+    env = ForestNavVectorEnv(num_envs, seed=seed, trial_streams=(first, stride), **env_kwargs)
+    records = {k: np.zeros(int(quota.sum())) for k in ("trial", *RECORDS)}
+    filled = steps = overridden = 0
+    try:
+        obs, _ = env.reset(seed=seed)
+        pilot.reset()
+        flown = np.zeros(num_envs, dtype=np.int64)
+        while (flown < quota).any():
+            action = pilot.act(obs, env)
+            if shielded is not None:
+                # Only the steps of scored episodes count (an env past its quota flies on).
+                scored = flown < quota
+                steps += int(scored.sum())
+                overridden += int((shielded.last_overridden & scored).sum())
+            obs, _, term, trunc, info = env.step(action)
+            ended = 0
+            for k in np.flatnonzero(term | trunc):
+                if flown[k] < quota[k]:
+                    records["trial"][filled] = first + k + flown[k] * stride
+                    for name in RECORDS:
+                        records[name][filled] = info[name][k]
+                    filled += 1
+                    ended += 1
+                flown[k] += 1
+            if report is not None and ended:
+                report(ended)
+    finally:
+        env.close()
+    order = np.argsort(records["trial"])
+    return TrialResults(
+        trial=records["trial"][order].astype(np.int64),
+        outcome=records["outcome"][order].astype(np.int64),
+        **{k: records[k][order] for k in RECORDS[1:]},
+        shield_steps=steps,
+        shield_overrides=overridden,
+    )

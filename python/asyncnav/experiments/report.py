@@ -1,0 +1,253 @@
+"""An experiment's cells as tables: rows with intervals, Table I's performance loss, tests
+between models at each condition, and the files they are written to (CSV, JSON, markdown)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from asyncnav.experiments.cells import results_of, write_json, write_text
+from asyncnav.experiments.conditions import Experiment
+from asyncnav.experiments.stats import (
+    CONFIDENCE,
+    mcnemar_test,
+    mean_interval,
+    two_proportion_test,
+    wilson_interval,
+)
+from asyncnav.spec import Outcome
+
+#: The columns of results.csv, in order.
+COLUMNS = (
+    "model",
+    "oracle",
+    "source",
+    "density",
+    "speed",
+    "perception_hz",
+    "timing",
+    "trials",
+    "success",
+    "success_low",
+    "success_high",
+    "collision",
+    "collision_low",
+    "collision_high",
+    "limit",
+    "limit_low",
+    "limit_high",
+    "timeout",
+    "timeout_low",
+    "timeout_high",
+    "mean_speed",
+    "mean_speed_low",
+    "mean_speed_high",
+    "mean_aoi",
+    "seed",
+    "lidar",
+    "policy_sha256",
+    "asyncnav_version",
+    "wall_s",
+    "env_steps",
+)
+_OUTCOMES = (
+    ("success", Outcome.GOAL),
+    ("collision", Outcome.COLLISION),
+    ("limit", Outcome.LIMIT),
+    ("timeout", Outcome.TIMEOUT),
+)
+
+
+def row(record: dict) -> dict:
+    """One results.csv row of a cell's record: rates with their Wilson intervals, the mean
+    speed (m/s) with its t interval, the mean AoI (s) and the provenance."""
+    p = record["provenance"]
+    r = results_of(record)
+    out = {
+        "model": p["model"]["label"],
+        "oracle": p["model"]["oracle"],
+        "source": p["model"]["source"],
+        "density": p["condition"]["density"],
+        "speed": p["condition"]["speed"],
+        "perception_hz": p["perception_hz"],
+        "timing": p["timing"],
+        "trials": r.trials,
+    }
+    for name, outcome in _OUTCOMES:
+        k = r.count(outcome)
+        low, high = wilson_interval(k, r.trials)
+        out |= {name: k / r.trials, f"{name}_low": low, f"{name}_high": high}
+    low, high = mean_interval(r.mean_speed)
+    out |= {
+        "mean_speed": float(np.mean(r.mean_speed)),
+        "mean_speed_low": low,
+        "mean_speed_high": high,
+        "mean_aoi": float(np.mean(r.mean_aoi)),
+        "seed": p["seed"],
+        "lidar": p["lidar"],
+        "policy_sha256": p["policy_sha256"] or "",
+        "asyncnav_version": p["asyncnav_version"],
+        "wall_s": record["wall_s"],
+        "env_steps": record["env_steps"],
+    }
+    return out
+
+
+def significance(records: Sequence[dict], x: str | None) -> list[dict]:
+    """At each condition (the x value of a sweep, or the perception rate of Table I), every
+    pair of models compared: difference in success (a - b), the two-proportion z-test and
+    McNemar's exact test on the paired trials (both models flew the same worlds)."""
+    groups: dict[object, list[dict]] = {}
+    for rec in records:
+        p = rec["provenance"]
+        key = p["condition"][x] if x else p["condition"]["rate_hz"]
+        groups.setdefault(key, []).append(rec)
+    tests = []
+    for key, group in groups.items():
+        for a, b in itertools.combinations(group, 2):
+            ra, rb = results_of(a), results_of(b)
+            sa, sb = ra.outcome == Outcome.GOAL, rb.outcome == Outcome.GOAL
+            z, p_z = two_proportion_test(int(sa.sum()), ra.trials, int(sb.sum()), rb.trials)
+            paired = np.array_equal(ra.trial, rb.trial)
+            only_a, only_b, p_m = mcnemar_test(sa, sb) if paired else (0, 0, float("nan"))
+            tests.append(
+                {
+                    x or "perception_hz": key,
+                    "model_a": a["provenance"]["model"]["label"],
+                    "model_b": b["provenance"]["model"]["label"],
+                    "success_a": float(sa.mean()),
+                    "success_b": float(sb.mean()),
+                    "difference": float(sa.mean() - sb.mean()),
+                    "z": z,
+                    "p_two_proportion": p_z,
+                    "only_a": only_a,
+                    "only_b": only_b,
+                    "p_mcnemar": p_m,
+                    "significant": bool(p_m < 1 - CONFIDENCE)
+                    if paired
+                    else bool(p_z < 1 - CONFIDENCE),
+                }
+            )
+    return tests
+
+
+def performance_loss(rows: Sequence[dict]) -> list[dict]:
+    """Table I's rows: per model, success and mean speed at 100 Hz and at 10 Hz perception,
+    and the performance loss (100 Hz success - 10 Hz success, percentage points)."""
+    by_model: dict[str, dict[float, dict]] = {}
+    for r in rows:
+        by_model.setdefault(r["model"], {})[float(r["perception_hz"])] = r
+    table = []
+    for model, cells in by_model.items():
+        high, low = cells.get(max(cells)), cells.get(min(cells))
+        if high is None or low is None or high is low:
+            continue
+        table.append(
+            {
+                "model": model,
+                "oracle": high["oracle"],
+                "success_high": high["success"],
+                "success_high_ci": (high["success_low"], high["success_high"]),
+                "success_low": low["success"],
+                "success_low_ci": (low["success_low"], low["success_high"]),
+                "loss_points": 100 * (high["success"] - low["success"]),
+                "speed_high": high["mean_speed"],
+                "speed_low": low["mean_speed"],
+                "trials": low["trials"],
+            }
+        )
+    return table
+
+
+def _pct(v: float) -> str:
+    return f"{100 * v:.1f} %"
+
+
+def _ci(low: float, high: float) -> str:
+    return f"[{100 * low:.1f}, {100 * high:.1f}]"
+
+
+def markdown(experiment: Experiment, rows: Sequence[dict], notes: Sequence[str]) -> str:
+    """The experiment's table in markdown, ready for the docs: Table I in the paper's
+    layout, a sweep as one row per model and x value."""
+    lines = [f"### {experiment.title}", ""]
+    if rows:
+        r0 = rows[0]
+        lines.append(
+            f"{r0['trials']} worlds per cell (seed {r0['seed']}), {r0['lidar']} LiDAR, "
+            f"asyncnav {r0['asyncnav_version']}; brackets: {CONFIDENCE:.0%} Wilson intervals."
+        )
+        lines.append("")
+    if experiment.x is None:
+        lines += [
+            "| model | success 100 Hz | success 10 Hz | performance loss | speed 100 Hz m/s "
+            "| speed 10 Hz m/s |",
+            "|---|---|---|---|---|---|",
+        ]
+        for t in performance_loss(rows):
+            name = f"{t['model']} *(oracle)*" if t["oracle"] else t["model"]
+            lines.append(
+                f"| {name} | {_pct(t['success_high'])} {_ci(*t['success_high_ci'])} "
+                f"| {_pct(t['success_low'])} {_ci(*t['success_low_ci'])} "
+                f"| {t['loss_points']:.1f} pts | {t['speed_high']:.2f} | {t['speed_low']:.2f} |"
+            )
+    else:
+        unit = "m/s" if experiment.x == "speed" else "/m^2"
+        lines += [
+            f"| model | {experiment.x} {unit} | perception | success | collision | limit "
+            "| timeout | mean speed m/s | mean AoI ms |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in sorted(rows, key=lambda r: (r["model"], r[experiment.x])):
+            name = f"{r['model']} *(oracle)*" if r["oracle"] else r["model"]
+            lines.append(
+                f"| {name} | {r[experiment.x]:g} | {r['perception_hz']:g} Hz {r['timing']} "
+                f"| {_pct(r['success'])} {_ci(r['success_low'], r['success_high'])} "
+                f"| {_pct(r['collision'])} | {_pct(r['limit'])} | {_pct(r['timeout'])} "
+                f"| {r['mean_speed']:.2f} | {1000 * r['mean_aoi']:.0f} |"
+            )
+    for note in notes:
+        lines.append(f"\n- {note}")
+    return "\n".join(lines) + "\n"
+
+
+def write_csv(path: Path, rows: Sequence[dict], columns: Sequence[str]) -> None:
+    """``rows`` as CSV at ``path``, written whole."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(columns), extrasaction="ignore")
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text(path, buffer.getvalue())
+
+
+def write_report(
+    out: Path, experiment: Experiment, records: Sequence[dict], notes: Sequence[str]
+) -> dict[str, Path]:
+    """Write ``out``/<experiment>/results.csv, results.json, significance.csv and table.md;
+    returns their paths by kind."""
+    folder = out / experiment.name
+    rows = [row(r) for r in records]
+    tests = significance(records, experiment.x)
+    paths = {
+        "csv": folder / "results.csv",
+        "json": folder / "results.json",
+        "significance": folder / "significance.csv",
+        "markdown": folder / "table.md",
+    }
+    write_csv(paths["csv"], rows, COLUMNS)
+    document = {"experiment": experiment.name, "title": experiment.title, "rows": rows}
+    document |= {"significance": tests, "notes": list(notes)}
+    if experiment.x is None:
+        document["performance_loss"] = performance_loss(rows)
+    write_json(paths["json"], document)
+    if tests:
+        write_csv(paths["significance"], tests, list(tests[0]))
+    else:
+        paths.pop("significance")
+    write_text(paths["markdown"], markdown(experiment, rows, notes))
+    return paths

@@ -1,0 +1,206 @@
+"""The experiment harness: its statistics against closed forms and brute force, its cells
+against evaluate(), its cache (reused only for the same provenance, never half written), and
+its files (CSV, JSON, markdown, PNG) through the command line."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from itertools import product
+
+import numpy as np
+import pytest
+from scipy.special import comb
+
+from asyncnav.cli import main
+from asyncnav.evaluation import evaluate
+from asyncnav.experiments import EXPERIMENTS, CellRun, Model, parse_model, run_experiments
+from asyncnav.experiments.conditions import Condition, default_models
+from asyncnav.experiments.report import performance_loss
+from asyncnav.experiments.stats import (
+    mcnemar_test,
+    mean_interval,
+    two_proportion_test,
+    wilson_interval,
+)
+from asyncnav.pilots import GapFollower
+
+
+@pytest.mark.parametrize("k,n", [(0, 10), (3, 10), (93, 100), (1000, 1000)])
+def test_wilson_interval_is_the_closed_form(k, n):
+    z = 1.959963984540054
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    low, high = wilson_interval(k, n)
+    assert low == pytest.approx(max(0.0, centre - half), abs=1e-9)
+    assert high == pytest.approx(min(1.0, centre + half), abs=1e-9)
+
+
+def test_two_proportion_test_is_the_pooled_z_test():
+    z, p = two_proportion_test(90, 100, 75, 100)
+    pooled = 165 / 200
+    expect = (0.9 - 0.75) / math.sqrt(pooled * (1 - pooled) * (2 / 100))
+    assert z == pytest.approx(expect)
+    assert p == pytest.approx(math.erfc(abs(expect) / math.sqrt(2)))
+    assert two_proportion_test(5, 5, 7, 7) == (0.0, 1.0)
+
+
+def test_mcnemar_is_the_exact_binomial_on_discordant_pairs():
+    rng = np.random.default_rng(0)
+    a, b = rng.random(60) < 0.8, rng.random(60) < 0.6
+    only_a, only_b, p = mcnemar_test(a, b)
+    assert only_a == int(np.sum(a & ~b)) and only_b == int(np.sum(~a & b))
+    n, k = only_a + only_b, min(only_a, only_b)
+    brute = min(1.0, 2 * sum(comb(n, i) for i in range(k + 1)) / 2**n)
+    assert p == pytest.approx(brute)
+    assert mcnemar_test(a, a) == (0, 0, 1.0)
+
+
+def test_mean_interval_covers_the_mean():
+    low, high = mean_interval(np.array([2.0, 2.2, 2.4, 2.6]))
+    assert low < 2.3 < high
+    assert math.isnan(mean_interval(np.array([1.0]))[0])
+
+
+def test_models_parse_and_default_to_what_is_shipped():
+    m = parse_model("ours=runs/a.pt@sync")
+    assert (m.label, m.source, m.slow_timing, m.ideal_only) == ("ours", "runs/a.pt", "sync", False)
+    assert parse_model("planner").oracle and parse_model("x.pt@ideal").ideal_only
+    for bad in ("=", "a=b@fast"):
+        with pytest.raises(ValueError):
+            parse_model(bad)
+    rows, notes = default_models("table1", {"pretrained"})
+    assert [r.source for r in rows] == ["pretrained", "mapping", "planner"]
+    assert any("YOPO" in n for n in notes) and any("sync" in n for n in notes)
+    lines, _ = default_models("fig4-speed", {"pretrained", "ideal", "no-tem", "sync"})
+    assert [m.source for m in lines[:4]] == ["pretrained", "ideal", "no-tem", "sync"]
+    assert lines[1].fig4_condition(0.25, 4.0).ideal and lines[3].slow_timing == "sync"
+
+
+def test_conditions_are_the_papers():
+    table = EXPERIMENTS["table1"].conditions_for(Model("m", "gap"))
+    assert [(c.density, c.speed, c.rate_hz) for c in table] == [(0.2, 2.5, 100.0), (0.2, 2.5, 10.0)]
+    speeds = EXPERIMENTS["fig4-speed"].conditions_for(Model("m", "gap"))
+    assert [c.speed for c in speeds] == [1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0]
+    assert {c.density for c in speeds} == {0.25}
+    densities = EXPERIMENTS["fig4-density"].conditions_for(Model("m", "gap"))
+    assert [c.density for c in densities] == [0.1, 0.15, 0.2, 0.25, 0.3]
+    assert {c.speed for c in densities} == {4.0}
+    assert Model("m", "x", "sync").timing_at(Condition(0.2, 2.5, 10.0)) == ("sync", 10.0)
+    assert Model("m", "x", "sync").timing_at(Condition(0.2, 2.5, 100.0)) == ("ideal", 100.0)
+
+
+MODELS = [Model("gap", "gap"), Model("gap held", "gap", "sync")]
+
+
+def test_table1_cells_match_evaluate_and_are_reused_only_for_the_same_run(tmp_path):
+    run = CellRun(trials=6, seed=3, lidar="grid")
+    lines = []
+    written = run_experiments("table1", run, tmp_path, MODELS, progress=False, log=lines.append)
+    assert all("flown" in line for line in lines) and len(lines) == 4
+    data = json.loads(written["table1"]["json"].read_text())
+    by = {(r["model"], r["perception_hz"]): r for r in data["rows"]}
+    for (label, timing), hz in product((("gap", "async"), ("gap held", "sync")), (100.0, 10.0)):
+        expected = evaluate(
+            GapFollower(),
+            trials=6,
+            seed=3,
+            density=0.2,
+            speed=2.5,
+            timing="ideal" if hz == 100 else timing,
+            perception_hz=hz,
+        )
+        got = by[(label, hz)]
+        assert got["success"] == pytest.approx(expected["success_rate"]), (label, hz)
+        assert got["mean_speed"] == pytest.approx(expected["mean_speed"]), (label, hz)
+        assert got["success_low"] <= got["success"] <= got["success_high"]
+        assert got["seed"] == 3 and got["lidar"] == "grid" and got["trials"] == 6
+    loss = {t["model"]: t for t in data["performance_loss"]}
+    high, low = by[("gap", 100.0)], by[("gap", 10.0)]
+    assert loss["gap"]["loss_points"] == pytest.approx(100 * (high["success"] - low["success"]))
+    with open(written["table1"]["csv"]) as f:
+        assert len(list(csv.DictReader(f))) == 4
+    assert "| gap |" in written["table1"]["markdown"].read_text()
+    assert written["table1"]["figure"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (tmp_path / "summary.md").is_file()
+
+    # The same run again flies nothing; another trial count flies every cell again.
+    lines.clear()
+    run_experiments("table1", run, tmp_path, MODELS, progress=False, log=lines.append)
+    assert all("cached" in line for line in lines)
+    lines.clear()
+    run_experiments(
+        "table1",
+        CellRun(trials=4, seed=3, lidar="grid"),
+        tmp_path,
+        MODELS[:1],
+        progress=False,
+        log=lines.append,
+    )
+    assert all("flown" in line for line in lines)
+
+
+def test_a_damaged_cell_is_flown_again(tmp_path):
+    run = CellRun(trials=3, seed=3, lidar="grid")
+    run_experiments("table1", run, tmp_path, MODELS[:1], progress=False, log=lambda _: None)
+    cell = next((tmp_path / "cells").rglob("*.json"))
+    cell.write_text(cell.read_text()[:50])  # cut short, as a crash might leave a copied file
+    lines = []
+    run_experiments("table1", run, tmp_path, MODELS[:1], progress=False, log=lines.append)
+    assert sum("flown" in line for line in lines) == 1
+    json.loads(cell.read_text())  # whole again
+
+
+def test_performance_loss_pairs_each_models_rates():
+    rows = [
+        {
+            "model": "a",
+            "oracle": False,
+            "perception_hz": 100.0,
+            "success": 0.9,
+            "success_low": 0.8,
+            "success_high": 0.95,
+            "mean_speed": 2.5,
+            "trials": 10,
+        },
+        {
+            "model": "a",
+            "oracle": False,
+            "perception_hz": 10.0,
+            "success": 0.7,
+            "success_low": 0.6,
+            "success_high": 0.8,
+            "mean_speed": 2.4,
+            "trials": 10,
+        },
+    ]
+    (t,) = performance_loss(rows)
+    assert t["loss_points"] == pytest.approx(20.0) and t["speed_low"] == 2.4
+
+
+def test_the_experiment_command_writes_its_files_and_refuses_a_bad_folder(tmp_path, capsys):
+    out = tmp_path / "exp"
+    code = main(
+        [
+            "experiment",
+            "fig4-density",
+            "--trials",
+            "2",
+            "--out",
+            str(out),
+            "--model",
+            "gap",
+            "--quiet",
+        ]
+    )
+    assert code == 0
+    rows = json.loads((out / "fig4-density" / "results.json").read_text())["rows"]
+    assert sorted(r["density"] for r in rows) == [0.1, 0.15, 0.2, 0.25, 0.3]
+    assert {r["speed"] for r in rows} == {4.0}
+    assert (out / "fig4-density" / "figure.png").is_file()
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    assert main(["experiment", "table1", "--out", str(blocked / "x"), "--model", "gap"]) == 2
+    assert "--out" in capsys.readouterr().err
