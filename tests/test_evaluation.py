@@ -10,7 +10,7 @@ import pytest
 from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.evaluation import TrialResults, evaluate, evaluate_trials
 from asyncnav.evaluation.parallel import shards
-from asyncnav.evaluation.trials import trials_of_slot
+from asyncnav.evaluation.trials import trials_of_part
 from asyncnav.pilots import GapFollower
 from asyncnav.spec import Outcome
 
@@ -34,11 +34,11 @@ def test_each_trial_meets_its_world_whatever_the_number_of_envs():
 
 
 def test_trial_records_are_the_envs_own_episode_summaries():
-    # Trial t is the first episode of env t of a batch with trial streams (0, 12): fly each
-    # env until its first episode ends, reading the env's info, and compare.
+    # Trial t is the first episode of env t of a batch of 12 envs with trial streams (0, 1):
+    # fly each env until its first episode ends, reading the env's info, and compare.
     results = evaluate_trials(GapFollower(), trials=12, num_envs=4, **SHORT)
     env = ForestNavVectorEnv(
-        12, seed=4, trial_streams=(0, 12), density=0.2, v_des=2.5, path_length=6.0
+        12, seed=4, trial_streams=(0, 1), density=0.2, v_des=2.5, path_length=6.0
     )
     obs, _ = env.reset(seed=4)
     pilot, first = GapFollower(), {}
@@ -55,10 +55,11 @@ def test_trial_records_are_the_envs_own_episode_summaries():
     assert summary["success_rate"] == np.mean(results.outcome == Outcome.GOAL)
 
 
-def test_the_layout_is_cut_evenly_and_every_trial_is_flown_once():
+def test_the_trials_are_dealt_evenly_and_every_trial_is_flown_once():
     parts = shards(trials=10, num_envs=7, workers=3, seed=0, env_kwargs={})
-    assert [p.num_envs for p in parts] == [2, 3, 2] and [p.first for p in parts] == [0, 2, 5]
-    assert sum(trials_of_slot(slot, 7, 10) for slot in range(7)) == 10
+    assert [p.num_envs for p in parts] == [2, 3, 2] and [p.first for p in parts] == [0, 1, 2]
+    assert {p.stride for p in parts} == {3}
+    assert [trials_of_part(p.first, 3, 10) for p in parts] == [4, 3, 3]
     assert len(shards(trials=2, num_envs=256, workers=4, seed=0, env_kwargs={})) == 2
     with pytest.raises(ValueError, match="workers"):
         shards(trials=2, num_envs=8, workers=0, seed=0, env_kwargs={})

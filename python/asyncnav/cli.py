@@ -332,6 +332,7 @@ def _fly(args: argparse.Namespace) -> int:
 def _demo(args: argparse.Namespace) -> int:
     from asyncnav.demo import tour
 
+    _writable_folder(args.out, "--out")
     tour(num_rays=args.rays, repeats=args.repeats, trials=args.trials, out=args.out)
     return 0
 

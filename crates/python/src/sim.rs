@@ -289,6 +289,10 @@ impl PyNavBatch {
         }
         let pos = Array2::from_shape_vec((n, 3), o.position.clone()).map_err(shape_err)?;
         d.set_item("position", pos.into_pyarray(py))?;
+        d.set_item(
+            "episode_id",
+            Array1::from(o.episode_id.clone()).into_pyarray(py),
+        )?;
         Ok(d)
     }
 

@@ -75,33 +75,24 @@ pub enum EpisodeStreams {
     /// Episode k of env i draws from the stream (seed, i, k): the training default.
     #[default]
     PerEnv,
-    /// Episode k of env i is trial `first + i + k * stride` and draws from the stream
-    /// (seed, trial, 0). An evaluation's worlds then depend only on which trials it flies, not
-    /// on how many envs fly them in how many batches: a process whose envs are the trials
-    /// first..first + num_envs of a `stride`-env layout meets the same worlds as one batch of
-    /// `stride` envs would.
+    /// The batch's episodes are numbered trials, taken in the order they begin (env order at a
+    /// reset and among the envs an autoreset restarts in one step): the n-th is trial
+    /// `first + n * stride`, and trial t draws from the stream (seed, t, 0). An env that ends
+    /// an episode takes the next trial, so an evaluation's worlds depend only on which trials
+    /// it flies, not on how many envs fly them or in how many batches: batches with
+    /// `first` = 0..stride - 1 and one `stride` share the trials between them.
     Trials { first: u64, stride: u64 },
 }
 
 impl EpisodeStreams {
-    /// (stream, episode) of the stream that episode `episode` of env `env` draws from.
-    pub fn stream_of(self, env: u64, episode: u64) -> (u64, u64) {
+    fn validate(self) -> Result<(), SimError> {
         match self {
-            EpisodeStreams::PerEnv => (env, episode),
-            EpisodeStreams::Trials { first, stride } => (
-                first
-                    .wrapping_add(env)
-                    .wrapping_add(episode.wrapping_mul(stride)),
-                0,
-            ),
-        }
-    }
-
-    fn validate(self, num_envs: usize) -> Result<(), SimError> {
-        match self {
-            EpisodeStreams::Trials { stride, .. } if stride < num_envs as u64 => invalid(format!(
-                "trial_streams' stride must be >= num_envs ({num_envs}) so that no two envs fly \
-                 the same trial, got {stride}"
+            EpisodeStreams::Trials { stride: 0, .. } => {
+                invalid("trial_streams' stride must be >= 1, got 0".into())
+            }
+            EpisodeStreams::Trials { first, stride } if first >= stride => invalid(format!(
+                "trial_streams' first trial must be < its stride ({stride}) so that batches \
+                 sharing the stride share the trials, got {first}"
             )),
             _ => Ok(()),
         }
@@ -218,7 +209,7 @@ impl NavConfig {
         if self.num_envs == 0 {
             return invalid("num_envs must be >= 1".into());
         }
-        self.streams.validate(self.num_envs)?;
+        self.streams.validate()?;
         self.task.validate()?;
         self.timing.validate()?;
         self.reward.validate()?;

@@ -15,7 +15,6 @@ use asyncnav_lidar::{Lidar, Pose};
 use asyncnav_world::{Backend, Origins};
 use rayon::prelude::*;
 
-#[cfg(doc)]
 use crate::config::EpisodeStreams;
 pub use crate::config::{NavConfig, grid_pattern_for};
 use crate::error::{SimError, invalid};
@@ -57,6 +56,9 @@ struct EnvSlot {
     rng: EnvRng,
     /// Key of the current episode's LiDAR noise, from its stream (see [`EpisodeStreams`]).
     noise_key: u64,
+    /// The current episode's number: its trial with trial streams, else the env's episode
+    /// count before it.
+    episode_id: u64,
     episode: Episode,
     episode_number: u64,
     schedule: PerceptionSchedule,
@@ -121,6 +123,9 @@ pub struct Outputs {
     pub v_des: Vec<f32>,
     /// (N, 3) world position, m (for rendering and analysis).
     pub position: Vec<f32>,
+    /// (N,) the current episode's number: with trial streams the trial it flies
+    /// ([`crate::EpisodeStreams::Trials`]), else how many episodes the env flew before it.
+    pub episode_id: Vec<u64>,
 }
 
 /// Vehicle state of every env, read from the dynamics batch once per tick.
@@ -170,11 +175,13 @@ pub struct NavBatch {
     commands: Vec<f32>,
     beams: Vec<[f32; 3]>,
     outputs: Outputs,
+    /// How many episodes have begun since the streams last restarted (trial streams' count).
+    episodes_begun: u64,
 }
 
 impl NavBatch {
-    /// Build and reset every env (episode k of env i draws from the stream
-    /// [`EpisodeStreams::stream_of`] names). The
+    /// Build and reset every env (each episode draws from the stream [`EpisodeStreams`]
+    /// names). The
     /// sensor is `config.lidar` fitted to the config ([`NavConfig::fitted_lidar`]: frame rate,
     /// noise seed, pattern and range follow the timing, the seed and the image grid), and
     /// [`NavBatch::config`] shows it fitted.
@@ -195,14 +202,15 @@ impl NavBatch {
         let slots = config.timing.slots();
         let mut envs = Vec::with_capacity(config.num_envs);
         for index in 0..config.num_envs {
-            let (stream, episode) = config.streams.stream_of(index as u64, 0);
-            let mut rng = EnvRng::for_episode(config.seed, stream, episode);
+            // A placeholder draw: reset_all below draws every env's first episode.
+            let mut rng = EnvRng::for_episode(config.seed, index as u64, 0);
             let episode = Episode::draw(&config.task, &mut rng)?;
             let schedule = PerceptionSchedule::new(config.timing, 0.0, &mut rng)?;
             envs.push(EnvSlot {
                 index,
                 rng,
                 noise_key: 0,
+                episode_id: 0,
                 episode,
                 episode_number: 0,
                 schedule,
@@ -232,6 +240,7 @@ impl NavBatch {
             vehicles: VehicleState::default(),
             beams,
             outputs: Outputs::default(),
+            episodes_begun: 0,
         };
         let seed = batch.config.seed;
         batch.reset_all(Some(seed))?;
@@ -279,6 +288,7 @@ impl NavBatch {
     pub fn reset_all(&mut self, seed: Option<u64>) -> Result<(), SimError> {
         if let Some(s) = seed {
             self.config.seed = s;
+            self.episodes_begun = 0;
         }
         for i in 0..self.envs.len() {
             if seed.is_some() {
@@ -305,7 +315,18 @@ impl NavBatch {
     fn begin_episode(&mut self, i: usize) -> Result<(), SimError> {
         let cfg = &self.config;
         let env = &mut self.envs[i];
-        let (stream, episode) = cfg.streams.stream_of(i as u64, env.episode_number);
+        let (stream, episode) = match cfg.streams {
+            EpisodeStreams::PerEnv => (i as u64, env.episode_number),
+            EpisodeStreams::Trials { first, stride } => (
+                first.wrapping_add(self.episodes_begun.wrapping_mul(stride)),
+                0,
+            ),
+        };
+        self.episodes_begun += 1;
+        env.episode_id = match cfg.streams {
+            EpisodeStreams::PerEnv => env.episode_number,
+            EpisodeStreams::Trials { .. } => stream,
+        };
         env.rng = EnvRng::for_episode(cfg.seed, stream, episode);
         env.episode = Episode::draw(&cfg.task, &mut env.rng)?;
         env.episode_number += 1;
@@ -384,6 +405,7 @@ impl NavBatch {
         o.new_frame.resize(n, false);
         o.truncated.resize(n, false);
         o.outcome.resize(n, 0);
+        o.episode_id.resize(n, 0);
     }
 
     /// Advance every env by one decision with `actions` (N, 3) in [-1, 1] (clipped), the
@@ -497,6 +519,7 @@ impl NavBatch {
         for (i, env) in self.envs.iter().enumerate() {
             o.aoi[i] = env.schedule.aoi(env.t) as f32;
             o.new_frame[i] = env.new_frame;
+            o.episode_id[i] = env.episode_id;
             o.reward[i] = env.step_reward;
             o.reward_terms[i * REWARD_TERMS..(i + 1) * REWARD_TERMS]
                 .copy_from_slice(&env.step_terms.reported());

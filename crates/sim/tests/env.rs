@@ -493,14 +493,15 @@ fn the_sensor_follows_the_seed_and_perception_rate_however_the_config_is_built()
     assert_sensor(&batch, SensorKind::Mid360, 15.0, seed);
 }
 
-/// The worlds (prism rows) that trials `first + i + k * stride` of a `num_envs`-env batch with
-/// trial streams meet, by trial number, over `episodes` episodes per env. Every episode times
-/// out after a few steps.
+/// The worlds (prism rows) of the trials a `num_envs`-env batch with trial streams
+/// (`first`, `stride`) flies, by trial number, until `episodes` episodes have begun. Every
+/// episode times out after a few steps, the envs' episodes unevenly (a random latency draw
+/// shifts each env's ticks), so envs take trials out of order.
 fn worlds_by_trial(
     num_envs: usize,
     first: u64,
     stride: u64,
-    episodes: u64,
+    episodes: usize,
 ) -> std::collections::BTreeMap<u64, Vec<[f32; 7]>> {
     let cfg = NavConfig {
         streams: EpisodeStreams::Trials { first, stride },
@@ -513,60 +514,53 @@ fn worlds_by_trial(
     };
     let mut batch = NavBatch::new(cfg).unwrap();
     let mut worlds = std::collections::BTreeMap::new();
-    let mut episode = vec![0u64; num_envs];
-    // `fresh`: a new episode began with the last call (the reset began every env's first).
-    let (mut fresh, mut ended) = (vec![true; num_envs], vec![false; num_envs]);
     let action = vec![0.0f32; 3 * num_envs];
-    while episode.iter().any(|&k| k < episodes) {
+    while worlds.len() < episodes {
         for i in 0..num_envs {
-            if fresh[i] && episode[i] < episodes {
-                let trial = first + i as u64 + episode[i] * stride;
-                worlds.insert(trial, batch.boxes(i).unwrap());
-                episode[i] += 1;
-            }
+            let trial = batch.outputs().episode_id[i];
+            assert_eq!(trial % stride, first, "env {i} flies another batch's trial");
+            let world = batch.boxes(i).unwrap();
+            let before = worlds.insert(trial, world.clone());
+            assert!(
+                before.is_none_or(|w| w == world),
+                "trial {trial} changed its world"
+            );
         }
         batch.step(&action).unwrap();
-        let o = batch.outputs();
-        // NEXT_STEP autoreset: the step after an episode's end begins the next one.
-        fresh = ended;
-        ended = (0..num_envs)
-            .map(|i| o.terminated[i] || o.truncated[i])
-            .collect();
     }
     worlds
 }
 
 #[test]
 fn trial_streams_give_each_trial_its_world_whatever_the_batch_layout() {
-    let one_batch = worlds_by_trial(4, 0, 4, 3);
-    let mut two_batches = worlds_by_trial(2, 0, 4, 3);
-    two_batches.extend(worlds_by_trial(2, 2, 4, 3));
+    let one_batch = worlds_by_trial(4, 0, 1, 12);
+    let mut two_batches = worlds_by_trial(2, 0, 2, 6);
+    two_batches.extend(worlds_by_trial(3, 1, 2, 6));
+    let common: Vec<u64> = (0..10).collect();
+    for t in &common {
+        assert_eq!(one_batch.get(t), two_batches.get(t), "trial {t}");
+    }
     assert_eq!(
-        one_batch.keys().copied().collect::<Vec<_>>(),
-        (0..12).collect::<Vec<_>>()
+        one_batch.keys().take(10).copied().collect::<Vec<_>>(),
+        common
     );
-    assert_eq!(one_batch, two_batches);
     assert!(one_batch.values().all(|w| !w.is_empty()));
-    assert_ne!(
-        one_batch[&0], one_batch[&4],
-        "episodes of one env meet different worlds"
-    );
+    assert_ne!(one_batch[&0], one_batch[&4], "trials meet different worlds");
     // Trial t's world is the first world env t of a per-env batch meets.
     let per_env = NavBatch::new(config(12, 21, Timing::Async)).unwrap();
-    for (trial, world) in &one_batch {
+    for (trial, world) in one_batch.iter().take(10) {
         assert_eq!(
             &per_env.boxes(*trial as usize).unwrap(),
             world,
             "trial {trial}"
         );
     }
-    let overlapping = NavConfig {
-        streams: EpisodeStreams::Trials {
-            first: 0,
-            stride: 3,
-        },
-        ..config(4, 21, Timing::Async)
-    };
-    let err = NavBatch::new(overlapping).err().unwrap().to_string();
-    assert!(err.contains("stride") && err.contains('3'), "{err}");
+    for (first, stride) in [(0, 0), (3, 3)] {
+        let bad = NavConfig {
+            streams: EpisodeStreams::Trials { first, stride },
+            ..config(4, 21, Timing::Async)
+        };
+        let err = NavBatch::new(bad).err().unwrap().to_string();
+        assert!(err.contains("trial_streams"), "{err}");
+    }
 }

@@ -69,7 +69,8 @@ def _info(batch: Any) -> dict[str, np.ndarray]:
     raw = batch.info()
     outcome = raw["outcome"]
     ended = np.isin(outcome, OUTCOME_CODES)
-    info = {k: raw[k] for k in ("reward_terms", "outcome", "new_frame", "v_des", "position")}
+    keys = ("reward_terms", "outcome", "new_frame", "v_des", "position", "episode_id")
+    info = {k: raw[k] for k in keys}
     info["success"] = outcome == Outcome.GOAL
     info["collision"] = outcome == Outcome.COLLISION
     info["limit"] = outcome == Outcome.LIMIT

@@ -1,9 +1,10 @@
 """Spreading an evaluation's trials over processes: in this process, local worker processes,
 or a Ray cluster (:mod:`asyncnav.workers`).
 
-An evaluation's E envs (a ``stride`` = E layout, :mod:`asyncnav.evaluation.trials`) are cut
-into one contiguous slice per worker. Each worker flies its slice with its own copy of the
-pilot (sent pickled) on one core, and the parts merge into one
+An evaluation's trials are dealt round-robin to the workers (worker w of W flies trials w,
+w + W, ...; :mod:`asyncnav.evaluation.trials`) and its envs shared between them. Each worker
+flies its part with its own copy of the pilot (sent pickled) on one core, and the parts merge
+into one
 :class:`~asyncnav.evaluation.trials.TrialResults`. The trials' worlds depend on their numbers
 alone, so every split flies the same worlds (a learned pilot's numbers may differ in float
 rounding, its CNN batches being cut differently). Progress (trials ended) streams back from
@@ -24,8 +25,8 @@ from asyncnav.workers import Channel, run_tasks
 
 @dataclass(frozen=True)
 class Shard:
-    """Envs ``first .. first + num_envs`` of a ``stride``-env layout over ``trials`` trials
-    of seed ``seed``, each env configured by ``env_kwargs``."""
+    """The trials ``first``, ``first`` + ``stride``, ... below ``trials`` of seed ``seed``,
+    flown on ``num_envs`` envs configured by ``env_kwargs``."""
 
     first: int
     num_envs: int
@@ -38,8 +39,8 @@ class Shard:
 def shards(
     trials: int, num_envs: int, workers: int, seed: int, env_kwargs: dict[str, Any]
 ) -> list[Shard]:
-    """``num_envs`` envs (at most ``trials``) cut into at most ``workers`` contiguous slices,
-    as even as they go."""
+    """The trials dealt round-robin to at most ``workers`` parts, ``num_envs`` envs (at most
+    ``trials``) shared between them as evenly as they go."""
     if trials < 1 or num_envs < 1 or workers < 1:
         raise ValueError(
             f"trials, num_envs and workers must be >= 1, got {trials}, {num_envs}, {workers}"
@@ -48,8 +49,8 @@ def shards(
     parts = min(workers, envs)
     bounds = [round(k * envs / parts) for k in range(parts + 1)]
     return [
-        Shard(lo, hi - lo, envs, trials, seed, dict(env_kwargs))
-        for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)
+        Shard(w, bounds[w + 1] - bounds[w], parts, trials, seed, dict(env_kwargs))
+        for w in range(parts)
     ]
 
 

@@ -2,9 +2,10 @@
 
 Trial t of an evaluation with seed s flies the world of the stream (s, t) (the simulator's
 ``trial_streams``), so which world a trial meets depends on t alone: not on how many envs fly
-the trials, in how many batches or processes, nor on the order episodes end in. A batch of E
-envs that is the slice ``first .. first + E`` of a ``stride``-env layout flies, with env i,
-the trials first + i, first + i + stride, first + i + 2 stride, ... below ``trials``.
+the trials, in how many batches or processes, nor on the order episodes end in. A batch with
+trial streams (``first``, ``stride``) flies the trials first, first + stride, ... below
+``trials``, each env taking the next trial when its episode ends: no env waits for the
+others until the last trials are under way.
 """
 
 from __future__ import annotations
@@ -105,9 +106,9 @@ class TrialResults:
         return int(np.rint(self.duration / CONTROL_DT).sum())
 
 
-def trials_of_slot(slot: int, stride: int, trials: int) -> int:
-    """How many of ``trials`` env ``slot`` of a ``stride``-env layout flies."""
-    return max(0, -(-(trials - slot) // stride))
+def trials_of_part(first: int, stride: int, trials: int) -> int:
+    """How many of the trials 0 .. ``trials`` - 1 are first, first + stride, ...."""
+    return max(0, -(-(trials - first) // stride))
 
 
 def fly_trials(
@@ -121,44 +122,41 @@ def fly_trials(
     env_kwargs: dict[str, Any],
     report: Callable[[int], None] | None = None,
 ) -> TrialResults:
-    """Fly envs ``first .. first + num_envs`` of a ``stride``-env layout over ``trials``
-    trials with ``pilot`` (module docstring); ``env_kwargs`` configure the
-    :class:`~asyncnav.envs.nav.ForestNavVectorEnv`. ``report(n)`` is called with the number of
-    trials each step ended."""
-    if first < 0 or num_envs < 1 or first + num_envs > stride:
-        raise ValueError(
-            f"envs {first}..{first + num_envs} do not lie in a layout of {stride} envs"
-        )
-    quota = np.array([trials_of_slot(first + i, stride, trials) for i in range(num_envs)])
-    if quota.sum() == 0:
-        raise ValueError(
-            f"envs {first}..{first + num_envs} of {stride} fly none of {trials} trials"
-        )
+    """Fly the trials first, first + stride, ... below ``trials`` with ``pilot`` on (at most)
+    ``num_envs`` envs of a :class:`~asyncnav.envs.nav.ForestNavVectorEnv` (``env_kwargs``),
+    module docstring. ``report(n)`` is called with the number of trials each step ended."""
+    if not 0 <= first < stride:
+        raise ValueError(f"first must lie in [0, stride = {stride}), got {first}")
+    if num_envs < 1:
+        raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+    count = trials_of_part(first, stride, trials)
+    if count == 0:
+        raise ValueError(f"trials {first}, {first} + {stride}, ... include none of {trials}")
+    num_envs = min(num_envs, count)
     shielded = pilot if isinstance(pilot, ShieldedPilot) else None
     env = ForestNavVectorEnv(num_envs, seed=seed, trial_streams=(first, stride), **env_kwargs)
-    records = {k: np.zeros(int(quota.sum())) for k in ("trial", *RECORDS)}
+    records = {k: np.zeros(count) for k in ("trial", *RECORDS)}
     filled = steps = overridden = 0
     try:
-        obs, _ = env.reset(seed=seed)
+        obs, info = env.reset(seed=seed)
         pilot.reset()
-        flown = np.zeros(num_envs, dtype=np.int64)
-        while (flown < quota).any():
+        while filled < count:
             action = pilot.act(obs, env)
             if shielded is not None:
-                # Only the steps of scored episodes count (an env past its quota flies on).
-                scored = flown < quota
+                # Only the steps of scored trials count (an env past the last one flies on).
+                scored = info["episode_id"] < trials
                 steps += int(scored.sum())
                 overridden += int((shielded.last_overridden & scored).sum())
             obs, _, term, trunc, info = env.step(action)
             ended = 0
             for k in np.flatnonzero(term | trunc):
-                if flown[k] < quota[k]:
-                    records["trial"][filled] = first + k + flown[k] * stride
+                trial = int(info["episode_id"][k])  # the trial that ended (reset next step)
+                if trial < trials:
+                    records["trial"][filled] = trial
                     for name in RECORDS:
                         records[name][filled] = info[name][k]
                     filled += 1
                     ended += 1
-                flown[k] += 1
             if report is not None and ended:
                 report(ended)
     finally:
