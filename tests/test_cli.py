@@ -47,7 +47,7 @@ def test_fly_passes_its_flags_on_and_prints_the_result(tmp_path, capsys, monkeyp
         return {"outcome": "goal", "steps": 7, "return": 1.5, "frame": None}
 
     monkeypatch.setattr(flights, "fly", fake_fly)
-    argv = ["fly", "--pilot", "gap", "--seed", "5", "--timing", "sync", "--speed", "3.5"]
+    argv = ["fly", "--policy", "gap", "--seed", "5", "--timing", "sync", "--speed", "3.5"]
     argv += ["--lidar", "mid360"]
     assert main([*argv, "--density", "0.3", "--out", str(tmp_path), "--shield"]) == 0
     ((pilot, kwargs),) = calls
@@ -66,8 +66,8 @@ def test_fly_passes_its_flags_on_and_prints_the_result(tmp_path, capsys, monkeyp
 
 
 def test_a_short_flight_writes_its_pictures(tmp_path):
-    """The pictures the fly command writes, from a 2 m flight: the last frame as PNG and a GIF
-    of a frame every 10 control steps (the first, those, and the last)."""
+    """The pictures the fly command writes, from a 2 m flight: the flight's figure as PNG and a GIF
+    of a frame every 5 control steps (the first, those, and the last)."""
     from PIL import Image
 
     from asyncnav.evaluation.flights import fly
@@ -77,8 +77,9 @@ def test_a_short_flight_writes_its_pictures(tmp_path):
     with Image.open(tmp_path / "flight.png") as png:
         assert png.size == result["frame"].shape[1::-1]
     with Image.open(tmp_path / "flight.gif") as gif:
-        assert gif.n_frames == 2 + result["steps"] // 10
-        assert gif.size == result["frame"].shape[1::-1]
+        assert gif.n_frames == len(range(0, result["steps"], 5)) + 1
+        # The animation is its own, smaller figure (map and clock), big enough to read.
+        assert min(gif.size) >= 300 and len(gif.convert("RGB").getcolors(1 << 16)) > 8
 
 
 def test_train_then_eval_reports_what_evaluate_gives(tmp_path, capsys):

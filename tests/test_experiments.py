@@ -77,6 +77,7 @@ def test_models_parse_and_default_to_what_is_shipped():
     lines, _ = default_models("fig4-speed", {"pretrained", "ideal", "no-tem", "sync"})
     assert [m.source for m in lines[:4]] == ["pretrained", "ideal", "no-tem", "sync"]
     assert lines[1].fig4_condition(0.25, 4.0).ideal and lines[3].slow_timing == "sync"
+    assert lines[-1].oracle and "mapping" not in [m.source for m in lines]
 
 
 def test_conditions_are_the_papers():

@@ -133,7 +133,13 @@ def _add_fly(commands) -> None:
     p = _command(
         commands, "fly", "fly one ForestNav episode with a pilot; write flight.png and flight.gif"
     )
-    p.add_argument("--pilot", default="pretrained", help=f"who flies: {_POLICY_SOURCES}")
+    p.add_argument(
+        "--policy",
+        "--pilot",
+        dest="pilot",
+        default="pretrained",
+        help=f"who flies (the same choice as eval's --policy): {_POLICY_SOURCES}",
+    )
     p.add_argument("--seed", type=int, default=0, help="world and episode seed")
     _add_env_flags(p, ("async", "ideal", "sync"))
     p.add_argument("--out", default=".", help="folder for flight.png and flight.gif")

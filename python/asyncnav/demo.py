@@ -99,11 +99,13 @@ def tour(
 ) -> None:
     """:func:`main`, then the pretrained policy's rates on ``trials`` worlds (seed 12345) per
     row of a table (async and ideal perception, without and with the safety shield), and
-    ``out``/flights.png (four flights), ``out``/flight.png and flight.gif (one flight)."""
-    from asyncnav.evaluation import evaluate, flights_picture, fly
+    ``out``/flights.png (four flights' top-down views), ``out``/flight.png (one flight's
+    figure: top-down view, speed and AoI over time) and flight.gif (that flight animated).
+    The flying runs with one torch thread (:func:`asyncnav.threads.thread_counts`)."""
+    from asyncnav.evaluation import flights_picture, fly
     from asyncnav.models.io import load_policy
     from asyncnav.pilots import LearnedPilot
-    from asyncnav.safety import SafetyShield
+    from asyncnav.threads import thread_counts
 
     main(num_rays=num_rays, repeats=repeats)
     pilot = LearnedPilot(load_policy("pretrained"))
@@ -112,6 +114,27 @@ def tour(
         f"(density {NAV_DEFAULTS['density']} /m^2, {TABLE_I_SPEED} m/s, seed 12345; the paper's "
         "Table I setting):"
     )
+    # One torch thread: the policy's batches are small, and more threads only wait on each
+    # other and on the simulator (minutes instead of seconds on a busy machine).
+    with thread_counts(torch_threads=1):
+        _table(pilot, trials)
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        flights = flights_picture(pilot, seeds=range(4), out=out / "flights.png", timing="async")
+        outcomes = ", ".join(f["outcome"] for f in flights)
+        print(f"\nwrote {out}/flights.png: four async flights ({outcomes})")
+        fly(pilot, seed=3, out_dir=out, timing="async")
+    print(
+        f"wrote {out}/flight.png (the last of them: top-down view, speed and AoI over time) and "
+        f"{out}/flight.gif (the same flight in real time, a lamp lit at each LiDAR frame)"
+    )
+
+
+def _table(pilot, trials: int) -> None:
+    """Print the demo's table: one row per :data:`_TABLE_ROWS` entry, ``trials`` worlds."""
+    from asyncnav.evaluation import evaluate
+    from asyncnav.safety import SafetyShield
+
     print(f"| perception | success | collision | limit | timeout | mean speed m/s |\n|{'---|' * 6}")
     for timing, label, shielded in _TABLE_ROWS:
         shield = SafetyShield() if shielded else None
@@ -126,10 +149,3 @@ def tour(
         "is not part of the paper's system: it filters the policy's actions on its own "
         "pseudo-image and state)"
     )
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    flights = flights_picture(pilot, seeds=range(4), out=out / "flights.png", timing="async")
-    outcomes = ", ".join(f["outcome"] for f in flights)
-    print(f"\nwrote {out}/flights.png: four async flights ({outcomes})")
-    fly(pilot, seed=3, out_dir=out, timing="async")
-    print(f"wrote {out}/flight.gif and {out}/flight.png: one flight, frame by frame")

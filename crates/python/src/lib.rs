@@ -9,6 +9,7 @@ use pyo3::prelude::*;
 mod convert;
 mod dynamics;
 mod lidar;
+mod mapping;
 mod pillar;
 mod shield;
 mod sim;
@@ -38,5 +39,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     lidar::register(m)?;
     sim::register(m)?;
     shield::register(m)?;
+    mapping::register(m)?;
     Ok(())
 }

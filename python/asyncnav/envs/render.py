@@ -6,6 +6,7 @@ x along the path drawn to the right, y (left) drawn up.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -121,31 +122,73 @@ def render_topdown(
     return canvas.image
 
 
+def _replace_atomically(path: Path, write) -> Path:
+    """Call ``write(tmp)`` on a sibling temporary file, then move it to ``path``: a failure
+    leaves no half-written picture behind."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.partial")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def _rgb(image: npt.ArrayLike, what: str) -> np.ndarray:
+    """``image`` as (H, W, 3) uint8; ValueError naming ``what`` otherwise."""
+    array = np.asarray(image)
+    if array.ndim != 3 or array.shape[2] != 3 or array.dtype != np.uint8:
+        raise ValueError(f"{what} must be (H, W, 3) uint8, got {array.shape} {array.dtype}")
+    return array
+
+
 def write_png(image: npt.ArrayLike, path: str | Path) -> Path:
     """Write one (H, W, 3) uint8 picture as PNG; returns the path."""
     from PIL import Image
 
-    path = Path(path)
-    Image.fromarray(np.asarray(image, dtype=np.uint8)).save(path, format="PNG")
-    return path
+    picture = Image.fromarray(_rgb(image, "the picture"))
+    return _replace_atomically(Path(path), lambda tmp: picture.save(tmp, format="PNG"))
 
 
-def write_gif(frames: Sequence[npt.ArrayLike], path: str | Path, fps: float = 20.0) -> Path:
-    """Write a sequence of (H, W, 3) uint8 pictures as a looping GIF; returns the path."""
+def write_gif(
+    frames: Sequence[npt.ArrayLike],
+    path: str | Path,
+    fps: float = 20.0,
+    hold_last_s: float = 0.0,
+) -> Path:
+    """Write a sequence of (H, W, 3) uint8 pictures of one size as a looping GIF, ``fps``
+    pictures per second, the last one shown ``hold_last_s`` seconds longer; returns the path.
+
+    All pictures share one 256-colour palette, taken from the first and the last (the
+    background stays one colour from picture to picture, so the GIF stores only what moves).
+    """
     from PIL import Image
 
-    if not frames:
+    if not len(frames):
         raise ValueError("write_gif needs at least one frame")
-    if fps <= 0:
-        raise ValueError(f"fps must be > 0, got {fps}")
-    images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
-    path = Path(path)
-    images[0].save(
-        path,
-        format="GIF",
-        save_all=True,
-        append_images=images[1:],
-        duration=max(1, round(1000 / fps)),
-        loop=0,
-    )
-    return path
+    if fps <= 0 or hold_last_s < 0:
+        raise ValueError(f"fps must be > 0 and hold_last_s >= 0, got {fps}, {hold_last_s}")
+    arrays = [_rgb(f, f"frame {i}") for i, f in enumerate(frames)]
+    if len({a.shape for a in arrays}) > 1:
+        raise ValueError(f"frames must share one size, got {sorted({a.shape for a in arrays})}")
+    sample = Image.fromarray(np.concatenate([arrays[0], arrays[-1]], axis=0))
+    palette = sample.quantize(256, method=Image.Quantize.MEDIANCUT)
+    images = [
+        Image.fromarray(a).quantize(palette=palette, dither=Image.Dither.NONE) for a in arrays
+    ]
+    step_ms = max(10, round(1000 / fps))
+    durations = [step_ms] * len(images)
+    durations[-1] += round(1000 * hold_last_s)
+
+    def save(tmp: Path) -> None:
+        images[0].save(
+            tmp,
+            format="GIF",
+            save_all=True,
+            append_images=images[1:],
+            duration=durations,
+            loop=0,
+        )
+
+    return _replace_atomically(Path(path), save)

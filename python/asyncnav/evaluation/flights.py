@@ -1,17 +1,182 @@
-"""Fly single ForestNav episodes with a pilot and save pictures of them."""
+"""Fly single ForestNav episodes with a pilot, keep what happened step by step, picture it.
+
+:func:`record_flight` flies one episode and returns a :class:`FlightRecord`: the world, and per
+control step the pose, speed, desired speed, AoI, whether a LiDAR frame arrived and the image
+the pilot saw. :func:`fly` writes its figure and animation (:mod:`asyncnav.evaluation.figures`);
+:func:`flights_picture` tiles several flights into one figure.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from asyncnav.envs.nav import ForestNavEnv
-from asyncnav.envs.render import write_gif, write_png
+from asyncnav.envs.nav import ForestNavEnv, scan_points_world
 from asyncnav.pilots import Pilot, as_pilot
-from asyncnav.spec import OUTCOME_NAMES
+from asyncnav.spec import DESIRED_SPEED, NAV_DEFAULTS, OUTCOME_NAMES, STATE
+
+#: Margin (m) drawn round the start and the goal along x, as the env's own picture does.
+X_MARGIN = 2.0
+
+
+@dataclass(frozen=True)
+class FlightRecord:
+    """One episode, step by step. Index 0 is the state after reset, index k the state after
+    the k-th step: arrays over steps have T + 1 rows for T = ``steps``. World frame, metres,
+    seconds, m/s.
+
+    World: ``boxes`` (M, 7) prisms (cx, cy, cz, sx, sy, sz, yaw); ``start``, ``goal`` (3,);
+    ``band`` (y_low, y_high), the flight area's edges (beyond them is a limit violation);
+    ``x_range`` (x_min, x_max) of the pictures; ``vehicle_radius``, ``goal_radius``.
+
+    Per step: ``time`` (T + 1,) s, k ``step_dt`` and ``duration`` at the end (the last step
+    stops when the episode does); ``step_dt`` is the control period in ideal and async timing,
+    the perception period in sync timing (a step holds its action until the next frame; one
+    that waits past a dropped frame is drawn at that nominal period); ``position``
+    (T + 1, 3); ``quaternion`` (T + 1, 4) w x y z; ``speed`` (T + 1,) |v|, m/s; ``v_des``
+    (T + 1,) m/s; ``aoi`` (T + 1,) s, the age of the newest LiDAR frame the pilot sees;
+    ``new_frame`` (T + 1,) bool, a frame arrived at that step (the env's
+    ``info["new_frame"]``); ``image`` (T + 1, 1, n_phi, n_theta) float32, the pseudo-image
+    the pilot sees (m).
+
+    Episode, as the env reported it at its end: ``outcome`` (name, see
+    :data:`asyncnav.spec.OUTCOME_NAMES`), ``steps``, ``episode_return`` (the sum of the step
+    rewards), ``path_length`` (m), ``mean_speed`` (m/s), ``mean_aoi`` (s), ``duration`` (s).
+    """
+
+    seed: int
+    timing: str
+    boxes: np.ndarray
+    start: np.ndarray
+    goal: np.ndarray
+    band: tuple[float, float]
+    x_range: tuple[float, float]
+    vehicle_radius: float
+    goal_radius: float
+    time: np.ndarray
+    position: np.ndarray
+    quaternion: np.ndarray
+    speed: np.ndarray
+    v_des: np.ndarray
+    aoi: np.ndarray
+    new_frame: np.ndarray
+    image: np.ndarray
+    outcome: str
+    steps: int
+    episode_return: float
+    path_length: float
+    mean_speed: float
+    mean_aoi: float
+    duration: float
+    step_dt: float
+
+    def capture_index(self, k: int) -> int:
+        """The recorded step nearest to when the image of step ``k`` was measured
+        (``aoi[k]`` seconds before step k): the pose its LiDAR hits belong to."""
+        return max(0, k - round(float(self.aoi[k]) / self.step_dt))
+
+    def scan(self, k: int) -> np.ndarray:
+        """World points (K, 3), m, of the LiDAR returns in the image of step ``k``, placed
+        with the pose at which that frame was measured (an older pose than step k's when
+        the frame has aged)."""
+        c = self.capture_index(k)
+        return scan_points_world(self.image[k, 0], self.position[c], self.quaternion[c])
+
+    def summary(self) -> dict:
+        """outcome, steps, return, path_length (m), mean_speed (m/s), mean_aoi (s), duration
+        (s): the episode as the env reported it."""
+        return {
+            "outcome": self.outcome,
+            "steps": self.steps,
+            "return": self.episode_return,
+            "path_length": self.path_length,
+            "mean_speed": self.mean_speed,
+            "mean_aoi": self.mean_aoi,
+            "duration": self.duration,
+        }
+
+
+def record_flight(pilot: Pilot | Any, seed: int = 0, **env_kwargs: Any) -> FlightRecord:
+    """Fly one episode of a :class:`~asyncnav.envs.nav.ForestNavEnv` (``env_kwargs``) with
+    ``pilot`` (a Pilot, or what :func:`~asyncnav.pilots.as_pilot` adapts), world ``seed``;
+    returns the :class:`FlightRecord` of every step."""
+    pilot = as_pilot(pilot)
+    env = ForestNavEnv(**env_kwargs)
+    try:
+        obs, info = env.reset(seed=seed)
+        pilot.reset()
+        rows = [_row(obs, info)]
+        total = 0.0
+        while True:
+            batch = {k: v[None] for k, v in obs.items()}
+            obs, reward, terminated, truncated, info = env.step(pilot.act(batch, env.vector)[0])
+            total += reward
+            rows.append(_row(obs, info))
+            if terminated or truncated:
+                break
+        batch_env = env.vector.batch
+        start, goal = (np.asarray(p, dtype=np.float64) for p in batch_env.start_goal(0))
+        half = batch_env.flight_half_width
+        boxes = np.asarray(batch_env.boxes(0), dtype=np.float64).reshape(-1, 7)
+        step_dt = float(batch_env.control_dt)
+    finally:
+        env.close()
+    # The radii the env flies with (the batch does not report them).
+    vehicle_radius, goal_radius = (
+        float(NAV_DEFAULTS[k] if env_kwargs.get(k) is None else env_kwargs[k])
+        for k in ("vehicle_radius", "goal_radius")
+    )
+    timing = str(env_kwargs.get("timing") or NAV_DEFAULTS["timing"])
+    if timing == "sync":
+        # A step waits for the next frame: the perception period, snapped to control ticks.
+        hz = float(env_kwargs.get("perception_hz") or NAV_DEFAULTS["perception_hz"])
+        step_dt *= max(1, round(1.0 / (hz * step_dt)))
+    steps = len(rows) - 1
+    duration = float(info["duration"])
+    cols = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
+    return FlightRecord(
+        seed=int(seed),
+        timing=timing,
+        boxes=boxes,
+        start=start,
+        goal=goal,
+        band=(float(goal[1] - half), float(goal[1] + half)),
+        x_range=(
+            float(min(start[0], goal[0]) - X_MARGIN),
+            float(max(start[0], goal[0]) + X_MARGIN),
+        ),
+        vehicle_radius=vehicle_radius,
+        goal_radius=goal_radius,
+        time=np.minimum(np.arange(steps + 1) * step_dt, duration),
+        outcome=OUTCOME_NAMES[int(info["outcome"])],
+        steps=steps,
+        episode_return=float(total),
+        path_length=float(info["path_length"]),
+        mean_speed=float(info["mean_speed"]),
+        mean_aoi=float(info["mean_aoi"]),
+        duration=duration,
+        step_dt=step_dt,
+        **cols,
+    )
+
+
+def _row(obs: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, np.ndarray]:
+    """The per-step columns of a :class:`FlightRecord` from one observation and info."""
+    state = obs["state"]
+    return {
+        "position": np.asarray(info["position"], dtype=np.float64),
+        "quaternion": state[STATE.quaternion].astype(np.float64),
+        # |v| is the same in the body frame the state holds and in the world frame.
+        "speed": np.float64(np.linalg.norm(state[STATE.velocity].astype(np.float64))),
+        "v_des": np.float64(state[DESIRED_SPEED]),
+        "aoi": np.float64(obs["aoi"][0]),
+        "new_frame": np.bool_(info["new_frame"]),
+        "image": obs["image"].copy(),
+    }
 
 
 def fly(
@@ -19,47 +184,32 @@ def fly(
     seed: int = 0,
     out_dir: str | Path | None = ".",
     gif: bool = True,
+    gif_every: int = 5,
     **env_kwargs: Any,
 ) -> dict:
-    """Fly one episode of a :class:`~asyncnav.envs.nav.ForestNavEnv` (``env_kwargs``) with
-    ``pilot`` (a Pilot, or what :func:`~asyncnav.pilots.as_pilot` adapts); unless ``out_dir``
-    is None write ``flight.png`` (and ``flight.gif``, a frame every 10 control steps) there.
+    """Fly one episode (:func:`record_flight`) and unless ``out_dir`` is None write there
+    ``flight.png`` (:func:`~asyncnav.evaluation.figures.flight_figure`: the top-down view and
+    speed and AoI over time) and, with ``gif``, ``flight.gif`` (a frame every ``gif_every``
+    steps, played in real time; :func:`~asyncnav.evaluation.figures.write_flight_gif`).
 
     Returns outcome (its name), steps, return, path_length (m), mean_speed (m/s), mean_aoi
-    (s) and the last rendered frame (H, W, 3) uint8 as ``"frame"``.
+    (s), duration (s) and the figure as an (H, W, 3) uint8 picture (what flight.png holds) as
+    ``"frame"``.
     """
-    pilot = as_pilot(pilot)
-    env = ForestNavEnv(render_mode="rgb_array", **env_kwargs)
-    obs, _ = env.reset(seed=seed)
-    pilot.reset()
-    frames = [env.render()] if gif else []
-    steps, total = 0, 0.0
-    while True:
-        batch = {k: v[None] for k, v in obs.items()}
-        obs, reward, terminated, truncated, info = env.step(pilot.act(batch, env.vector)[0])
-        steps += 1
-        total += reward
-        if gif and steps % 10 == 0:
-            frames.append(env.render())
-        if terminated or truncated:
-            break
-    last = env.render()
-    env.close()
+    from asyncnav.envs.render import write_png
+    from asyncnav.evaluation.figures import figure_rgb, flight_figure, write_flight_gif
+
+    if gif_every < 1:
+        raise ValueError(f"gif_every must be >= 1 step, got {gif_every}")
+    record = record_flight(pilot, seed=seed, **env_kwargs)
+    frame = figure_rgb(flight_figure(record))
     if out_dir is not None:
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
-        write_png(last, out_dir / "flight.png")
+        write_png(frame, out_dir / "flight.png")
         if gif:
-            write_gif(frames + [last], out_dir / "flight.gif", fps=10)
-    return {
-        "outcome": OUTCOME_NAMES[int(info["outcome"])],
-        "steps": steps,
-        "return": total,
-        "path_length": float(info["path_length"]),
-        "mean_speed": float(info["mean_speed"]),
-        "mean_aoi": float(info["mean_aoi"]),
-        "frame": last,
-    }
+            write_flight_gif(record, out_dir / "flight.gif", every=gif_every)
+    return {**record.summary(), "frame": frame}
 
 
 def flights_picture(
@@ -69,16 +219,19 @@ def flights_picture(
     columns: int = 2,
     **env_kwargs: Any,
 ) -> list[dict]:
-    """Fly one episode per seed (:func:`fly`, no files) and tile their last frames (rows of
-    ``columns``) into one PNG at ``out``; returns the flights' results without their frames."""
+    """Fly one episode per seed (:func:`record_flight`) and write their top-down views, each
+    titled with its outcome, as one PNG at ``out`` (rows of ``columns``;
+    :func:`~asyncnav.evaluation.figures.flights_figure`); returns the flights' summaries
+    (:meth:`FlightRecord.summary`)."""
+    from asyncnav.envs.render import write_png
+    from asyncnav.evaluation.figures import figure_rgb, flights_figure
+
+    seeds = list(seeds)
+    if not seeds:
+        raise ValueError("flights_picture needs at least one seed")
+    if columns < 1:
+        raise ValueError(f"columns must be >= 1, got {columns}")
     pilot = as_pilot(pilot)
-    results = [fly(pilot, seed=s, out_dir=None, gif=False, **env_kwargs) for s in seeds]
-    frames = [r.pop("frame") for r in results]
-    blank = np.full_like(frames[0], 255)
-    rows = []
-    for i in range(0, len(frames), columns):
-        row = frames[i : i + columns]
-        row += [blank] * (columns - len(row))
-        rows.append(np.concatenate(row, axis=1))
-    write_png(np.concatenate(rows, axis=0), out)
-    return results
+    records = [record_flight(pilot, seed=s, **env_kwargs) for s in seeds]
+    write_png(figure_rgb(flights_figure(records, columns=columns)), out)
+    return [r.summary() for r in records]

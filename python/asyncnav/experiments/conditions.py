@@ -124,6 +124,15 @@ EXPERIMENTS: dict[str, Experiment] = {
 }
 
 
+#: The scripted rows, with one label each so that their cached cells are shared between
+#: experiments. Table I flies both; Fig. 4 the oracle only, as a reference line beside the
+#: paper's four models (the mapping planner flies tens of times slower than the simulator, so
+#: its 11 sweep points would triple ``experiment all``; ``--model`` picks the lines, it among
+#: them).
+MAPPING_PLANNER = Model("Mapping planner (EGO-Planner-v2 class)", "mapping")
+ORACLE = Model("Privileged planner (oracle)", "planner", oracle=True)
+
+
 def default_models(experiment: str, shipped: set[str]) -> tuple[list[Model], list[str]]:
     """The models an experiment flies unless told otherwise, and a note for each row of the
     paper it cannot fill. ``shipped``: the names of the policy files this build ships
@@ -144,16 +153,9 @@ def default_models(experiment: str, shipped: set[str]) -> tuple[list[Model], lis
         learned.append(Model(label, source, timing, ideal_only=ideal))
     if experiment == "table1":
         rows = [m for m in learned if not m.ideal_only]
-        rows.append(Model("Mapping planner (EGO-Planner-v2 class)", "mapping"))
-        rows.append(
-            Model("Privileged planner (oracle: sees the true world)", "planner", oracle=True)
-        )
         notes.append("YOPO: no fair counterpart in asyncnav, row left empty")
-        return rows, notes
-    return learned + [
-        Model("Mapping planner", "mapping"),
-        Model("Privileged planner (oracle)", "planner", oracle=True),
-    ], notes
+        return rows + [MAPPING_PLANNER, ORACLE], notes
+    return learned + [ORACLE], notes
 
 
 def parse_model(text: str) -> Model:

@@ -7,6 +7,8 @@ Every pilot follows :class:`Pilot` (``reset()``, ``act(obs, env) -> (N, 3)`` flo
   perception frame (imports torch; loaded on first use);
 - :class:`GapFollower`: scripted, it reads only the observation (a baseline and a teacher);
 - :class:`ForestPlanner`: scripted and privileged, it reads the true world (a teacher);
+- :class:`MappingPlanner`: scripted, a classical mapping planner on a map of the LiDAR frames
+  it is shown (a baseline);
 - :class:`ShieldedPilot`: any pilot with its actions passed through the safety shield.
 
 :func:`make_pilot` builds one from a name (:data:`SCRIPTED`) or a policy source, and
@@ -20,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 from asyncnav.pilots.adapt import ActInPilot, CallablePilot, as_pilot
 from asyncnav.pilots.base import Pilot, frame_is_new
 from asyncnav.pilots.gap import GapFollower
+from asyncnav.pilots.mapping import MappingPlanner
 from asyncnav.pilots.planner import ForestPlanner
 from asyncnav.pilots.shielded import ShieldedPilot
 
@@ -30,10 +33,13 @@ if TYPE_CHECKING:
 SCRIPTED: dict[str, tuple[type, str]] = {
     "gap": (GapFollower, "scripted gap follower"),
     "planner": (ForestPlanner, "privileged forest planner (sees the true world)"),
+    "mapping": (MappingPlanner, "classical mapping planner (local map from the LiDAR frames)"),
 }
 
 
-def scripted_pilot(name: str) -> tuple[GapFollower | ForestPlanner, str] | None:
+def scripted_pilot(
+    name: str,
+) -> tuple[GapFollower | ForestPlanner | MappingPlanner, str] | None:
     """(a new pilot, its description) for a name in :data:`SCRIPTED`, else None."""
     if name not in SCRIPTED:
         return None
@@ -42,8 +48,8 @@ def scripted_pilot(name: str) -> tuple[GapFollower | ForestPlanner, str] | None:
 
 
 def make_pilot(source: str, shield: bool = False, *, deterministic: bool = True) -> Pilot:
-    """A pilot from a scripted pilot's name ("gap" | "planner", :data:`SCRIPTED`), or from a
-    policy source ("pretrained", a policy file or a training checkpoint) as a
+    """A pilot from a scripted pilot's name ("gap" | "planner" | "mapping", :data:`SCRIPTED`),
+    or from a policy source ("pretrained", a policy file or a training checkpoint) as a
     :class:`LearnedPilot` (its Beta's mode unless not ``deterministic``); with ``shield`` its
     actions pass through a default :class:`~asyncnav.safety.SafetyShield`."""
     scripted = scripted_pilot(source)
@@ -80,6 +86,7 @@ __all__ = [
     "ForestPlanner",
     "GapFollower",
     "LearnedPilot",
+    "MappingPlanner",
     "Pilot",
     "ShieldedPilot",
     "as_pilot",

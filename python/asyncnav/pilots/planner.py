@@ -32,14 +32,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import dijkstra
 
+from asyncnav import _core
 from asyncnav.geometry import quaternion_yaw
 from asyncnav.spec import DESIRED_SPEED, NAV_DEFAULTS, STATE, V_MAX
-
-#: The 8-neighbourhood as four undirected offsets (row, column), rows never negative.
-_OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1))
 
 
 def box_clearance(boxes: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -90,8 +86,11 @@ class _Plan:
 
 
 @dataclass
-class ForestPlanner:
-    """Parameters (m, s). Defaults suit ForestNav's default task (20 m, |y - y_goal| <= 5 m)."""
+class GridPathPlanner:
+    """The part the grid planners share (m, s): a grid over the start-goal box, a cost-to-go
+    field over a clearance grid by Dijkstra from the goal, and the look-ahead tracking of it.
+    :class:`ForestPlanner` fills the clearance from the true prisms,
+    :class:`~asyncnav.pilots.mapping.MappingPlanner` from a map of the LiDAR frames."""
 
     cell: float = 0.1
     #: The env's vehicle radius.
@@ -115,6 +114,82 @@ class ForestPlanner:
     height_gain: float = 1.5
     #: Action scale of the env (heading-frame m/s per unit action).
     v_max: tuple[float, float, float] = V_MAX
+
+    def grid_frame(self, start: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, tuple[int, int]]:
+        """(origin (2,) world x, y of cell (0, 0)'s centre, shape (H, W)) of the grid of an
+        episode from ``start`` to ``goal`` (3,) world: row i, column j lie at origin + cell
+        (j, i)."""
+        x0 = min(start[0], goal[0]) - self.x_margin
+        x1 = max(start[0], goal[0]) + self.x_margin
+        width = round((x1 - x0) / self.cell) + 1
+        height = round(2 * self.half_width / self.cell) + 1
+        return np.array([x0, goal[1] - self.half_width]), (height, width)
+
+    def cost_to_go(self, clearance: np.ndarray, origin: np.ndarray, goal: np.ndarray) -> _Plan:
+        """The plan of a clearance grid (H, W) m whose cell (0, 0) is centred on ``origin``
+        (2,): every cell's next step towards ``goal`` (3,) by Dijkstra from the goal's cell,
+        a step costing its length times 1 + penalty x (shortfall below comfort)^2, or
+        ``tight_cost`` below vehicle_radius + margin (8-connected; the search runs in
+        Rust, ``asyncnav._core.grid_cost_to_go``)."""
+        height, width = clearance.shape
+        clearance = clearance.ravel()
+        tight = self.vehicle_radius + self.margin
+        short = np.clip((self.comfort - clearance) / self.comfort, 0.0, 1.0)
+        cost = np.where(clearance < tight, self.tight_cost, 1.0 + self.penalty * short**2)
+        goal_cell = self._cell_of(origin, goal[:2], height, width)
+        next_cell = _core.grid_cost_to_go(cost.reshape(height, width), self.cell, goal_cell)
+        return _Plan(origin, clearance.reshape(height, width), next_cell, np.asarray(goal))
+
+    def _cell_of(self, origin: np.ndarray, xy: np.ndarray, height: int, width: int) -> int:
+        j, i = np.clip(np.rint((xy - origin) / self.cell).astype(int), 0, [width - 1, height - 1])
+        return int(i * width + j)
+
+    def _action(self, commands: np.ndarray) -> np.ndarray:
+        """Heading-frame velocity commands (N, 3) m/s as actions (N, 3) float32 in [-1, 1]."""
+        return np.clip(commands / np.asarray(self.v_max), -1.0, 1.0).astype(np.float32)
+
+    def _target_cell(self, plan: _Plan, here: int, position: np.ndarray, steps: int) -> int:
+        """The cell the tracker aims at from cell ``here`` (the vehicle's, at ``position``
+        (3,)): ``steps`` cells along the plan, or the goal's if nearer."""
+        cell = here
+        for _ in range(steps):
+            nxt = plan.next_cell[cell]
+            if nxt < 0:
+                break
+            cell = nxt
+        return cell
+
+    def _act_one(self, plan: _Plan, position: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """The heading-frame velocity command (3,) m/s from ``position`` (3,) world along
+        ``plan``: towards the path look_ahead_s ahead at the state's v_des, slower where the
+        clearance of the vehicle's cell is low; height towards the goal's."""
+        height, width = plan.clearance.shape
+        v_des = state[DESIRED_SPEED]
+        here = self._cell_of(plan.origin, position[:2], height, width)
+        clearance = plan.clearance.ravel()[here]
+        steps = round(max(1.0, self.look_ahead_s * v_des) / self.cell)
+        cell = self._target_cell(plan, here, position, steps)
+        target = plan.origin + self.cell * np.array([cell % width, cell // width])
+        if cell == here:  # at the goal's cell
+            target = plan.goal[:2]
+        offset = target - position[:2]
+        distance = np.linalg.norm(offset)
+        direction = offset / distance if distance > 1e-6 else np.zeros(2)
+        tight = self.vehicle_radius + self.margin
+        fraction = np.clip((clearance - tight) / (self.slow_clearance - tight), 0.0, 1.0)
+        speed = v_des * (self.min_speed_fraction + (1 - self.min_speed_fraction) * fraction)
+        yaw = _yaw(state)
+        c, s = np.cos(yaw), np.sin(yaw)
+        vx, vy = speed * direction
+        vz = np.clip(self.height_gain * (plan.goal[2] - position[2]), -1.0, 1.0)
+        return np.array([c * vx + s * vy, -s * vx + c * vy, vz])
+
+
+@dataclass
+class ForestPlanner(GridPathPlanner):
+    """Parameters (m, s) of :class:`GridPathPlanner` and the ones below. Defaults suit
+    ForestNav's default task (20 m, |y - y_goal| <= 5 m)."""
+
     #: None: the planner knows the whole forest. A range (m): it knows only the prisms that a
     #: sensor of that range looking along the vehicle's heading could see from where the
     #: vehicle is (footprints reaching into the front half-plane within the range; occlusion
@@ -133,41 +208,10 @@ class ForestPlanner:
 
     def plan(self, boxes: np.ndarray, start: np.ndarray, goal: np.ndarray) -> _Plan:
         """The cost-to-go field of one episode (boxes (M, 7), start and goal (3,) world)."""
-        x0 = min(start[0], goal[0]) - self.x_margin
-        x1 = max(start[0], goal[0]) + self.x_margin
-        width = round((x1 - x0) / self.cell) + 1
-        height = round(2 * self.half_width / self.cell) + 1
-        origin = np.array([x0, goal[1] - self.half_width])
+        origin, shape = self.grid_frame(start, goal)
         reach = max(self.comfort, self.slow_clearance, self.vehicle_radius + self.margin)
-        clearance = grid_clearance(boxes, origin, self.cell, (height, width), reach).ravel()
-        tight = self.vehicle_radius + self.margin
-        short = np.clip((self.comfort - clearance) / self.comfort, 0.0, 1.0)
-        cost = np.where(clearance < tight, self.tight_cost, 1.0 + self.penalty * short**2)
-        cost = cost.reshape(height, width)
-        rows, cols, weights = [], [], []
-        index = np.arange(height * width).reshape(height, width)
-        for di, dj in _OFFSETS:
-            # Cell (i, j) and its neighbour (i + di, j + dj), both inside (di >= 0 always).
-            a = index[: height - di, max(0, -dj) : width - max(0, dj)]
-            b = index[di:, max(0, dj) : width + min(0, dj)]
-            step = self.cell * np.hypot(di, dj)
-            w = step * 0.5 * (cost.ravel()[a.ravel()] + cost.ravel()[b.ravel()])
-            rows.append(a.ravel())
-            cols.append(b.ravel())
-            weights.append(w)
-        graph = coo_matrix(
-            (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))),
-            shape=(height * width, height * width),
-        ).tocsr()
-        goal_cell = self._cell_of(origin, goal[:2], height, width)
-        _, predecessors = dijkstra(
-            graph, directed=False, indices=goal_cell, return_predecessors=True
-        )
-        return _Plan(origin, clearance.reshape(height, width), predecessors, np.asarray(goal))
-
-    def _cell_of(self, origin: np.ndarray, xy: np.ndarray, height: int, width: int) -> int:
-        j, i = np.clip(np.rint((xy - origin) / self.cell).astype(int), 0, [width - 1, height - 1])
-        return int(i * width + j)
+        clearance = grid_clearance(boxes, origin, self.cell, shape, reach)
+        return self.cost_to_go(clearance, origin, goal)
 
     def _plan_for(self, batch: Any, env: int) -> _Plan:
         boxes = batch.boxes(env)
@@ -216,7 +260,7 @@ class ForestPlanner:
             else:
                 plan = self._local_plan_for(batch, n, positions[n], state[n])
             actions[n] = self._act_one(plan, positions[n], state[n])
-        return np.clip(actions / np.asarray(self.v_max), -1.0, 1.0).astype(np.float32)
+        return self._action(actions)
 
     def act_in(self, env: Any, obs: Mapping[str, np.ndarray]) -> np.ndarray:
         """Deprecated spelling of :meth:`act` (arguments swapped)."""
@@ -226,33 +270,6 @@ class ForestPlanner:
             stacklevel=2,
         )
         return self.act(obs, env)
-
-    def _act_one(self, plan: _Plan, position: np.ndarray, state: np.ndarray) -> np.ndarray:
-        height, width = plan.clearance.shape
-        v_des = state[DESIRED_SPEED]
-        here = self._cell_of(plan.origin, position[:2], height, width)
-        clearance = plan.clearance.ravel()[here]
-        steps = round(max(1.0, self.look_ahead_s * v_des) / self.cell)
-        cell = here
-        for _ in range(steps):
-            nxt = plan.next_cell[cell]
-            if nxt < 0:
-                break
-            cell = nxt
-        target = plan.origin + self.cell * np.array([cell % width, cell // width])
-        if cell == here:  # at the goal's cell
-            target = plan.goal[:2]
-        offset = target - position[:2]
-        distance = np.linalg.norm(offset)
-        direction = offset / distance if distance > 1e-6 else np.zeros(2)
-        tight = self.vehicle_radius + self.margin
-        fraction = np.clip((clearance - tight) / (self.slow_clearance - tight), 0.0, 1.0)
-        speed = v_des * (self.min_speed_fraction + (1 - self.min_speed_fraction) * fraction)
-        yaw = _yaw(state)
-        c, s = np.cos(yaw), np.sin(yaw)
-        vx, vy = speed * direction
-        vz = np.clip(self.height_gain * (plan.goal[2] - position[2]), -1.0, 1.0)
-        return np.array([c * vx + s * vy, -s * vx + c * vy, vz])
 
 
 def visible_boxes(

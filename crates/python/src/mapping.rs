@@ -1,0 +1,102 @@
+//! Bindings of the mapping planner's kernels: `asyncnav._core.fuse_frame` and
+//! `asyncnav._core.grid_cost_to_go`, used by `asyncnav.pilots.mapping`.
+
+use asyncnav_mapping::{FuseParams, Grid2, cost_to_go, fuse_frame as fuse};
+use numpy::{
+    IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray2,
+    PyUntypedArrayMethods,
+};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+use crate::convert::shape_str;
+
+fn to_py(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// Fuse one frame into a log-odds grid, in place.
+///
+/// log_odds: (H, W) float64, C-contiguous, row i, column j centred at origin + cell (j, i);
+/// ends: (K, 3) float64 world end points of the frame's pixels seen from position (3,);
+/// returns, level: (K,) bool, the pixels that saw something and the rays that clear cells.
+#[pyfunction]
+#[pyo3(signature = (log_odds, ends, returns, level, position, *, origin, cell, ground_cut,
+    hit_depth, carve_dz, carve_margin, hit, miss, bounds))]
+#[allow(clippy::too_many_arguments)]
+fn fuse_frame(
+    py: Python<'_>,
+    mut log_odds: PyReadwriteArray2<'_, f64>,
+    ends: PyReadonlyArray2<'_, f64>,
+    returns: PyReadonlyArray1<'_, bool>,
+    level: PyReadonlyArray1<'_, bool>,
+    position: [f64; 3],
+    origin: [f64; 2],
+    cell: f64,
+    ground_cut: f64,
+    hit_depth: f64,
+    carve_dz: f64,
+    carve_margin: f64,
+    hit: f64,
+    miss: f64,
+    bounds: (f64, f64),
+) -> PyResult<()> {
+    let (height, width) = (log_odds.shape()[0], log_odds.shape()[1]);
+    let grid = Grid2::new(origin, cell, height, width).map_err(to_py)?;
+    if ends.shape()[1] != 3 {
+        return Err(PyValueError::new_err(format!(
+            "ends must be (K, 3), got {}",
+            shape_str(ends.shape())
+        )));
+    }
+    let ends = ends
+        .as_slice()
+        .map_err(|_| PyValueError::new_err("ends must be C-contiguous"))?;
+    let ends: &[[f64; 3]] = bytemuck::cast_slice(ends);
+    let returns = returns
+        .as_slice()
+        .map_err(|_| PyValueError::new_err("returns must be contiguous"))?;
+    let level = level
+        .as_slice()
+        .map_err(|_| PyValueError::new_err("level must be contiguous"))?;
+    let grid_cells = log_odds
+        .as_slice_mut()
+        .map_err(|_| PyValueError::new_err("log_odds must be a C-contiguous float64 array"))?;
+    let params = FuseParams {
+        ground_cut,
+        hit_depth,
+        carve_dz,
+        carve_margin,
+        hit,
+        miss,
+        bounds,
+    };
+    py.detach(|| fuse(grid_cells, &grid, position, ends, returns, level, &params))
+        .map_err(to_py)
+}
+
+/// The next cell (H * W,) int64 towards the goal's flat index `goal` of every cell of a cost
+/// grid (H, W) float64 (per metre, >= 0) of square cells of `cell` m; -9999 at the goal and
+/// where it cannot be reached.
+#[pyfunction]
+fn grid_cost_to_go<'py>(
+    py: Python<'py>,
+    cost: PyReadonlyArray2<'py, f64>,
+    cell: f64,
+    goal: usize,
+) -> PyResult<Bound<'py, PyArray1<i64>>> {
+    let (height, width) = (cost.shape()[0], cost.shape()[1]);
+    let values = cost
+        .as_slice()
+        .map_err(|_| PyValueError::new_err("cost must be a C-contiguous float64 array"))?;
+    let next = py
+        .detach(|| cost_to_go(values, height, width, cell, goal))
+        .map_err(to_py)?;
+    Ok(next.into_pyarray(py))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(fuse_frame, m)?)?;
+    m.add_function(wrap_pyfunction!(grid_cost_to_go, m)?)?;
+    Ok(())
+}
