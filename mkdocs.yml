@@ -21,6 +21,7 @@ nav:
       - The environment: guide/environment.md
       - Policies and pilots: guide/policies.md
       - Evaluation: guide/evaluation.md
+      - The paper's experiments: guide/experiments.md
       - Training recipes: guide/training.md
       - The safety shield: guide/safety.md
   - Reproducing the figures: reproducing.md
@@ -31,6 +32,8 @@ nav:
       - asyncnav.models: api/models.md
       - asyncnav.pilots: api/pilots.md
       - asyncnav.evaluation: api/evaluation.md
+      - asyncnav.experiments: api/experiments.md
+      - asyncnav.workers: api/workers.md
       - asyncnav.learning: api/learning.md
       - asyncnav.safety: api/safety.md
       - asyncnav.geometry: api/geometry.md

@@ -79,7 +79,7 @@ REFUSED = [
     ("terminal_rewards", (INF, 0.0, 0.0), "(inf, 0, 0)", "must be finite", (1.0, 0.0, 0.0)),
     ("randomize_vehicle", "yes", "'yes'", "must be True or False", True),
     ("trial_streams", (-1, 4), "(-1, 4)", "must be 2 integers >= 0", (0, 4)),
-    ("trial_streams", (0.5, 4), "(0.5, 4)", "must be 2 integers >= 0", (7, 4)),
+    ("trial_streams", (0.5, 4), "(0.5, 4)", "must be 2 integers >= 0", (3, 4)),
 ]
 
 
@@ -340,3 +340,15 @@ def test_the_pretrained_policy_envelope_is_the_speed_range_its_recipe_names():
 def test_a_bad_condition_to_check_is_a_value_error():
     with pytest.raises(ValueError, match="density"):
         check_envelope(TEMPolicy(hidden_dims=(16,)), density=NAN, speed=2.0)
+
+
+def test_a_corrupt_checkpoint_names_the_failure_without_torchs_advice(tmp_path):
+    from asyncnav.checkpoint import load_checkpoint
+
+    path = tmp_path / "torn.pt"
+    path.write_bytes(b"PK\x03\x04 not a whole zip archive")
+    with pytest.raises(CheckpointError, match=r"torn\.pt is not a readable asyncnav checkpoint"):
+        load_checkpoint(path)
+    with pytest.raises(CheckpointError) as refused:
+        load_checkpoint(path)
+    assert "weights_only" not in str(refused.value)

@@ -448,3 +448,34 @@ class ShieldKernel:
     ) -> tuple[_F32, npt.NDArray[np.bool_]]:
         """(safe actions (N, 3), overridden (N,)) for actions (N, 3), images
         (N, 1, n_phi, n_theta), states (N, STATE_DIM) and aois (N,)."""
+
+def fuse_frame(
+    log_odds: npt.NDArray[np.float64],
+    ends: npt.NDArray[np.float64],
+    returns: npt.NDArray[np.bool_],
+    level: npt.NDArray[np.bool_],
+    position: Sequence[float],
+    *,
+    origin: Sequence[float],
+    cell: float,
+    ground_cut: float,
+    hit_depth: float,
+    carve_dz: float,
+    carve_margin: float,
+    hit: float,
+    miss: float,
+    bounds: tuple[float, float],
+) -> None:
+    """Fuse one LiDAR frame into a 2-D log-odds grid (H, W) float64, C-contiguous, in place
+    (row i, column j centred at origin + cell (j, i), m). ends (K, 3) float64: the world end
+    points of the frame's pixels seen from position (3,); returns (K,): returns above the
+    ground (their cells, and up to hit_depth m behind them, gain ``hit``); level (K,): the
+    rays whose cells, sampled every half cell up to carve_margin m short of their end and
+    within carve_dz m of the sensor's height, gain ``miss``; once per cell and frame, clipped
+    to bounds. See asyncnav.pilots.mapping."""
+
+def grid_cost_to_go(cost: npt.NDArray[np.float64], cell: float, goal: int) -> npt.NDArray[np.int64]:
+    """The next cell (H * W,) towards the flat cell index ``goal`` of every cell of a
+    per-metre cost grid (H, W) float64 (>= 0) of square cells of ``cell`` m, by Dijkstra on
+    8 neighbours (a step costs its length times the mean of its cells' costs); -9999 at the
+    goal and where it cannot be reached."""

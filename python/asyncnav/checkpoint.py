@@ -58,7 +58,12 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     try:
         wrapper = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # torch raises many types for a bad file
-        raise CheckpointError(f"{path} is not a readable asyncnav checkpoint: {e}") from e
+        # torch's own message advises weights_only=False, which would run code from the file:
+        # name only the kind of failure (the cause stays chained).
+        raise CheckpointError(
+            f"{path} is not a readable asyncnav checkpoint (torch could not unpickle it: "
+            f"{type(e).__name__}); is it a file asyncnav wrote, and complete?"
+        ) from e
     if not isinstance(wrapper, dict) or wrapper.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not an {FORMAT} file")
     payload = wrapper.get("payload")

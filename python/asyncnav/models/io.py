@@ -104,17 +104,19 @@ def _unreadable(path: Path, error: CheckpointError) -> str:
     cause = error.__cause__
     if cause is None:  # the reader's own checks, whose message names the file
         return "it " + str(error).removeprefix(f"{path} ")
+    with open(path, "rb") as f:
+        zip_magic = f.read(4) == b"PK\x03\x04"
+    # The format first: some torch versions report any file that is no archive as a pickle
+    # they refused.
+    if not zip_magic:
+        return "it is not a torch file (a file of another format, or damaged)"
+    if not zipfile.is_zipfile(path):
+        return "it is cut short or damaged (an incomplete archive)"
     if isinstance(cause, pickle.UnpicklingError):
         return (
             "it holds pickled Python objects (such as a whole pickled model), which asyncnav "
             "does not load: its files hold weights only, and loading one runs no code"
         )
-    with open(path, "rb") as f:
-        zip_magic = f.read(4) == b"PK\x03\x04"
-    if zip_magic and not zipfile.is_zipfile(path):
-        return "it is cut short or damaged (an incomplete archive)"
-    if not zip_magic:
-        return "it is not a torch file (a file of another format, or damaged)"
     return "torch cannot read it (damaged, or a torch file of another kind)"
 
 
