@@ -98,6 +98,37 @@ def test_a_failing_worker_raises_its_error_in_the_caller():
         evaluate(FailingPilot(), trials=4, num_envs=4, workers=2, **SHORT)
 
 
+def test_a_worker_told_to_stop_stops():
+    from asyncnav.evaluation.trials import TrialsStopped, fly_trials
+
+    kwargs = {"density": 0.2, "v_des": 2.5, "path_length": 6.0}
+    asked = []
+    with pytest.raises(TrialsStopped, match="0 of 4"):
+        fly_trials(
+            GapFollower(),
+            trials=4,
+            first=0,
+            stride=1,
+            num_envs=2,
+            seed=1,
+            env_kwargs=kwargs,
+            stopped=lambda: asked.append(1) or True,
+        )
+    assert asked == [1]
+
+
+def test_the_shield_counts_the_control_steps_of_the_scored_trials_only():
+    from asyncnav.pilots import ShieldedPilot
+    from asyncnav.safety import SafetyShield
+
+    # 2 envs for 5 trials: envs fly on past the last trial, and every trial but the first
+    # two begins after an autoreset step whose action the env drops.
+    results = evaluate_trials(
+        ShieldedPilot(GapFollower(), SafetyShield()), trials=5, num_envs=2, **SHORT
+    )
+    assert results.shield_steps == results.env_steps
+
+
 def test_bad_arguments_are_refused_before_flying():
     for bad, match in (
         ({"trials": 0}, "trials"),

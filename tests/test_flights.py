@@ -83,6 +83,15 @@ def test_the_record_holds_what_the_env_reported(timing):
     np.testing.assert_allclose(np.diff(record.time), record.step_dt)
 
 
+def test_a_sync_flight_is_timed_by_its_perception_period():
+    # One decision per frame at 10 Hz: a step is 0.1 s, and the flight's clock ends at the
+    # episode's duration as the env reported it (no frame is dropped by default).
+    record = record_flight(GapFollower(), seed=3, timing="sync", perception_hz=10.0, **SHORT)
+    assert record.step_dt == pytest.approx(0.1)
+    assert record.time[-1] == pytest.approx(record.duration, abs=1e-6)
+    np.testing.assert_allclose(np.diff(record.time)[:-1], 0.1)
+
+
 def test_the_aoi_grows_by_one_step_and_resets_exactly_where_a_frame_arrived(short_async):
     r = short_async
     dt = r.step_dt

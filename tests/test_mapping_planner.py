@@ -219,6 +219,14 @@ def _wrapped(env: ForestNavVectorEnv):
         def new_frame(self):
             return env.new_frame
 
+        @property
+        def episode_id(self):
+            return env.episode_id
+
+        @property
+        def step_dt(self):
+            return env.step_dt
+
     return Env()
 
 
@@ -239,6 +247,35 @@ def test_it_flies_short_episodes_without_the_true_world_and_forgets_each_map():
     # Env 0's map was replaced once per new episode, never otherwise.
     replaced = sum(a is not b for a, b in zip(maps, maps[1:], strict=False))
     assert replaced in (ended[0], ended[0] - 1)
+
+
+def test_episodes_that_share_their_start_and_goal_each_get_a_new_map():
+    # lateral = 0: every episode flies from (0, 0) to (path_length, 0).
+    env = ForestNavVectorEnv(1, seed=3, v_des=2.0, density=0.2, path_length=4.0, lateral=0.0)
+    obs, _ = env.reset(seed=3)
+    planner, episodes, maps = MappingPlanner(), [], []
+    for _ in range(600):
+        actions = planner.act(obs, _wrapped(env))
+        episodes.append(int(env.episode_id[0]))
+        maps.append(planner._maps[0])
+        obs, *_ = env.step(actions)
+    env.close()
+    assert len(set(episodes)) >= 2
+    for k in range(1, len(maps)):
+        assert (maps[k] is maps[k - 1]) == (episodes[k] == episodes[k - 1]), k
+
+
+def test_its_clock_runs_at_the_envs_step_in_sync_timing():
+    # A sync step lasts one perception period (0.1 s at 10 Hz), ten control periods: the
+    # planner's clock (and with it the pose it places a frame with) must advance as much.
+    env = ForestNavVectorEnv(1, seed=4, timing="sync", perception_hz=10.0, v_des=2.0)
+    obs, _ = env.reset(seed=4)
+    planner = MappingPlanner()
+    for _ in range(5):
+        obs, *_ = env.step(planner.act(obs, _wrapped(env)))
+    env.close()
+    assert env.step_dt == pytest.approx(0.1)
+    assert planner._maps[0].t == pytest.approx(0.5)
 
 
 def test_it_is_the_scripted_pilot_named_mapping():

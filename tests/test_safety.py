@@ -276,3 +276,12 @@ def test_the_shield_cuts_the_pretrained_policys_collisions():
     assert_the_shield_helps(plain, shielded)
     # A competent policy needs the shield seldom.
     assert shielded["shield_rate"] < 0.3
+
+
+def test_a_shielded_pilot_that_has_flown_still_travels_to_a_worker():
+    from asyncnav.pilots import GapFollower, ShieldedPilot
+
+    pilot = ShieldedPilot(GapFollower(), SafetyShield())
+    here = evaluate(pilot, trials=4, seed=2, num_envs=4, path_length=4.0)
+    copy = pickle.loads(pickle.dumps(pilot))  # bound to a local env by the flight above
+    assert evaluate(copy, trials=4, seed=2, num_envs=4, path_length=4.0) == here

@@ -101,7 +101,7 @@ def _add_scale_flags(p: argparse.ArgumentParser) -> None:
         type=int,
         help="processes that fly the trials, one core each (default: one per available core "
         "when there are enough trials to pay for starting them, else 1); with --ray, the "
-        "number of Ray tasks",
+        "number of Ray tasks (default: one per CPU of the cluster)",
     )
     p.add_argument(
         "--num-envs",
@@ -485,9 +485,13 @@ def _scale(args: argparse.Namespace, trials: int) -> dict:
         if value is not None and value < 1:
             raise ValueError(f"{flag} must be >= 1, got {value}")
     workers = args.workers
-    if workers is None:
+    if workers is None and args.ray is not None:
+        from asyncnav.workers import ray_cpus
+
+        workers = min(trials, ray_cpus(args.ray))  # a task per CPU of the cluster
+    elif workers is None:
         # Starting a worker costs seconds (importing torch): worth it from a few hundred trials.
-        workers = available_cores() if args.ray is None and trials >= 200 else 1
+        workers = available_cores() if trials >= 200 else 1
     return {
         "workers": workers,
         "num_envs": args.num_envs,

@@ -139,14 +139,26 @@ class _StopFlag:
         return self.flag
 
 
+def _connect(address: str):
+    """The ray module, connected to the cluster at ``address`` ("local": one started here)."""
+    ray = require_ray("--ray")
+    if not ray.is_initialized():
+        ray.init(address=None if address == "local" else address, log_to_driver=False)
+    return ray
+
+
+def ray_cpus(address: str) -> int:
+    """CPUs of the Ray cluster at ``address`` (connecting to it): the number of one-CPU tasks
+    that run at once there."""
+    return max(1, int(_connect(address).cluster_resources().get("CPU", 1)))
+
+
 def _run_ray(
     fn: Callable, calls: Sequence[tuple], address: str, receive: Callable[[Any], None] | None
 ) -> list[Any]:
-    ray = require_ray("--ray")
+    ray = _connect(address)
     from ray.util.queue import Empty, Queue
 
-    if not ray.is_initialized():
-        ray.init(address=None if address == "local" else address, log_to_driver=False)
     items = Queue()
     stop = ray.remote(_StopFlag).remote()
     channel = Channel(items, stop, ray_stop=True)

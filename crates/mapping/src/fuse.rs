@@ -38,10 +38,17 @@ impl FuseParams {
                 "parameters must be finite, got {self:?}"
             )));
         }
-        if self.hit_depth < 0.0 || self.carve_dz < 0.0 {
+        if self.hit_depth < 0.0 || self.carve_dz < 0.0 || self.carve_margin < 0.0 {
+            // A negative margin would clear cells beyond a return, inside the obstacle.
             return Err(MappingError::InvalidParams(format!(
-                "hit_depth and carve_dz must be >= 0 m, got {} and {}",
-                self.hit_depth, self.carve_dz
+                "hit_depth, carve_dz and carve_margin must be >= 0 m, got {}, {} and {}",
+                self.hit_depth, self.carve_dz, self.carve_margin
+            )));
+        }
+        if self.hit < 0.0 || self.miss > 0.0 {
+            return Err(MappingError::InvalidParams(format!(
+                "hit must be >= 0 and miss <= 0 (log-odds), got {} and {}",
+                self.hit, self.miss
             )));
         }
         if self.bounds.0 > self.bounds.1 {

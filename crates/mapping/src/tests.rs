@@ -236,6 +236,42 @@ fn bad_frames_are_refused() {
             ..
         })
     ));
+    for bad in [
+        FuseParams {
+            carve_margin: -0.1,
+            ..params()
+        },
+        FuseParams {
+            hit: -1.0,
+            ..params()
+        },
+        FuseParams {
+            miss: 0.4,
+            ..params()
+        },
+        FuseParams {
+            bounds: (1.0, -1.0),
+            ..params()
+        },
+        FuseParams {
+            ground_cut: f64::NAN,
+            ..params()
+        },
+    ] {
+        let refused = fuse_frame(
+            &mut log_odds,
+            &grid,
+            [0.0; 3],
+            &[[0.0; 3]],
+            &[true],
+            &[true],
+            &bad,
+        );
+        assert!(
+            matches!(refused, Err(MappingError::InvalidParams(_))),
+            "{bad:?}"
+        );
+    }
     assert!(Grid2::new([0.0, 0.0], 0.0, 1, 5).is_err());
     assert!(Grid2::new([0.0, 0.0], 0.1, 0, 5).is_err());
 }

@@ -15,6 +15,7 @@ velocity command in the heading frame (x forward, y left, rotated by yaw only; z
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -206,6 +207,8 @@ class ForestNavVectorEnv(VectorEnv):
         self._trace = _Trace()
         self._last_obs: dict[str, np.ndarray] | None = None
         self._new_frame = np.ones(num_envs, dtype=bool)
+        self._episode_id = np.zeros(num_envs, dtype=np.int64)
+        self._step_dt = _nominal_step_dt(self._batch.control_dt, kwargs)
 
     def _observation(self) -> dict[str, np.ndarray]:
         image, state, aoi = self._batch.observation()
@@ -217,6 +220,7 @@ class ForestNavVectorEnv(VectorEnv):
         self._batch.reset(seed)
         info = _info(self._batch)
         self._new_frame = info["new_frame"]  # all True: every env shows its first frame
+        self._episode_id = np.asarray(info["episode_id"], dtype=np.int64)
         self._trace.restart(info["position"][0])
         return self._observation(), info
 
@@ -235,6 +239,7 @@ class ForestNavVectorEnv(VectorEnv):
         reward, terminated, truncated = self._batch.transition()
         info = _info(self._batch)
         self._new_frame = info["new_frame"]
+        self._episode_id = np.asarray(info["episode_id"], dtype=np.int64)
         self._trace.add(info["position"][0])
         return self._observation(), reward, terminated, truncated, info
 
@@ -255,6 +260,34 @@ class ForestNavVectorEnv(VectorEnv):
         step's ``info["new_frame"]``. A pilot that keeps a feature per frame
         (:class:`~asyncnav.pilots.LearnedPilot`) re-computes it only for these envs."""
         return self._new_frame.copy()
+
+    @property
+    def episode_id(self) -> np.ndarray:
+        """(N,) int64, a copy: the id of each env's current episode (``info["episode_id"]``
+        of the latest reset or step: the trial it flies with ``trial_streams``, else the
+        env's episode count). A pilot that keeps state per episode sees a new one here."""
+        return self._episode_id.copy()
+
+    @property
+    def step_dt(self) -> float:
+        """Seconds one :meth:`step` advances an env, nominally: the control period in ideal
+        and async timing; in sync timing the perception period rounded to control ticks (a
+        step that waits past a dropped frame lasts one period longer)."""
+        return self._step_dt
+
+    @property
+    def radii(self) -> tuple[float, float]:
+        """(vehicle, goal) radius, m."""
+        return self._radii
+
+
+def _nominal_step_dt(control_dt: float, kwargs: Mapping[str, Any]) -> float:
+    """:attr:`ForestNavVectorEnv.step_dt` of a batch built from ``kwargs``."""
+    timing = kwargs.get("timing") or NAV_DEFAULTS["timing"]
+    if timing != "sync":
+        return float(control_dt)
+    hz = float(kwargs.get("perception_hz") or NAV_DEFAULTS["perception_hz"])
+    return float(control_dt) * max(1, round(1.0 / (hz * control_dt)))
 
 
 class ForestNavEnv(gym.Env):

@@ -6,13 +6,13 @@ x along the path drawn to the right, y (left) drawn up.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 
+from asyncnav.files import write_atomically
 from asyncnav.spec import NAV_DEFAULTS
 
 BACKGROUND = (245, 245, 240)
@@ -122,19 +122,6 @@ def render_topdown(
     return canvas.image
 
 
-def _replace_atomically(path: Path, write) -> Path:
-    """Call ``write(tmp)`` on a sibling temporary file, then move it to ``path``: a failure
-    leaves no half-written picture behind."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.partial")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
-
-
 def _rgb(image: npt.ArrayLike, what: str) -> np.ndarray:
     """``image`` as (H, W, 3) uint8; ValueError naming ``what`` otherwise."""
     array = np.asarray(image)
@@ -148,7 +135,7 @@ def write_png(image: npt.ArrayLike, path: str | Path) -> Path:
     from PIL import Image
 
     picture = Image.fromarray(_rgb(image, "the picture"))
-    return _replace_atomically(Path(path), lambda tmp: picture.save(tmp, format="PNG"))
+    return write_atomically(path, lambda f: picture.save(f, format="PNG"))
 
 
 def write_gif(
@@ -177,13 +164,15 @@ def write_gif(
     images = [
         Image.fromarray(a).quantize(palette=palette, dither=Image.Dither.NONE) for a in arrays
     ]
-    step_ms = max(10, round(1000 / fps))
+    # Viewers show frames of under 20 ms for about 100 ms: 20 ms is the shortest that plays
+    # at its own pace.
+    step_ms = max(20, round(1000 / fps))
     durations = [step_ms] * len(images)
     durations[-1] += round(1000 * hold_last_s)
 
-    def save(tmp: Path) -> None:
+    def save(f) -> None:
         images[0].save(
-            tmp,
+            f,
             format="GIF",
             save_all=True,
             append_images=images[1:],
@@ -191,4 +180,4 @@ def write_gif(
             loop=0,
         )
 
-    return _replace_atomically(Path(path), save)
+    return write_atomically(path, save)

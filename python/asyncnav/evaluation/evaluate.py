@@ -22,6 +22,20 @@ from asyncnav.spec import NAV_DEFAULTS, TABLE_I_SPEED
 DEFAULT_EVAL_ENVS = 256
 
 
+def eval_env_kwargs(
+    *, timing: str, perception_hz: float, density: float, speed: float, **env_kwargs: Any
+) -> dict[str, Any]:
+    """The :class:`~asyncnav.envs.nav.ForestNavVectorEnv` keywords of an evaluation's setting:
+    ``density`` prisms per m^2, the fixed desired speed ``speed`` m/s, the timing."""
+    return {
+        "timing": timing,
+        "perception_hz": perception_hz,
+        "density": density,
+        "v_des": float(speed),
+        **env_kwargs,
+    }
+
+
 def make_eval_env(
     num_envs: int,
     *,
@@ -32,16 +46,16 @@ def make_eval_env(
     speed: float,
     **env_kwargs: Any,
 ) -> ForestNavVectorEnv:
-    """The vector env an evaluation flies: ``num_envs`` envs of the worlds of ``seed`` at
-    ``density`` (prisms per m^2) and the fixed desired speed ``speed`` (m/s)."""
+    """``num_envs`` envs of an evaluation's setting (:func:`eval_env_kwargs`) on the worlds of
+    ``seed``, each env drawing its own episodes (seed, env, episode). :func:`evaluate` flies
+    numbered trials instead (``trial_streams``): pass ``trial_streams=(0, 1)`` for its worlds
+    in the order of its trials."""
     return ForestNavVectorEnv(
         num_envs,
         seed=seed,
-        timing=timing,
-        perception_hz=perception_hz,
-        density=density,
-        v_des=float(speed),
-        **env_kwargs,
+        **eval_env_kwargs(
+            timing=timing, perception_hz=perception_hz, density=density, speed=speed, **env_kwargs
+        ),
     )
 
 
@@ -83,13 +97,9 @@ def evaluate_trials(
                 "or the unshielded pilot with shield=..."
             )
         pilot = ShieldedPilot(pilot, shield)
-    env_kwargs = {
-        "timing": timing,
-        "perception_hz": perception_hz,
-        "density": density,
-        "v_des": float(speed),
-        **env_kwargs,
-    }
+    env_kwargs = eval_env_kwargs(
+        timing=timing, perception_hz=perception_hz, density=density, speed=speed, **env_kwargs
+    )
     parts = shards(trials, num_envs or DEFAULT_EVAL_ENVS, workers, seed, env_kwargs)
     if progress is None:
         progress = sys.stderr.isatty()
@@ -152,5 +162,5 @@ def evaluate(
         progress=progress,
         **env_kwargs,
     )
-    shielded = shield is not None or isinstance(as_pilot(policy), ShieldedPilot)
+    shielded = shield is not None or isinstance(policy, ShieldedPilot)
     return results.summary(shielded=shielded)

@@ -122,19 +122,12 @@ def record_flight(pilot: Pilot | Any, seed: int = 0, **env_kwargs: Any) -> Fligh
         start, goal = (np.asarray(p, dtype=np.float64) for p in batch_env.start_goal(0))
         half = batch_env.flight_half_width
         boxes = np.asarray(batch_env.boxes(0), dtype=np.float64).reshape(-1, 7)
-        step_dt = float(batch_env.control_dt)
+        # A sync step waits for the next frame: the perception period, snapped to control ticks.
+        step_dt = env.vector.step_dt
+        vehicle_radius, goal_radius = env.vector.radii
     finally:
         env.close()
-    # The radii the env flies with (the batch does not report them).
-    vehicle_radius, goal_radius = (
-        float(NAV_DEFAULTS[k] if env_kwargs.get(k) is None else env_kwargs[k])
-        for k in ("vehicle_radius", "goal_radius")
-    )
     timing = str(env_kwargs.get("timing") or NAV_DEFAULTS["timing"])
-    if timing == "sync":
-        # A step waits for the next frame: the perception period, snapped to control ticks.
-        hz = float(env_kwargs.get("perception_hz") or NAV_DEFAULTS["perception_hz"])
-        step_dt *= max(1, round(1.0 / (hz * step_dt)))
     steps = len(rows) - 1
     duration = float(info["duration"])
     cols = {k: np.stack([r[k] for r in rows]) for k in rows[0]}

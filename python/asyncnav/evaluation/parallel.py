@@ -54,8 +54,13 @@ def shards(
     ]
 
 
-def fly_shard(pilot: Pilot, shard: Shard, report: Callable[[int], None] | None) -> TrialResults:
-    """Fly one shard with ``pilot`` in this process."""
+def fly_shard(
+    pilot: Pilot,
+    shard: Shard,
+    report: Callable[[int], None] | None,
+    stopped: Callable[[], bool] | None = None,
+) -> TrialResults:
+    """Fly one shard with ``pilot`` in this process (:func:`fly_trials`)."""
     return fly_trials(
         pilot,
         trials=shard.trials,
@@ -65,6 +70,7 @@ def fly_shard(pilot: Pilot, shard: Shard, report: Callable[[int], None] | None) 
         seed=shard.seed,
         env_kwargs=shard.env_kwargs,
         report=report,
+        stopped=stopped,
     )
 
 
@@ -81,8 +87,9 @@ def portable(pilot: Pilot) -> bytes:
 
 
 def _fly_pickled(blob: bytes, shard: Shard, channel: Channel) -> TrialResults:
-    """A worker's task: fly ``shard`` with the pickled pilot, counting ended trials back."""
-    return fly_shard(pickle.loads(blob), shard, channel.put)
+    """A worker's task: fly ``shard`` with the pickled pilot, counting ended trials back, and
+    stop when the run failed in another worker."""
+    return fly_shard(pickle.loads(blob), shard, channel.put, channel.stopped)
 
 
 def run_shards(

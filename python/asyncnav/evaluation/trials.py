@@ -106,6 +106,15 @@ class TrialResults:
         return int(np.rint(self.duration / CONTROL_DT).sum())
 
 
+#: Steps between two questions to ``stopped`` in :func:`fly_trials` (one costs a message to
+#: the caller's process; 100 steps of a batch take about a second).
+STOP_POLL_STEPS = 100
+
+
+class TrialsStopped(RuntimeError):
+    """:func:`fly_trials` was told to stop before its trials were flown."""
+
+
 def trials_of_part(first: int, stride: int, trials: int) -> int:
     """How many of the trials 0 .. ``trials`` - 1 are first, first + stride, ...."""
     return max(0, -(-(trials - first) // stride))
@@ -121,10 +130,14 @@ def fly_trials(
     seed: int,
     env_kwargs: dict[str, Any],
     report: Callable[[int], None] | None = None,
+    stopped: Callable[[], bool] | None = None,
 ) -> TrialResults:
     """Fly the trials first, first + stride, ... below ``trials`` with ``pilot`` on (at most)
-    ``num_envs`` envs of a :class:`~asyncnav.envs.nav.ForestNavVectorEnv` (``env_kwargs``),
-    module docstring. ``report(n)`` is called with the number of trials each step ended."""
+    ``num_envs`` envs of a :class:`~asyncnav.envs.nav.ForestNavVectorEnv` (``env_kwargs``)
+    whose episodes are those trials in turn (``trial_streams``; see the module docstring).
+    ``report(n)`` is called with the number of trials each step ended; ``stopped()`` is asked
+    every :data:`STOP_POLL_STEPS` steps, and :class:`TrialsStopped` raised when it says so
+    (a worker whose run failed elsewhere)."""
     if not 0 <= first < stride:
         raise ValueError(f"first must lie in [0, stride = {stride}), got {first}")
     if num_envs < 1:
@@ -136,18 +149,24 @@ def fly_trials(
     shielded = pilot if isinstance(pilot, ShieldedPilot) else None
     env = ForestNavVectorEnv(num_envs, seed=seed, trial_streams=(first, stride), **env_kwargs)
     records = {k: np.zeros(count) for k in ("trial", *RECORDS)}
-    filled = steps = overridden = 0
+    filled = steps = overridden = taken = 0
     try:
         obs, info = env.reset(seed=seed)
         pilot.reset()
+        ended_before = np.zeros(num_envs, dtype=bool)
         while filled < count:
+            if stopped is not None and taken % STOP_POLL_STEPS == 0 and stopped():
+                raise TrialsStopped(f"stopped after {filled} of {count} trials")
             action = pilot.act(obs, env)
             if shielded is not None:
-                # Only the steps of scored trials count (an env past the last one flies on).
-                scored = info["episode_id"] < trials
+                # Only the steps of scored trials count: not an env past the last one, nor
+                # the step after an episode ended, whose action the autoreset drops.
+                scored = (info["episode_id"] < trials) & ~ended_before
                 steps += int(scored.sum())
                 overridden += int((shielded.last_overridden & scored).sum())
             obs, _, term, trunc, info = env.step(action)
+            taken += 1
+            ended_before = term | trunc
             ended = 0
             for k in np.flatnonzero(term | trunc):
                 trial = int(info["episode_id"][k])  # the trial that ended (reset next step)

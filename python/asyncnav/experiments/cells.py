@@ -1,10 +1,11 @@
 """Flying one cell (a model at a condition) and keeping its result on disk.
 
 A cell's file, ``DIR/cells/<model>/<condition>.json``, holds what every trial ended with and
-the provenance of the run: the policy file's SHA-256, the LiDAR, the seed, the trials, the
-timing and the package version. A cell whose file records the same provenance is read back,
-not flown again, so a stopped experiment resumes where it stopped; a cell whose policy file,
-seed, LiDAR, trial count or package version changed is flown again. Files are written whole
+the provenance of the run: the policy file's SHA-256 (a scripted pilot's parameters), the
+LiDAR, the seed, the trials, the timing, the env's defaults and the package version. A cell
+whose file records the same provenance is read back, not flown again, so a stopped experiment
+resumes where it stopped; a cell whose policy file, planner parameters, seed, LiDAR, trial
+count, env defaults or package version changed is flown again. Files are written whole
 (to a temporary name, then renamed), so a stop never leaves half a result.
 """
 
@@ -13,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -22,7 +22,9 @@ import asyncnav
 from asyncnav.evaluation.evaluate import evaluate_trials
 from asyncnav.evaluation.trials import TrialResults
 from asyncnav.experiments.conditions import Condition, Model
+from asyncnav.files import write_text_atomically
 from asyncnav.pilots import SCRIPTED, Pilot
+from asyncnav.spec import NAV_DEFAULTS
 
 
 def policy_checksum(source: str) -> str | None:
@@ -51,15 +53,26 @@ class CellRun:
     ray_address: str | None = None
 
 
-def provenance(model: Model, condition: Condition, run: CellRun, checksum: str | None) -> dict:
-    """What a cell's result depends on; a cached cell is reused only if this matches."""
+def pilot_identity(source: str, pilot: Pilot) -> dict:
+    """What a pilot's flights depend on: the SHA-256 of its policy file, or for a scripted
+    pilot its parameters (the dataclass's repr), so that a changed default is flown again."""
+    if source in SCRIPTED:
+        return {"policy_sha256": None, "scripted": repr(pilot)}
+    return {"policy_sha256": policy_checksum(source), "scripted": None}
+
+
+def provenance(model: Model, condition: Condition, run: CellRun, identity: dict) -> dict:
+    """What a cell's result depends on; a cached cell is reused only if this matches.
+    ``identity``: :func:`pilot_identity`. The env's defaults are part of it (JSON's view of
+    them, as the file holds it)."""
     timing, rate = model.timing_at(condition)
     return {
         "model": dataclasses.asdict(model),
         "condition": dataclasses.asdict(condition),
         "timing": timing,
         "perception_hz": rate,
-        "policy_sha256": checksum,
+        **identity,
+        "env_defaults": json.loads(json.dumps(dict(NAV_DEFAULTS))),
         "seed": run.seed,
         "trials": run.trials,
         "lidar": run.lidar,
@@ -71,17 +84,9 @@ def cell_path(out: Path, model: Model, condition: Condition) -> Path:
     return out / "cells" / model.key / f"{condition.key}.json"
 
 
-def write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` whole: a temporary file renamed over it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def write_json(path: Path, data: Any) -> None:
     """Write ``data`` as JSON to ``path`` whole."""
-    write_text(path, json.dumps(data, indent=1))
+    write_text_atomically(path, json.dumps(data, indent=1))
 
 
 def cached(path: Path, expected: dict) -> dict | None:
@@ -102,12 +107,13 @@ def fly_cell(
     condition: Condition,
     run: CellRun,
     out: Path,
-    checksum: str | None,
+    identity: dict,
     progress: bool,
 ) -> tuple[dict, bool]:
     """The cell's record (provenance, summary, per-trial results, wall_s, env_steps), read
-    from ``out`` when cached or flown and stored; and whether it was flown."""
-    expected = provenance(model, condition, run, checksum)
+    from ``out`` when cached or flown and stored; and whether it was flown. ``identity``:
+    :func:`pilot_identity` of ``pilot``."""
+    expected = provenance(model, condition, run, identity)
     path = cell_path(out, model, condition)
     hit = cached(path, expected)
     if hit is not None:

@@ -86,6 +86,11 @@ class Model:
         return Condition(density, speed, HIGH_RATE_HZ if self.ideal_only else LOW_RATE_HZ)
 
 
+def oracle_marked(label: str, oracle: bool, mark: str = "(oracle)") -> str:
+    """``label`` with ``mark`` added for an oracle row, unless the label says so already."""
+    return f"{label} {mark}" if oracle and "oracle" not in label.lower() else label
+
+
 @dataclass(frozen=True)
 class Experiment:
     """A named experiment: its ``conditions`` for a model (:meth:`conditions_for`), the
@@ -126,9 +131,9 @@ EXPERIMENTS: dict[str, Experiment] = {
 
 #: The scripted rows, with one label each so that their cached cells are shared between
 #: experiments. Table I flies both; Fig. 4 the oracle only, as a reference line beside the
-#: paper's four models (the mapping planner flies tens of times slower than the simulator, so
-#: its 11 sweep points would triple ``experiment all``; ``--model`` picks the lines, it among
-#: them).
+#: paper's four models: the mapping planner flies about 15 times slower than the learned
+#: policy, and its 11 sweep points would triple ``experiment all`` (``--model`` picks the
+#: lines, it among them).
 MAPPING_PLANNER = Model("Mapping planner (EGO-Planner-v2 class)", "mapping")
 ORACLE = Model("Privileged planner (oracle)", "planner", oracle=True)
 

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from asyncnav.experiments.conditions import Experiment
+from asyncnav.experiments.conditions import Experiment, oracle_marked
+from asyncnav.files import write_atomically
 
 _X_LABELS = {"speed": "desired speed (m/s)", "density": "obstacle density (1/m$^2$)"}
 
@@ -36,7 +37,7 @@ def sweep_figure(experiment: Experiment, rows: Sequence[dict], path: Path) -> Pa
         x = np.array([r[experiment.x] for r in mine])
         style = "--" if mine[0]["oracle"] else "-"
         color = f"C{k}"
-        label = f"{model} (oracle)" if mine[0]["oracle"] and "oracle" not in model else model
+        label = oracle_marked(model, mine[0]["oracle"])
         top.plot(x, [100 * r["success"] for r in mine], style, marker="o", color=color, label=label)
         top.fill_between(
             x,
@@ -62,8 +63,7 @@ def sweep_figure(experiment: Experiment, rows: Sequence[dict], path: Path) -> Pa
     bottom.set_xlabel(_X_LABELS[experiment.x])
     bottom.grid(alpha=0.3)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    write_atomically(path, lambda f: fig.savefig(f, format="png", dpi=120))
     plt.close(fig)
     return path
 
@@ -83,7 +83,7 @@ def table_figure(experiment: Experiment, loss_rows: Sequence[dict], path: Path) 
     for k, r in enumerate(loss_rows):
         top = 100 * max(r["success_high_ci"][1], r["success_low_ci"][1])
         ax.text(k, min(top + 2, 103), f"loss {r['loss_points']:.1f} pts", ha="center", fontsize=8)
-    names = [f"{r['model']}\n(oracle)" if r["oracle"] else r["model"] for r in loss_rows]
+    names = [oracle_marked(r["model"], r["oracle"]) for r in loss_rows]
     ax.set_xticks(x, [n.replace(" (", "\n(", 1) for n in names], fontsize=8)
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(0, 108)
@@ -91,7 +91,6 @@ def table_figure(experiment: Experiment, loss_rows: Sequence[dict], path: Path) 
     ax.legend(loc="lower right", fontsize=8)
     ax.set_title(experiment.title, fontsize=10)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    write_atomically(path, lambda f: fig.savefig(f, format="png", dpi=120))
     plt.close(fig)
     return path

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from asyncnav.experiments.cells import results_of, write_json, write_text
-from asyncnav.experiments.conditions import Experiment
+from asyncnav.experiments.cells import results_of, write_json
+from asyncnav.experiments.conditions import Experiment, oracle_marked
 from asyncnav.experiments.stats import (
     CONFIDENCE,
     mcnemar_test,
@@ -20,6 +20,7 @@ from asyncnav.experiments.stats import (
     two_proportion_test,
     wilson_interval,
 )
+from asyncnav.files import write_text_atomically
 from asyncnav.spec import Outcome
 
 #: The columns of results.csv, in order.
@@ -190,7 +191,7 @@ def markdown(experiment: Experiment, rows: Sequence[dict], notes: Sequence[str])
             "|---|---|---|---|---|---|",
         ]
         for t in performance_loss(rows):
-            name = f"{t['model']} *(oracle)*" if t["oracle"] else t["model"]
+            name = oracle_marked(t["model"], t["oracle"], "*(oracle)*")
             lines.append(
                 f"| {name} | {_pct(t['success_high'])} {_ci(*t['success_high_ci'])} "
                 f"| {_pct(t['success_low'])} {_ci(*t['success_low_ci'])} "
@@ -204,7 +205,7 @@ def markdown(experiment: Experiment, rows: Sequence[dict], notes: Sequence[str])
             "|---|---|---|---|---|---|---|---|---|",
         ]
         for r in sorted(rows, key=lambda r: (r["model"], r[experiment.x])):
-            name = f"{r['model']} *(oracle)*" if r["oracle"] else r["model"]
+            name = oracle_marked(r["model"], r["oracle"], "*(oracle)*")
             lines.append(
                 f"| {name} | {r[experiment.x]:g} | {r['perception_hz']:g} Hz {r['timing']} "
                 f"| {_pct(r['success'])} {_ci(r['success_low'], r['success_high'])} "
@@ -222,7 +223,7 @@ def write_csv(path: Path, rows: Sequence[dict], columns: Sequence[str]) -> None:
     writer = csv.DictWriter(buffer, fieldnames=list(columns), extrasaction="ignore")
     writer.writeheader()
     writer.writerows(rows)
-    write_text(path, buffer.getvalue())
+    write_text_atomically(path, buffer.getvalue())
 
 
 def write_report(
@@ -249,5 +250,5 @@ def write_report(
         write_csv(paths["significance"], tests, list(tests[0]))
     else:
         paths.pop("significance")
-    write_text(paths["markdown"], markdown(experiment, rows, notes))
+    write_text_atomically(paths["markdown"], markdown(experiment, rows, notes))
     return paths

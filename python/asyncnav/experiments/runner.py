@@ -7,10 +7,11 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from asyncnav.experiments.cells import CellRun, fly_cell, policy_checksum, write_text
+from asyncnav.experiments.cells import CellRun, fly_cell, pilot_identity
 from asyncnav.experiments.conditions import EXPERIMENTS, Model, default_models
 from asyncnav.experiments.plots import sweep_figure, table_figure
 from asyncnav.experiments.report import performance_loss, row, write_report
+from asyncnav.files import write_text_atomically
 from asyncnav.pilots import make_pilot
 
 
@@ -49,6 +50,7 @@ def run_experiments(
             chosen, notes = list(models), []
         else:
             chosen, notes = default_models(exp_name, set(shipped_policies()))
+        _check_distinct(chosen)
         plan.append((EXPERIMENTS[exp_name], chosen, notes))
     cells = sum(len(exp.conditions_for(m)) for exp, chosen, _ in plan for m in chosen)
     from tqdm import tqdm
@@ -56,7 +58,7 @@ def run_experiments(
     bar = tqdm(total=cells, desc="cells", unit="cell", disable=not progress)
     say = bar.write if progress else log
     pilots: dict[Model, object] = {}
-    checksums: dict[str, str | None] = {}
+    identities: dict[Model, dict] = {}
     written: dict[str, dict[str, Path]] = {}
     summary = ["# Experiments", ""]
     done = 0
@@ -65,10 +67,10 @@ def run_experiments(
         for model in chosen:
             if model not in pilots:
                 pilots[model] = make_pilot(model.source, shield=model.shield)
-                checksums[model.source] = policy_checksum(model.source)
+                identities[model] = pilot_identity(model.source, pilots[model])
             for condition in experiment.conditions_for(model):
                 record, flown = fly_cell(
-                    pilots[model], model, condition, run, out, checksums[model.source], progress
+                    pilots[model], model, condition, run, out, identities[model], progress
                 )
                 done += 1
                 bar.update()
@@ -92,8 +94,21 @@ def run_experiments(
         summary += [paths["markdown"].read_text(), picture, ""]
         summary += _timing_lines(records)
     bar.close()
-    write_text(out / "summary.md", "\n".join(summary) + "\n")
+    write_text_atomically(out / "summary.md", "\n".join(summary) + "\n")
     return written
+
+
+def _check_distinct(models: Sequence[Model]) -> None:
+    """ValueError when two models would share a cell file (labels alike but for case and
+    punctuation): each would overwrite the other's cells."""
+    seen: dict[str, str] = {}
+    for m in models:
+        if m.key in seen:
+            raise ValueError(
+                f"models {seen[m.key]!r} and {m.label!r} would share the cell files of "
+                f"{m.key!r}: give them labels that differ in letters or digits"
+            )
+        seen[m.key] = m.label
 
 
 def _timing_lines(records: Sequence[dict]) -> list[str]:

@@ -3,18 +3,10 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
-
-def write_atomically(path: Path, write) -> None:
-    """``write(file)`` to a temporary sibling renamed over ``path``: a run stopped mid-write
-    leaves no partial file for a resumed run to trust."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        write(f)
-    os.replace(tmp, path)
+from asyncnav.files import write_atomically
 
 
 def claim_work_dir(work_dir: Path, wanted: dict[str, Any]) -> None:

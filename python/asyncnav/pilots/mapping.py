@@ -16,15 +16,17 @@ world.
   ``carve_elevation`` of the horizon, and only where they stay within ``carve_dz`` of the
   sensor's height, below every prism's top) mark the cells they cross free up to
   ``carve_margin`` short of their return, as the grid maps of those planners raycast. A cell is
-  occupied while its log-odds is above zero: one hit marks it, three misses clear it again.
+  occupied while its log-odds is above zero: one hit marks it and three misses clear a cell
+  hit once (a cell seen hit again and again saturates at 3.5 and takes nine). The fusion runs
+  in Rust (``asyncnav._core.fuse_frame``): a frame's rays cross tens of thousands of cells.
 - **Planning.** The clearance grid is the Euclidean distance transform of the occupied cells
   (:func:`map_clearance`), and the path is :meth:`GridPathPlanner.cost_to_go`'s Dijkstra from the
   goal with the clearance cost that :class:`~asyncnav.pilots.ForestPlanner` uses on the true
   world. Dijkstra, not A*: EGO-Planner and Fast-Planner seed their optimiser with an A* path
   from the vehicle, but a cost-to-go field from the goal gives every cell its way on, so the
-  tracker stays on a path wherever the vehicle drifts between two replans, and scipy's compiled
-  Dijkstra over the whole grid (about 22 000 cells) takes a few milliseconds, less than an A*
-  in Python. Unknown space is free, as those planners assume; cells never seen cost nothing
+  tracker stays on a path wherever the vehicle drifts between two replans, and the Rust
+  Dijkstra over the whole grid (about 22 000 cells, ``asyncnav._core.grid_cost_to_go``) takes
+  under 2 ms. Unknown space is free, as those planners assume; cells never seen cost nothing
   extra.
 - **Replanning** at each new frame, at most every ``replan_s`` (0.1 s: the 10 Hz of async
   perception; with 100 Hz perception every frame is fused and the plan renewed at 10 Hz, since
@@ -33,7 +35,8 @@ world.
   heading-frame velocity command towards the path look_ahead_s ahead at the state's v_des,
   slower at low clearance, divided by v_max.
 
-A new episode of an env (autoreset included) shows as a new start and goal; its map, pose
+The pilot's clock advances ``env.step_dt`` per step (the perception period in sync timing). A
+new episode of an env (autoreset included) shows as a new ``env.episode_id``; its map, pose
 history and plan are then dropped.
 """
 
@@ -86,7 +89,7 @@ def interpolate_pose(
 class _EnvMap:
     """One env's episode: its key (start and goal), log-odds grid, pose history, plan."""
 
-    key: bytes
+    key: tuple[int | None, bytes]  # (episode id, start and goal)
     goal: np.ndarray  # (3,) world
     origin: np.ndarray  # (2,) world x, y of cell (0, 0)'s centre
     log_odds: np.ndarray  # (H + 2 border, W) float64
@@ -143,18 +146,21 @@ class MappingPlanner(GridPathPlanner):
     def act(self, obs: Mapping[str, np.ndarray], env: Any) -> np.ndarray:
         """Actions (N, 3) float32 in [-1, 1] for a ForestNavVectorEnv ``env`` whose latest
         observation is ``obs`` (image, state, aoi); of the env it reads only
-        ``env.new_frame``, ``env.batch.start_goal`` and ``env.batch.control_dt``."""
+        ``env.new_frame``, ``env.episode_id``, ``env.step_dt`` (the time one step advances;
+        the batch's control period for an env without it) and ``env.batch.start_goal``."""
         batch = env.batch
         state = np.asarray(obs["state"], np.float64)
         images = np.asarray(obs["image"])
         aoi = np.asarray(obs["aoi"], np.float64).reshape(-1)
         new = frame_is_new(env, len(state))
-        dt = float(batch.control_dt)
+        episodes = getattr(env, "episode_id", None)
+        dt = float(getattr(env, "step_dt", batch.control_dt))
         commands = np.zeros((len(state), 3))
         for n in range(len(state)):
             start, goal = (np.asarray(p, np.float64) for p in batch.start_goal(n))
-            m = self._map_for(n, start, goal, dt)
-            q = state[n, STATE.quaternion]
+            episode = None if episodes is None else int(episodes[n])
+            m = self._map_for(n, episode, start, goal, dt)
+            q = state[n, STATE.quaternion].copy()
             position = goal - quaternion_matrix(q) @ state[n, STATE.goal_offset]
             m.poses.append((m.t, position, q))
             if new[n]:
@@ -182,9 +188,12 @@ class MappingPlanner(GridPathPlanner):
         origin = m.origin + self.cell * np.array([j0, m.border])
         return self.cost_to_go(clearance[m.border : m.border + rows, j0:], origin, m.goal)
 
-    def _map_for(self, n: int, start: np.ndarray, goal: np.ndarray, dt: float) -> _EnvMap:
-        """Env n's map, a clear one at a new episode (a new start and goal)."""
-        key = start.tobytes() + goal.tobytes()
+    def _map_for(
+        self, n: int, episode: int | None, start: np.ndarray, goal: np.ndarray, dt: float
+    ) -> _EnvMap:
+        """Env n's map, a clear one at a new episode (a new episode id, or a new start and
+        goal where the env has no ids): two episodes may share their start and goal."""
+        key = (episode, start.tobytes() + goal.tobytes())
         m = self._maps.get(n)
         if m is None or m.key != key:
             origin, (height, width) = self.grid_frame(start, goal)
@@ -202,9 +211,7 @@ class MappingPlanner(GridPathPlanner):
         positions = np.array([p[1] for p in m.poses])
         quaternions = np.array([p[2] for p in m.poses])
         position, q = interpolate_pose(times, positions, quaternions, measured)
-        ends, returns, level = frame_rays(
-            image, position, q, ground_cut=self.ground_cut, carve_elevation=self.carve_elevation
-        )
+        ends, returns, level = frame_rays(image, position, q, carve_elevation=self.carve_elevation)
         # The hits and the rays' sampling at half a cell, and the once-per-frame log-odds
         # update, in Rust (a frame crosses tens of thousands of cells).
         _core.fuse_frame(
@@ -231,18 +238,17 @@ def frame_rays(
     position: np.ndarray,
     quaternion: np.ndarray,
     *,
-    ground_cut: float,
     carve_elevation: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(ends (K, 3) world m, returns (K,) bool, level (K,) bool) of one pseudo-image (n_phi,
     n_theta) of :data:`~asyncnav.spec.DEFAULT_GRID` taken from ``position`` (3,) with
     attitude ``quaternion`` (4,), K = n_phi n_theta in pixel order: every pixel's end point
     along its centre direction (its return, or the sensor's range where none); which are
-    returns (range < r_max) above ``ground_cut`` m; which rays lie within ``carve_elevation``
-    rad of the horizon (they clear the cells they cross)."""
+    returns (range < r_max; the kernel leaves out the ground's); which rays lie within
+    ``carve_elevation`` rad of the horizon (they clear the cells they cross)."""
     grid = DEFAULT_GRID
     ends = scan_points_world(image, position, quaternion, r_max=np.inf)
-    returns = (image.reshape(-1) < grid.r_max) & (ends[:, 2] > ground_cut)
+    returns = image.reshape(-1) < grid.r_max
     phi = grid.phi_min + (np.arange(image.shape[0]) + 0.5) * grid.dphi
     level = np.repeat(np.abs(0.5 * np.pi - phi) <= carve_elevation, image.shape[1])
     return np.ascontiguousarray(ends, np.float64), returns, level

@@ -148,9 +148,9 @@ class GridPathPlanner:
         """Heading-frame velocity commands (N, 3) m/s as actions (N, 3) float32 in [-1, 1]."""
         return np.clip(commands / np.asarray(self.v_max), -1.0, 1.0).astype(np.float32)
 
-    def _target_cell(self, plan: _Plan, here: int, position: np.ndarray, steps: int) -> int:
-        """The cell the tracker aims at from cell ``here`` (the vehicle's, at ``position``
-        (3,)): ``steps`` cells along the plan, or the goal's if nearer."""
+    def _target_cell(self, plan: _Plan, here: int, steps: int) -> int:
+        """The cell the tracker aims at from cell ``here`` (the vehicle's): ``steps`` cells
+        along the plan, or the goal's if nearer."""
         cell = here
         for _ in range(steps):
             nxt = plan.next_cell[cell]
@@ -168,7 +168,7 @@ class GridPathPlanner:
         here = self._cell_of(plan.origin, position[:2], height, width)
         clearance = plan.clearance.ravel()[here]
         steps = round(max(1.0, self.look_ahead_s * v_des) / self.cell)
-        cell = self._target_cell(plan, here, position, steps)
+        cell = self._target_cell(plan, here, steps)
         target = plan.origin + self.cell * np.array([cell % width, cell // width])
         if cell == here:  # at the goal's cell
             target = plan.goal[:2]

@@ -35,6 +35,11 @@ class ShieldedPilot:
         self.last_overridden = None
         self.steps = self.overrides = 0
 
+    def __getstate__(self) -> dict:
+        # The env binding is a weak reference to a local env: a copy sent to a worker process
+        # binds to the env it flies there.
+        return {**self.__dict__, "_bound": None}
+
     def _shield_for(self, env: Any) -> SafetyShield:
         if self._bound is None or self._bound[0]() is not env:
             self._bound = (weakref.ref(env), self.shield.for_env(env))
