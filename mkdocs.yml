@@ -3,9 +3,11 @@ site_description: Asynchronous end-to-end learning for LiDAR quadrotor navigatio
 repo_url: https://github.com/asyncnav/asyncnav
 edit_uri: ""
 docs_dir: docs
-# Build helpers (a griffe extension) live beside the pages; they are not pages.
+# Build helpers (a griffe extension) live beside the pages; they are not pages. Each
+# experiment's table.md is also in results/summary.md, the page that shows them.
 exclude_docs: |
   _ext/
+  results/*/table.md
 
 theme:
   name: material
@@ -25,6 +27,7 @@ nav:
       - Training recipes: guide/training.md
       - The safety shield: guide/safety.md
   - Reproducing the figures: reproducing.md
+  - The paper's experiments, measured: results/summary.md
   - API reference:
       - asyncnav: api/asyncnav.md
       - asyncnav.spec: api/spec.md

@@ -156,6 +156,12 @@ def local_ray():
     ray.shutdown()
 
 
+def test_the_cluster_says_how_many_tasks_run_at_once(local_ray):
+    from asyncnav.workers import ray_cpus
+
+    assert ray_cpus("auto") == 2  # the fixture's num_cpus
+
+
 def test_ray_tasks_give_the_in_process_result(local_ray):
     alone = evaluate_trials(GapFollower(), trials=8, num_envs=4, **SHORT)
     counted = []

@@ -74,6 +74,7 @@ def test_models_parse_and_default_to_what_is_shipped():
     rows, notes = default_models("table1", {"pretrained"})
     assert [r.source for r in rows] == ["pretrained", "mapping", "planner"]
     assert any("YOPO" in n for n in notes) and any("sync" in n for n in notes)
+    assert not any("no-tem" in n or "ideal" in n for n in notes)  # not rows of Table I
     lines, _ = default_models("fig4-speed", {"pretrained", "ideal", "no-tem", "sync"})
     assert [m.source for m in lines[:4]] == ["pretrained", "ideal", "no-tem", "sync"]
     assert lines[1].fig4_condition(0.25, 4.0).ideal and lines[3].slow_timing == "sync"

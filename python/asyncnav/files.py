@@ -25,6 +25,9 @@ def write_atomically(
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
     try:
+        # mkstemp makes the file private (0600); the target gets the mode a plain open
+        # would give it: the old file's, else 0666 less the umask.
+        os.chmod(tmp, _mode_for(path))
         with os.fdopen(fd, "wb") as f:
             write(f)
             if durable:
@@ -41,6 +44,16 @@ def write_atomically(
         finally:
             os.close(folder)
     return path
+
+
+def _mode_for(path: Path) -> int:
+    """The permission bits a file written at ``path`` should have."""
+    try:
+        return path.stat().st_mode & 0o777
+    except FileNotFoundError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
 
 
 def write_text_atomically(path: str | Path, text: str) -> Path:

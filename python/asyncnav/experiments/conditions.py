@@ -144,22 +144,26 @@ def default_models(experiment: str, shipped: set[str]) -> tuple[list[Model], lis
     (:func:`asyncnav.models.io.shipped_policies`)."""
     notes: list[str] = []
     learned: list[Model] = []
+    table1 = experiment == "table1"
+    # (shipped file, label, slow timing, ideal-only, a row of Table I): the paper's Table I
+    # has the proposed model and the synchronous end-to-end one (NavRL's setting); Fig. 4 all.
     fig4 = (
-        ("proposed", "Proposed (async, TEM)", "async", False),
-        ("ideal", "Ideal Case (100 Hz perception)", "async", True),
-        ("no-tem", "Ablation (async, no TEM)", "async", False),
-        ("sync", "Baseline (sync, 10 Hz decisions)", "sync", False),
+        ("proposed", "Proposed (async, TEM)", "async", False, True),
+        ("ideal", "Ideal Case (100 Hz perception)", "async", True, False),
+        ("no-tem", "Ablation (async, no TEM)", "async", False, False),
+        ("sync", "Baseline (sync, 10 Hz decisions)", "sync", False, True),
     )
-    for name, label, timing, ideal in fig4:
+    for name, label, timing, ideal, in_table1 in fig4:
+        if table1 and not in_table1:
+            continue
         source = name if name in shipped else ("pretrained" if name == "proposed" else None)
         if source is None:
             notes.append(f"{label}: no trained policy file '{name}' in this build")
             continue
         learned.append(Model(label, source, timing, ideal_only=ideal))
-    if experiment == "table1":
-        rows = [m for m in learned if not m.ideal_only]
+    if table1:
         notes.append("YOPO: no fair counterpart in asyncnav, row left empty")
-        return rows + [MAPPING_PLANNER, ORACLE], notes
+        return learned + [MAPPING_PLANNER, ORACLE], notes
     return learned + [ORACLE], notes
 
 

@@ -75,7 +75,10 @@ def table_figure(experiment: Experiment, loss_rows: Sequence[dict], path: Path) 
     fig, ax = plt.subplots(figsize=(max(6, 1.9 * len(loss_rows) + 2), 4.5))
     x = np.arange(len(loss_rows))
     width = 0.38
-    for offset, key, label in ((-0.5, "high", "100 Hz perception"), (0.5, "low", "10 Hz")):
+    for offset, key, label in (
+        (-0.5, "high", "100 Hz perception"),
+        (0.5, "low", "10 Hz perception"),
+    ):
         values = np.array([100 * r[f"success_{key}"] for r in loss_rows])
         ci = np.array([r[f"success_{key}_ci"] for r in loss_rows]).reshape(-1, 2) * 100
         err = np.stack([values - ci[:, 0], ci[:, 1] - values]) if len(ci) else None

@@ -212,8 +212,9 @@ def markdown(experiment: Experiment, rows: Sequence[dict], notes: Sequence[str])
                 f"| {_pct(r['collision'])} | {_pct(r['limit'])} | {_pct(r['timeout'])} "
                 f"| {r['mean_speed']:.2f} | {1000 * r['mean_aoi']:.0f} |"
             )
-    for note in notes:
-        lines.append(f"\n- {note}")
+    if notes:
+        lines.append("")
+    lines += [f"- {note}" for note in notes]
     return "\n".join(lines) + "\n"
 
 

@@ -7,7 +7,7 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from asyncnav.experiments.cells import CellRun, fly_cell, pilot_identity
+from asyncnav.experiments.cells import CellRun, cell_path, fly_cell, pilot_identity
 from asyncnav.experiments.conditions import EXPERIMENTS, Model, default_models
 from asyncnav.experiments.plots import sweep_figure, table_figure
 from asyncnav.experiments.report import performance_loss, row, write_report
@@ -60,7 +60,8 @@ def run_experiments(
     pilots: dict[Model, object] = {}
     identities: dict[Model, dict] = {}
     written: dict[str, dict[str, Path]] = {}
-    summary = ["# Experiments", ""]
+    summary: list[str] = []
+    walls: dict[Path, float] = {}  # each cell once, though experiments share some
     done = 0
     for experiment, chosen, notes in plan:
         records = []
@@ -81,6 +82,7 @@ def run_experiments(
                     f"success {s['success_rate']:.1%}, speed {s['mean_speed']:.2f} m/s ({how})"
                 )
                 records.append(record)
+                walls[cell_path(out, model, condition)] = record["wall_s"]
         paths = write_report(out, experiment, records, notes)
         rows = [row(r) for r in records]
         figure = out / experiment.name / "figure.png"
@@ -94,7 +96,14 @@ def run_experiments(
         summary += [paths["markdown"].read_text(), picture, ""]
         summary += _timing_lines(records)
     bar.close()
-    write_text_atomically(out / "summary.md", "\n".join(summary) + "\n")
+    head = [
+        "# Experiments",
+        "",
+        f"{len(walls)} cells, {sum(walls.values()) / 60:.1f} min of flying in all (the sum of "
+        "each cell's wall time when it was flown; a cached cell keeps its own).",
+        "",
+    ]
+    write_text_atomically(out / "summary.md", "\n".join(head + summary) + "\n")
     return written
 
 
