@@ -129,6 +129,22 @@ def test_the_shield_counts_the_control_steps_of_the_scored_trials_only():
     assert results.shield_steps == results.env_steps
 
 
+def test_workers_from_a_script_on_stdin_fail_with_a_reason():
+    import subprocess
+    import sys
+
+    script = (
+        "from asyncnav.evaluation import evaluate\n"
+        "from asyncnav.pilots import GapFollower\n"
+        "evaluate(GapFollower(), trials=4, num_envs=4, workers=2, path_length=4.0)\n"
+    )
+    ran = subprocess.run(
+        [sys.executable, "-"], input=script, capture_output=True, text=True, timeout=300
+    )
+    assert ran.returncode != 0
+    assert "RuntimeError: worker processes could not start" in ran.stderr, ran.stderr[-2000:]
+
+
 def test_bad_arguments_are_refused_before_flying():
     for bad, match in (
         ({"trials": 0}, "trials"),

@@ -94,7 +94,17 @@ def run_tasks(
     if ray_address is not None:
         return _run_ray(fn, calls, ray_address, receive)
     context = multiprocessing.get_context("spawn")
-    with context.Manager() as manager:
+    try:
+        manager = context.Manager()
+    except EOFError as e:
+        # A spawned process re-runs the caller's main module: one read from stdin cannot be
+        # re-run, and one without a main guard spawns again; the child dies before it answers.
+        raise RuntimeError(
+            "worker processes could not start: they re-import the main script, which must be "
+            "a file (with its work under `if __name__ == '__main__':`), not code read from "
+            "stdin; run with workers=1, or from a script file"
+        ) from e
+    with manager:
         channel = Channel(manager.Queue(), manager.Event())
         with ProcessPoolExecutor(max_workers=min(workers, len(calls)), mp_context=context) as pool:
             futures = [pool.submit(_call, fn, args, channel) for args in calls]
