@@ -25,10 +25,10 @@ def write_atomically(
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
     try:
-        # mkstemp makes the file private (0600); the target gets the mode a plain open
-        # would give it: the old file's, else 0666 less the umask.
-        os.chmod(tmp, _mode_for(path))
         with os.fdopen(fd, "wb") as f:
+            # mkstemp makes the file private (0600); the target gets the mode a plain open
+            # would give it: the old file's, else 0666 less the umask.
+            os.chmod(tmp, _mode_for(path))
             write(f)
             if durable:
                 f.flush()
