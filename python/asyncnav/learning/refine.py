@@ -42,10 +42,11 @@ from torch.distributions import Beta, kl_divergence
 
 from asyncnav.checkpoint import load_checkpoint, save_checkpoint
 from asyncnav.envs.nav import ForestNavVectorEnv
+from asyncnav.files import write_atomically
 from asyncnav.geometry import quaternion_yaw_torch
 from asyncnav.learning.config_files import config_from_dict
 from asyncnav.learning.imitation.fit import beta_mode
-from asyncnav.learning.work_dir import claim_work_dir, write_atomically
+from asyncnav.learning.work_dir import claim_work_dir
 from asyncnav.models.policy import TEMPolicy
 from asyncnav.pilots.learned import LearnedPilot
 from asyncnav.safety import SafetyShield

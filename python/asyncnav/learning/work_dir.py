@@ -1,4 +1,4 @@
-"""Run directories that let a stopped job resume: atomic writes and a claimed config."""
+"""Run directories that let a stopped job resume: a claimed config, written whole."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from asyncnav.files import write_atomically
+from asyncnav.files import write_text_atomically
 
 
 def claim_work_dir(work_dir: Path, wanted: dict[str, Any]) -> None:
@@ -24,4 +24,4 @@ def claim_work_dir(work_dir: Path, wanted: dict[str, Any]) -> None:
             )
         return
     work_dir.mkdir(parents=True, exist_ok=True)
-    write_atomically(recorded, lambda f: f.write(json.dumps(wanted, indent=1).encode()))
+    write_text_atomically(recorded, json.dumps(wanted, indent=1))

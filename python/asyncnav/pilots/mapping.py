@@ -45,6 +45,7 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -249,6 +250,17 @@ def frame_rays(
     grid = DEFAULT_GRID
     ends = scan_points_world(image, position, quaternion, r_max=np.inf)
     returns = image.reshape(-1) < grid.r_max
-    phi = grid.phi_min + (np.arange(image.shape[0]) + 0.5) * grid.dphi
-    level = np.repeat(np.abs(0.5 * np.pi - phi) <= carve_elevation, image.shape[1])
+    level = level_rays(image.shape, carve_elevation)
     return np.ascontiguousarray(ends, np.float64), returns, level
+
+
+@lru_cache(maxsize=8)
+def level_rays(shape: tuple[int, int], carve_elevation: float) -> np.ndarray:
+    """(n_phi n_theta,) bool, read-only: the pixels of an image of ``shape`` on
+    :data:`~asyncnav.spec.DEFAULT_GRID` whose centre ray lies within ``carve_elevation`` rad
+    of the horizon; the same for every frame, so computed once."""
+    grid = DEFAULT_GRID
+    phi = grid.phi_min + (np.arange(shape[0]) + 0.5) * grid.dphi
+    level = np.repeat(np.abs(0.5 * np.pi - phi) <= carve_elevation, shape[1])
+    level.flags.writeable = False
+    return level

@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from asyncnav.files import write_atomically, write_text_atomically
 from asyncnav.learning.imitation.collection import Rollout
 from asyncnav.learning.imitation.config import ImitationConfig
 from asyncnav.learning.imitation.dataset import FIELDS, Dataset
 from asyncnav.learning.imitation.history import iteration_stats
-from asyncnav.learning.work_dir import write_atomically
 from asyncnav.pilots import Pilot
 from asyncnav.workers import Channel, run_tasks
 
@@ -55,7 +55,7 @@ def collect_worker(
         del array  # before the next field is joined
     # Written last: a worker whose marker exists has saved everything (a resumed run skips it).
     marker = json.dumps([[outcomes.tolist(), seconds] for outcomes, seconds in runs])
-    write_atomically(_worker_marker(out_dir, worker), lambda f: f.write(marker.encode()))
+    write_text_atomically(_worker_marker(out_dir, worker), marker)
     return runs
 
 
