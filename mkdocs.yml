@@ -8,6 +8,7 @@ docs_dir: docs
 exclude_docs: |
   _ext/
   results/*/table.md
+  results/oracle/*/table.md
 
 theme:
   name: material
@@ -28,10 +29,12 @@ nav:
       - The safety shield: guide/safety.md
   - Reproducing the figures: reproducing.md
   - The paper's experiments, measured: results/summary.md
+  - The oracle over the paper's conditions: results/oracle/summary.md
   - API reference:
       - asyncnav: api/asyncnav.md
       - asyncnav.spec: api/spec.md
       - asyncnav.envs: api/envs.md
+      - asyncnav.vehicle: api/vehicle.md
       - asyncnav.models: api/models.md
       - asyncnav.pilots: api/pilots.md
       - asyncnav.evaluation: api/evaluation.md

@@ -80,6 +80,10 @@ REFUSED = [
     ("randomize_vehicle", "yes", "'yes'", "must be True or False", True),
     ("trial_streams", (-1, 4), "(-1, 4)", "must be 2 integers >= 0", (0, 4)),
     ("trial_streams", (0.5, 4), "(0.5, 4)", "must be 2 integers >= 0", (3, 4)),
+    ("vehicle", {"max_tilts": 0.5}, "{'max_tilts': 0.5}", "has no parameter 'max_tilts'", {}),
+    ("vehicle", {"max_tilt": 3.0}, "3", "max_tilt must be in (0, 1.5) rad", {"max_tilt": 1.0}),
+    ("vehicle", {"mass": NAN}, "nan", "mass must be finite", {"mass": 1.0}),
+    ("vehicle", 0.5, "0.5", "must be an asyncnav.QuadrotorParams or a mapping", {}),
 ]
 
 

@@ -67,12 +67,13 @@ def test_mean_interval_covers_the_mean():
 def test_models_parse_and_default_to_what_is_shipped():
     m = parse_model("ours=runs/a.pt@sync")
     assert (m.label, m.source, m.slow_timing, m.ideal_only) == ("ours", "runs/a.pt", "sync", False)
-    assert parse_model("planner").oracle and parse_model("x.pt@ideal").ideal_only
+    assert parse_model("planner").oracle and parse_model("kinodynamic").oracle
+    assert parse_model("x.pt@ideal").ideal_only and not parse_model("mapping").oracle
     for bad in ("=", "a=b@fast"):
         with pytest.raises(ValueError):
             parse_model(bad)
     rows, notes = default_models("table1", {"pretrained"})
-    assert [r.source for r in rows] == ["pretrained", "mapping", "planner"]
+    assert [r.source for r in rows] == ["pretrained", "mapping", "kinodynamic"]
     assert any("YOPO" in n for n in notes) and any("sync" in n for n in notes)
     assert not any("no-tem" in n or "ideal" in n for n in notes)  # not rows of Table I
     lines, _ = default_models("fig4-speed", {"pretrained", "ideal", "no-tem", "sync"})

@@ -191,7 +191,7 @@ def test_dagger_runs_and_its_policy_round_trips(tmp_path, teacher, channels):
         imitate(ImitationConfig(iterations=0))
     with pytest.raises(ValueError, match="final_gradient_steps >= 0"):
         imitate(ImitationConfig(final_gradient_steps=-1))
-    with pytest.raises(ValueError, match="teacher in planner/gap"):
+    with pytest.raises(ValueError, match="teacher in planner/kinodynamic/gap"):
         imitate(ImitationConfig(teacher="oracle"))
     with pytest.raises(ValueError, match="unknown imitation config keys"):
         ImitationConfig.from_dict({"iterations": 1, "typo": 3})

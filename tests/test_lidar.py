@@ -5,7 +5,9 @@ import numpy as np
 import pytest
 import reference as ref
 
-from asyncnav import Lidar, World
+from asyncnav import Lidar, PillarGrid, World
+
+from pillar_reference import pillarize_reference
 
 SENSOR = np.array([10.0, 0.0, 1.5], np.float32)
 TILT = np.array([0.95, 0.17, 0.13, 0.2])
@@ -32,9 +34,19 @@ def test_mid360_pattern_facts():
     assert z.min() < 39 and z.max() > 96
     az = np.degrees(np.arctan2(d0[:, 1], d0[:, 0]))
     assert np.histogram(az, bins=36, range=(-180, 180))[0].min() > 300
-    # Bundles of four emitters at one azimuth, 3 deg apart in zenith.
-    bundle = z[:20_000].reshape(-1, 4)
-    np.testing.assert_allclose(np.diff(bundle, axis=1), 3.0, atol=1e-3)
+    # Bundles of four emitters on a bar 8 deg long, equally spaced, that rotates: their
+    # zenith spread runs from 0 to 8 deg, and across the bar they spread in azimuth.
+    bundle = d0.reshape(-1, 4, 3)
+    gaps = np.degrees(np.arccos(np.clip(np.sum(bundle[:, 1:] * bundle[:, :-1], -1), -1, 1)))
+    inside = (z.reshape(-1, 4).min(1) > 38.5) & (z.reshape(-1, 4).max(1) < 96.5)  # unclamped
+    np.testing.assert_allclose(gaps[inside], 8 / 3, atol=0.08)  # small angles: first order
+    spread = np.ptp(z.reshape(-1, 4), axis=1)[inside]
+    assert spread.min() < 0.2 and spread.max() > 7.9
+    bundle_az = np.degrees(np.arctan2(bundle[..., 1], bundle[..., 0]))
+    assert np.ptp(np.unwrap(bundle_az, period=360, axis=1), axis=1)[inside].max() > 7.0
+    # About one swing up and down per frame, lingering at the top and bottom of the field.
+    counts = np.histogram(z, bins=6, range=(38, 97))[0]
+    assert counts[[0, -1]].min() > 3 * counts[2:4].max()
     # Successive frames differ; a frame is the same within its 0.1 s.
     assert not np.array_equal(d0, d1)
     np.testing.assert_array_equal(d0, lidar.directions(0.099))
@@ -51,6 +63,22 @@ def test_mid360_pattern_facts():
 
     c = [coverage(n) for n in (1, 2, 5, 20)]
     assert c[0] < 0.8 and c[0] < c[1] < c[2] < c[3] and c[3] > 0.95, c
+
+
+def test_mid360_frames_cover_the_pillar_grid_like_the_vendors_and_leave_holes():
+    lidar = Lidar()
+    grid = PillarGrid()
+    shares, holes = [], []
+    for j in range(40):
+        # Every ray's return at 5 m: the pillars it leaves at r_max are the ones no ray hit.
+        points = 5.0 * lidar.directions(0.1 * j)
+        hit = pillarize_reference(points, grid) < grid.r_max
+        shares.append(hit.mean())
+        holes.append((~hit[2:-2]).sum())  # rows well inside the field of view
+    # The vendor's frame covers about 0.91 of the 780 pillars; a frame of ours the same, and
+    # single frames leave interior pillars empty that later ones fill.
+    assert 0.88 < np.mean(shares) < 0.94, np.mean(shares)
+    assert min(holes) >= 0 and np.mean(holes) > 10
 
 
 def test_scan_at_a_tilted_attitude_lands_on_surfaces(world):

@@ -1,6 +1,7 @@
 """Type stubs of the Rust extension ``asyncnav._core``."""
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -273,6 +274,11 @@ class QuadrotorParams:
     @property
     def max_rotor_thrust(self) -> float:
         """Largest thrust of one rotor, N."""
+    def to_dict(self) -> dict[str, Any]:
+        """The keywords that rebuild these parameters (``QuadrotorParams(**p.to_dict()) ==
+        p``): floats as the shortest decimals of their float32, tuples for three-axis values;
+        ``randomize`` and the ``*_range`` widths only when a width is non-zero. Pickling uses
+        them too."""
 
 class QuadrotorBatch:
     """num_envs quadrotors with Lee velocity controllers, stepped together in Rust.
@@ -398,7 +404,12 @@ class NavBatch:
         reward_weights: tuple[float, float, float, float] | None = None,
         terminal_rewards: tuple[float, float, float] | None = None,
         randomize_vehicle: bool | None = None,
+        trial_streams: tuple[int, int] | None = None,
+        vehicle: QuadrotorParams | dict[str, Any] | None = None,
     ) -> None: ...
+    @property
+    def vehicle(self) -> QuadrotorParams:
+        """The vehicle the envs fly (the ``vehicle`` keyword, or the default)."""
     @property
     def num_envs(self) -> int: ...
     @property
@@ -473,6 +484,24 @@ def fuse_frame(
     rays whose cells, sampled every half cell up to carve_margin m short of their end and
     within carve_dz m of the sensor's height, gain ``miss``; once per cell and frame, clipped
     to bounds. See asyncnav.pilots.mapping."""
+
+def smooth_path(
+    points: npt.NDArray[np.float64],
+    grid: npt.NDArray[np.float64],
+    origin: tuple[float, float],
+    cell: float,
+    *,
+    clearance: float,
+    floor: float,
+    iterations: int,
+    smoothing: float,
+) -> npt.NDArray[np.float64]:
+    """The kinodynamic planner's elastic band: the path (P, 2) world m, its ends fixed,
+    smoothed for ``iterations`` inside the clearance grid (H, W) m (cell (0, 0) centred on
+    ``origin``, square cells of ``cell`` m): each inner point pulled ``smoothing`` of the way
+    to its neighbours' mean where that keeps it ``floor`` m from every prism or no closer than
+    it was, then pushed up the clearance gradient by its shortfall below ``clearance`` where
+    that takes it farther. Returns (P, 2)."""
 
 def grid_cost_to_go(cost: npt.NDArray[np.float64], cell: float, goal: int) -> npt.NDArray[np.int64]:
     """The next cell (H * W,) towards the flat cell index ``goal`` of every cell of a

@@ -10,7 +10,9 @@ from pathlib import Path
 _POLICY_SOURCES = (
     "'pretrained' (the shipped policy), a policy file or a training checkpoint, or a scripted "
     "pilot: 'gap' (the gap follower), 'mapping' (the classical mapping planner, sees only the "
-    "LiDAR frames) or 'planner' (the privileged planner, sees the true world)"
+    "LiDAR frames), 'planner' (the privileged planner, sees the true world) or 'kinodynamic' "
+    "(the privileged kinodynamic planner, the oracle: sees the true world and plans within the "
+    "vehicle's limits)"
 )
 
 
@@ -405,6 +407,7 @@ def _imitate(args: argparse.Namespace) -> int:
         trained_env_steps=history[-1]["env_steps"],
         recipe=f"{cfg.method()} of the {cfg.teacher} teacher: "
         f"{json.dumps(dataclasses.asdict(cfg))}",
+        env={**(cfg.env or {}), "timing": cfg.timing},
     )
     Path(out).with_suffix(".history.json").write_text(json.dumps(history, indent=1))
     print(f"policy: {out}")
@@ -440,6 +443,7 @@ def _refine(args: argparse.Namespace) -> int:
         args.out,
         trained_env_steps=trained_steps + cfg.env_steps(),
         recipe=f"{recipe} | then {refined}" if recipe else refined,
+        env={"v_des": cfg.v_des},
     )
     print(f"policy: {out}")
     return 0

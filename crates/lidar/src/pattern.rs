@@ -4,22 +4,32 @@
 //!
 //! What Livox publishes about the Mid-360 (its specification sheet): 360 deg azimuth x -7..+52 deg
 //! elevation (zenith 38..97 deg), 200,000 points/s in 10 Hz frames, four emitters firing
-//! together about 3 deg apart in zenith, the azimuth advancing about 1.3 deg per firing, and a
-//! non-repetitive pattern whose bundle drifts through the field of view, so that one frame
-//! leaves gaps and coverage grows with integration time. This generator rebuilds exactly those
-//! published facts, firing by firing:
+//! together, the azimuth advancing about 1.3 deg per firing, and a non-repetitive pattern
+//! whose bundle drifts through the field of view, so that one frame leaves gaps and coverage
+//! grows with integration time. Its scan table adds: the four rays of a firing form a bar
+//! that rotates over a turn (0-8 deg apart in zenith, also spread in azimuth), the azimuth
+//! turns clockwise, and the bundle sweeps up and down about once per frame, dwelling at the
+//! field's top and bottom, so that one frame covers about 0.91-0.94 of the 13 x 60 pillar
+//! grid and a single sweep can leave interior pillars empty. This generator rebuilds those
+//! facts, firing by firing:
 //!
 //! * firing `g` (counted from t = 0 at points_per_second / 4 firings per second) points the
-//!   bundle at azimuth `g x 1.3 deg`, so one 10 Hz frame turns about 18 times and successive
-//!   turns shift by 0.1 deg;
-//! * the bundle's centre zenith follows a triangle wave between 42.5 and 92.5 deg (so the outer
-//!   emitters reach 38 and 97 deg) at 2.55 sweeps per frame: a sweep spans several turns, one
-//!   frame covers the field in slanted bands, and the next frame's bands fall between them;
-//! * the four emitters sit at -4.5, -1.5, +1.5, +4.5 deg of zenith around the centre.
+//!   bundle at azimuth `-g x 1.3 deg` (clockwise seen from above, as the vendor's scan table
+//!   turns), so one 10 Hz frame turns about 18 times and successive turns shift by 0.1 deg;
+//! * the bundle's centre zenith swings between 42 and 93 deg (so the outer emitters reach 38
+//!   and 97 deg) on a sinusoid, which dwells at the top and bottom of the field as the
+//!   vendor's scanner does, about once up and down per frame (1.05 swings per frame, so
+//!   successive frames start at different phases): one frame covers the field in slanted
+//!   bands, a band can leave interior cells of the pillar grid empty, and the next frames'
+//!   bands fall between them;
+//! * the four emitters form a bar 8 deg long (-4, -4/3, +4/3, +4 deg from the centre) that
+//!   rotates about the bundle's centre 1.1 times per azimuth turn: emitters 0-8 deg apart in
+//!   zenith, spread in azimuth where the bar lies across, and at a bearing that drifts from
+//!   turn to turn.
 //!
 //! Where it differs: the real sensor's optics (a rotating scanner with its own rosette-like
-//! trace) give a different local structure and a density that varies with elevation in a way
-//! Livox does not publish; this pattern has a uniform zenith density per sweep. The pattern
+//! trace) give a different local structure, and its zenith density is read here from the
+//! shape of the scan table's sweep, not fitted to it point by point. The pattern
 //! repeats exactly after [`MID360_CYCLE_FRAMES`] frames (4 s at 10 Hz) so that each frame's
 //! directions and bound pillarizer are computed once; the vendor's repeats far less often.
 //! All rays of a frame are cast from the pose at the frame's time (no motion distortion within
@@ -31,14 +41,19 @@ use crate::error::LidarError;
 pub const MID360_CYCLE_FRAMES: usize = 40;
 /// Azimuth advance per firing (degrees).
 const AZIMUTH_STEP_DEG: f64 = 1.3;
-/// Zenith offsets of the four emitters around the bundle centre (degrees).
-const EMITTER_ZENITH_DEG: [f64; 4] = [-4.5, -1.5, 1.5, 4.5];
+/// Positions of the four emitters along their bar, from the bundle's centre (degrees).
+const EMITTER_OFFSET_DEG: [f64; 4] = [-4.0, -4.0 / 3.0, 4.0 / 3.0, 4.0];
+/// Turns of the emitter bar about the bundle's centre per azimuth turn.
+const BAR_TURNS_PER_AZIMUTH_TURN: f64 = 1.1;
 /// Field of view in zenith (degrees from +z): elevation +52 .. -7.
 const ZENITH_MIN_DEG: f64 = 38.0;
 const ZENITH_MAX_DEG: f64 = 97.0;
-/// Full triangle sweeps of the bundle over one cycle: 2.55 per frame, not a whole number, so
-/// that successive frames start their sweeps at different phases.
-const SWEEPS_PER_CYCLE: f64 = 102.0;
+/// Shape of the swing: the centre's zenith follows sign(c) |c|^DWELL of c = cos(phase), so
+/// that the bundle lingers near the top and bottom of the field and crosses its middle fast.
+const DWELL: f64 = 0.6;
+/// Full up-and-down swings of the bundle over one cycle: 1.05 per frame, not a whole number,
+/// so that successive frames start their swings at different phases.
+const SWEEPS_PER_CYCLE: f64 = 42.0;
 
 /// Which directions a sensor casts.
 #[derive(Debug, Clone, PartialEq)]
@@ -141,26 +156,32 @@ pub fn pattern_frames(
             }
             let firings_per_frame = rays_per_frame.div_ceil(4);
             let cycle_firings = (firings_per_frame * MID360_CYCLE_FRAMES) as f64;
-            let centre_lo = ZENITH_MIN_DEG - EMITTER_ZENITH_DEG[0];
-            let centre_hi = ZENITH_MAX_DEG - EMITTER_ZENITH_DEG[3];
+            let reach = EMITTER_OFFSET_DEG[3];
+            let (centre_lo, centre_hi) = (ZENITH_MIN_DEG + reach, ZENITH_MAX_DEG - reach);
+            let (middle, swing) = (0.5 * (centre_lo + centre_hi), 0.5 * (centre_hi - centre_lo));
             let frames = (0..MID360_CYCLE_FRAMES)
                 .map(|j| {
                     let mut dirs = Vec::with_capacity(rays_per_frame);
                     for f in 0..firings_per_frame {
                         let g = (j * firings_per_frame + f) as f64;
-                        let azimuth = (g * AZIMUTH_STEP_DEG).rem_euclid(360.0).to_radians();
+                        // Clockwise seen from above, as the vendor's scan table turns.
+                        let azimuth = (-g * AZIMUTH_STEP_DEG).rem_euclid(360.0);
                         let phase = (g * SWEEPS_PER_CYCLE / cycle_firings).fract();
-                        let tri = if phase < 0.5 {
-                            2.0 * phase
-                        } else {
-                            2.0 - 2.0 * phase
-                        };
-                        let centre = centre_lo + (centre_hi - centre_lo) * tri;
-                        for off in EMITTER_ZENITH_DEG {
+                        let wave = (std::f64::consts::TAU * phase).cos();
+                        let centre = middle - swing * wave.signum() * wave.abs().powf(DWELL);
+                        let bar = (g * AZIMUTH_STEP_DEG / 360.0 * BAR_TURNS_PER_AZIMUTH_TURN)
+                            .fract()
+                            * std::f64::consts::TAU;
+                        let (along_azimuth, along_zenith) = bar.sin_cos();
+                        for off in EMITTER_OFFSET_DEG {
                             if dirs.len() < rays_per_frame {
+                                let zenith = (centre + off * along_zenith)
+                                    .clamp(ZENITH_MIN_DEG, ZENITH_MAX_DEG);
+                                // An angle across the bar is wider in azimuth off the horizon.
+                                let spread = off * along_azimuth / zenith.to_radians().sin();
                                 dirs.push(unit_from_zenith_azimuth(
-                                    (centre + off).to_radians(),
-                                    azimuth,
+                                    zenith.to_radians(),
+                                    (azimuth + spread).to_radians(),
                                 ));
                             }
                         }

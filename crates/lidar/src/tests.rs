@@ -39,13 +39,26 @@ fn mid360_frames_follow_the_published_facts() {
         assert!((37.99..=97.01).contains(&zenith), "{zenith}");
         assert!((d.iter().map(|v| v * v).sum::<f32>() - 1.0).abs() < 1e-5);
     }
-    // Bundles of four at one azimuth, 3 deg apart in zenith.
-    let b = &f0[400..404];
-    let zen: Vec<f32> = b.iter().map(|d| d[2].acos().to_degrees()).collect();
-    for k in 0..3 {
-        assert!((zen[k + 1] - zen[k] - 3.0).abs() < 1e-3);
-        assert!((b[k][1].atan2(b[k][0]) - b[k + 1][1].atan2(b[k + 1][0])).abs() < 1e-5);
+    // Bundles of four on a rotating bar 8 deg long: equally spaced (to first order in the
+    // small angles), 0 to 8 deg apart in zenith.
+    let angle = |a: &[f32; 3], b: &[f32; 3]| {
+        let c: f32 = a.iter().zip(b).map(|(x, y)| x * y).sum();
+        c.clamp(-1.0, 1.0).acos().to_degrees()
+    };
+    let (mut narrowest, mut widest) = (f32::MAX, 0f32);
+    for b in f0.chunks(4) {
+        let zen: Vec<f32> = b.iter().map(|d| d[2].acos().to_degrees()).collect();
+        if zen.iter().any(|z| !(38.5..=96.5).contains(z)) {
+            continue; // clamped at the field's edge
+        }
+        for k in 0..3 {
+            assert!((angle(&b[k], &b[k + 1]) - 8.0 / 3.0).abs() < 0.08);
+        }
+        let spread = (zen[3] - zen[0]).abs();
+        narrowest = narrowest.min(spread);
+        widest = widest.max(spread);
     }
+    assert!(narrowest < 0.2 && widest > 7.9, "{narrowest} {widest}");
     // Coverage of 1 x 1 deg cells grows with integration time.
     let cover = |frames: usize| {
         let mut hit = vec![false; 360 * 60];

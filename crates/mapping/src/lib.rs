@@ -3,18 +3,22 @@
 //! - [`fuse_frame`]: one LiDAR frame, as world end points of its pixels, into a 2-D log-odds
 //!   occupancy grid: returns above the ground mark their cells hit, near-horizontal rays mark
 //!   the cells they cross cleared, each cell counted once per frame.
+//! - [`smooth_path`]: the kinodynamic planner's elastic band on a clearance grid
+//!   ([`ClearanceField`]).
 //! - [`cost_to_go`]: every cell's next step towards a goal cell on an 8-connected grid with a
 //!   per-cell cost, by Dijkstra from the goal.
 //!
 //! The grid is row-major (H, W): row i, column j is centred at origin + cell (j, i), world x
 //! along the columns, y along the rows. Points map to the cell of the nearest centre.
 
+mod band;
 mod error;
 mod fuse;
 mod path;
 #[cfg(test)]
 mod tests;
 
+pub use band::{ClearanceField, smooth_path};
 pub use error::MappingError;
 pub use fuse::{FuseParams, fuse_frame};
 pub use path::{NO_CELL, cost_to_go};

@@ -1,9 +1,11 @@
 //! Against brute force: Bellman-Ford relaxation for the cost-to-go, a hand-placed frame for
-//! the fusion.
+//! the fusion; the elastic band against the distance field of a disc.
 
 use proptest::prelude::*;
 
-use crate::{FuseParams, Grid2, MappingError, NO_CELL, cost_to_go, fuse_frame};
+use crate::{
+    ClearanceField, FuseParams, Grid2, MappingError, NO_CELL, cost_to_go, fuse_frame, smooth_path,
+};
 
 /// Path cost from every cell to the goal by relaxing every edge until nothing changes.
 fn bellman_ford(cost: &[f64], h: usize, w: usize, cell: f64, goal: usize) -> Vec<f64> {
@@ -274,4 +276,62 @@ fn bad_frames_are_refused() {
     }
     assert!(Grid2::new([0.0, 0.0], 0.0, 1, 5).is_err());
     assert!(Grid2::new([0.0, 0.0], 0.1, 0, 5).is_err());
+}
+
+/// The clearance of a disc of `radius` at the origin on a (n x n) grid of `cell` m centred
+/// on it.
+fn disc_grid(radius: f64, cell: f64, n: usize) -> (Vec<f64>, [f64; 2]) {
+    let origin = [-(n as f64 - 1.0) * cell / 2.0; 2];
+    let values = (0..n * n)
+        .map(|k| {
+            let (i, j) = (k / n, k % n);
+            let (x, y) = (origin[0] + cell * j as f64, origin[1] + cell * i as f64);
+            x.hypot(y) - radius
+        })
+        .collect();
+    (values, origin)
+}
+
+#[test]
+fn the_band_reads_the_disc_and_keeps_its_floor() {
+    let n = 161;
+    let (values, origin) = disc_grid(1.0, 0.05, n);
+    let field = ClearanceField::new(&values, n, n, origin, 0.05).unwrap();
+    assert!((field.at([2.0, 0.0]) - 1.0).abs() < 1e-3);
+    let g = field.gradient([0.0, 2.03]);
+    assert!(g[0].abs() < 0.02 && (g[1] - 1.0).abs() < 0.02, "{g:?}");
+    // A bow round the disc at 1.6 m from its centre, between fixed ends on the x axis.
+    let mut path: Vec<[f64; 2]> = (0..=40)
+        .map(|k| {
+            let a = std::f64::consts::PI * (1.0 - k as f64 / 40.0);
+            [1.6 * a.cos(), 1.6 * a.sin()]
+        })
+        .collect();
+    path.insert(0, [-3.0, 0.0]);
+    path.push([3.0, 0.0]);
+    let length = |p: &[[f64; 2]]| {
+        p.windows(2)
+            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+            .sum::<f64>()
+    };
+    let before = length(&path);
+    smooth_path(&mut path, &field, 0.8, 0.4, 300, 0.3).unwrap();
+    assert!(length(&path) < before);
+    assert!(path.iter().all(|p| field.at(*p) >= 0.4 - 1e-9));
+    assert_eq!((path[0], path[path.len() - 1]), ([-3.0, 0.0], [3.0, 0.0]));
+    let mut straight = vec![[-3.0, 2.0], [0.0, 2.0], [3.0, 2.0]];
+    smooth_path(&mut straight, &field, 0.5, 0.4, 50, 0.3).unwrap();
+    assert!(straight[1][0].abs() < 1e-12 && (straight[1][1] - 2.0).abs() < 1e-12);
+}
+
+#[test]
+fn the_band_refuses_bad_input() {
+    let (values, origin) = disc_grid(1.0, 0.1, 11);
+    assert!(ClearanceField::new(&values[1..], 11, 11, origin, 0.1).is_err());
+    assert!(ClearanceField::new(&values, 11, 11, origin, 0.0).is_err());
+    let field = ClearanceField::new(&values, 11, 11, origin, 0.1).unwrap();
+    let mut path = vec![[0.0, 0.0], [f64::NAN, 0.0], [1.0, 0.0]];
+    assert!(smooth_path(&mut path, &field, 0.5, 0.4, 5, 0.3).is_err());
+    let mut path = vec![[0.0, 0.0], [0.5, 0.0], [1.0, 0.0]];
+    assert!(smooth_path(&mut path, &field, f64::INFINITY, 0.4, 5, 0.3).is_err());
 }

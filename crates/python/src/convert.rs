@@ -122,3 +122,9 @@ pub fn as_f32_shaped<'py>(
     let c = np.call_method("ascontiguousarray", (arr,), Some(&kwargs))?;
     Ok(c.cast_into::<PyArrayDyn<f32>>()?.readonly())
 }
+
+/// An f32 setting as the float it was written as (0.3, not 0.30000001192092896): the shortest
+/// decimal that reads back as the same f32.
+pub fn decimal(v: f32) -> f64 {
+    v.to_string().parse().unwrap_or(f64::from(v))
+}

@@ -12,9 +12,9 @@ use asyncnav_dynamics::{
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArrayDyn};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyTuple};
 
-use crate::convert::as_f32_shaped;
+use crate::convert::{as_f32_shaped, decimal};
 
 /// Every dynamics error is a bad argument.
 fn to_py(e: DynamicsError) -> PyErr {
@@ -160,7 +160,8 @@ impl PyQuadrotorParams {
         Ok(p)
     }
 
-    fn from_core(p: &CoreParams) -> Self {
+    /// The Python object of core parameters.
+    pub fn from_core(p: &CoreParams) -> Self {
         let c = &p.controller;
         let r = &p.randomization;
         Self {
@@ -302,6 +303,58 @@ impl PyQuadrotorParams {
         };
         p.to_core()?;
         Ok(p)
+    }
+
+    /// The keywords that rebuild these parameters: ``QuadrotorParams(**p.to_dict()) == p``.
+    /// Floats are the shortest decimals that read back as the same float32 (tuples for the
+    /// three-axis ones); ``randomize`` and the ``*_range`` widths appear only when a width
+    /// is non-zero. Suits a JSON record of the vehicle (policy files, results).
+    pub fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let three = |v: V3| (decimal(v.0), decimal(v.1), decimal(v.2));
+        d.set_item("mass", decimal(self.mass))?;
+        d.set_item("inertia", three(self.inertia))?;
+        d.set_item("arm_length", decimal(self.arm_length))?;
+        d.set_item("thrust_coefficient", decimal(self.thrust_coefficient))?;
+        d.set_item("moment_coefficient", decimal(self.moment_coefficient))?;
+        d.set_item("max_rotor_speed", decimal(self.max_rotor_speed))?;
+        d.set_item("motor_time_constant", decimal(self.motor_time_constant))?;
+        d.set_item("drag_linear", three(self.drag_linear))?;
+        d.set_item("drag_quadratic", decimal(self.drag_quadratic))?;
+        d.set_item("gravity", decimal(self.gravity))?;
+        d.set_item("velocity_gain", three(self.velocity_gain))?;
+        d.set_item("integral_gain", three(self.integral_gain))?;
+        d.set_item("integral_limit", decimal(self.integral_limit))?;
+        d.set_item("attitude_gain", three(self.attitude_gain))?;
+        d.set_item("rate_gain", three(self.rate_gain))?;
+        d.set_item("max_tilt", decimal(self.max_tilt))?;
+        d.set_item("max_rate", three(self.max_rate))?;
+        d.set_item(
+            "min_vertical_accel_fraction",
+            decimal(self.min_vertical_accel_fraction),
+        )?;
+        if self.randomize()? {
+            d.set_item("randomize", true)?;
+            d.set_item("mass_range", decimal(self.mass_range))?;
+            d.set_item("inertia_range", decimal(self.inertia_range))?;
+            d.set_item("motor_constants_range", decimal(self.motor_constants_range))?;
+            d.set_item(
+                "motor_time_constant_range",
+                decimal(self.motor_time_constant_range),
+            )?;
+            d.set_item("drag_range", decimal(self.drag_range))?;
+            d.set_item("gains_range", decimal(self.gains_range))?;
+        }
+        Ok(d)
+    }
+
+    /// Pickling rebuilds the parameters from their keywords (:meth:`to_dict`), so that a
+    /// vehicle travels to worker processes with the env keywords that name it.
+    fn __getnewargs_ex__<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyTuple>, Bound<'py, PyDict>)> {
+        Ok((PyTuple::empty(py), self.to_dict(py)?))
     }
 
     /// Whether any randomisation width is non-zero.

@@ -1,7 +1,10 @@
-//! Bindings of the mapping planner's kernels: `asyncnav._core.fuse_frame` and
-//! `asyncnav._core.grid_cost_to_go`, used by `asyncnav.pilots.mapping`.
+//! Bindings of the planners' grid kernels: `asyncnav._core.fuse_frame` and
+//! `asyncnav._core.grid_cost_to_go` (used by `asyncnav.pilots.mapping` and `.planner`), and
+//! `asyncnav._core.smooth_path` (used by `asyncnav.pilots.trajectory`).
 
-use asyncnav_mapping::{FuseParams, Grid2, cost_to_go, fuse_frame as fuse};
+use asyncnav_mapping::{
+    ClearanceField, FuseParams, Grid2, cost_to_go, fuse_frame as fuse, smooth_path as smooth,
+};
 use numpy::{
     IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray2,
     PyUntypedArrayMethods,
@@ -95,8 +98,57 @@ fn grid_cost_to_go<'py>(
     Ok(next.into_pyarray(py))
 }
 
+/// The elastic band of the kinodynamic planner: the path (P, 2) float64 world m, its ends
+/// fixed, smoothed for `iterations` inside the clearance grid (H, W) float64 m (cell (0, 0)
+/// centred on `origin` (x, y), square cells of `cell` m): each inner point pulled `smoothing`
+/// of the way to its neighbours' mean wherever that keeps it `floor` m from every prism or no
+/// closer than it was, then pushed up the clearance gradient by its shortfall below
+/// `clearance` where that takes it farther. Returns the smoothed path (P, 2).
+#[pyfunction]
+#[pyo3(signature = (points, grid, origin, cell, *, clearance, floor, iterations, smoothing))]
+#[allow(clippy::too_many_arguments)]
+fn smooth_path<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'py, f64>,
+    grid: PyReadonlyArray2<'py, f64>,
+    origin: (f64, f64),
+    cell: f64,
+    clearance: f64,
+    floor: f64,
+    iterations: usize,
+    smoothing: f64,
+) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+    if points.shape()[1] != 2 {
+        return Err(PyValueError::new_err(format!(
+            "points must be (P, 2), got {}",
+            shape_str(points.shape())
+        )));
+    }
+    let (height, width) = (grid.shape()[0], grid.shape()[1]);
+    let values = grid
+        .as_slice()
+        .map_err(|_| PyValueError::new_err("grid must be a C-contiguous float64 array"))?;
+    let mut path: Vec<[f64; 2]> = points
+        .as_array()
+        .rows()
+        .into_iter()
+        .map(|r| [r[0], r[1]])
+        .collect();
+    py.detach(|| {
+        let field = ClearanceField::new(values, height, width, [origin.0, origin.1], cell)?;
+        smooth(&mut path, &field, clearance, floor, iterations, smoothing)
+    })
+    .map_err(to_py)?;
+    let flat: Vec<f64> = path.into_iter().flatten().collect();
+    let n = flat.len() / 2;
+    Ok(numpy::ndarray::Array2::from_shape_vec((n, 2), flat)
+        .map_err(to_py)?
+        .into_pyarray(py))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fuse_frame, m)?)?;
     m.add_function(wrap_pyfunction!(grid_cost_to_go, m)?)?;
+    m.add_function(wrap_pyfunction!(smooth_path, m)?)?;
     Ok(())
 }

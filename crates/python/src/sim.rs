@@ -13,7 +13,8 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
-use crate::convert::as_f32_rows;
+use crate::convert::{as_f32_rows, decimal};
+use crate::dynamics::PyQuadrotorParams;
 
 /// (image, state, aoi) arrays of an observation.
 type Observation<'py> = (
@@ -56,14 +57,23 @@ fn set<T>(field: &mut T, v: Option<T>) {
     }
 }
 
-/// An f32 setting as the float it was written as (0.3, not 0.30000001192092896): the shortest
-/// decimal that reads back as the same f32.
-fn decimal(v: f32) -> f64 {
-    v.to_string().parse().unwrap_or(f64::from(v))
-}
-
 fn decimals<const N: usize>(v: [f32; N]) -> [f64; N] {
     v.map(decimal)
+}
+
+/// The vehicle of a `vehicle` keyword: a `QuadrotorParams`, or a dict of its keywords (what
+/// `nav_defaults()["vehicle"]` and a JSON config hold).
+fn vehicle_of(v: &Bound<'_, PyAny>) -> PyResult<asyncnav_dynamics::QuadrotorParams> {
+    if let Ok(p) = v.cast::<PyQuadrotorParams>() {
+        return p.borrow().to_core();
+    }
+    if let Ok(d) = v.cast::<PyDict>() {
+        let built = v.py().get_type::<PyQuadrotorParams>().call((), Some(d))?;
+        return built.cast::<PyQuadrotorParams>()?.borrow().to_core();
+    }
+    Err(pyo3::exceptions::PyTypeError::new_err(
+        "vehicle must be a QuadrotorParams or a dict of its keywords",
+    ))
 }
 
 #[pymethods]
@@ -78,7 +88,7 @@ impl PyNavBatch {
         range_noise_std = None, dropout = None, physics_dt = None, v_max = None,
         goal_radius = None, vehicle_radius = None, lateral = None, flight_half_width = None,
         reward_weights = None, terminal_rewards = None, randomize_vehicle = None,
-        trial_streams = None,
+        trial_streams = None, vehicle = None,
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -109,6 +119,7 @@ impl PyNavBatch {
         terminal_rewards: Option<(f32, f32, f32)>,
         randomize_vehicle: Option<bool>,
         trial_streams: Option<(u64, u64)>,
+        vehicle: Option<Bound<'_, PyAny>>,
         py: Python<'_>,
     ) -> PyResult<Self> {
         let mut cfg = NavConfig {
@@ -157,12 +168,21 @@ impl PyNavBatch {
         if let Some(terminal) = terminal_rewards {
             (r.goal, r.collision, r.limit) = terminal;
         }
-        if let Some(on) = randomize_vehicle {
-            cfg.vehicle.randomization = if on {
-                Randomization::default_ranges()
-            } else {
-                Randomization::default()
-            };
+        if let Some(v) = vehicle {
+            cfg.vehicle = vehicle_of(&v)?;
+        }
+        match randomize_vehicle {
+            // The vehicle's own widths where it has them, else the default ones.
+            Some(true) if !cfg.vehicle.randomization.is_enabled() => {
+                cfg.vehicle.randomization = Randomization::default_ranges();
+            }
+            Some(false) if cfg.vehicle.randomization.is_enabled() => {
+                return Err(PyValueError::new_err(
+                    "randomize_vehicle must be left out or True when the vehicle given \
+                     randomizes (QuadrotorParams(randomize=True)), got False",
+                ));
+            }
+            _ => {}
         }
         let kind = match lidar {
             Some(name) => SensorKind::from_name(name).map_err(to_py)?,
@@ -212,6 +232,13 @@ impl PyNavBatch {
     fn v_max(&self) -> (f32, f32, f32) {
         let v = self.inner.config().v_max;
         (v[0], v[1], v[2])
+    }
+
+    /// The vehicle the envs fly (its nominal parameters, controller limits and randomization
+    /// widths), as the ``vehicle`` keyword gave it or the default.
+    #[getter]
+    fn vehicle(&self) -> PyQuadrotorParams {
+        PyQuadrotorParams::from_core(&self.inner.config().vehicle)
     }
 
     /// Reset every env; with a seed the per-env streams restart from (seed, env index).
@@ -359,6 +386,10 @@ fn nav_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let [goal, collision, limit] = decimals([r.goal, r.collision, r.limit]);
     d.set_item("terminal_rewards", (goal, collision, limit))?;
     d.set_item("randomize_vehicle", c.vehicle.randomization.is_enabled())?;
+    d.set_item(
+        "vehicle",
+        PyQuadrotorParams::from_core(&c.vehicle).to_dict(py)?,
+    )?;
     Ok(d)
 }
 

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from asyncnav.spec import NAV_DEFAULTS
+from asyncnav.vehicle import as_vehicle
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,7 @@ KEYWORDS: Mapping[str, Keyword] = MappingProxyType(
         "terminal_rewards": Keyword("terminal rewards of goal, collision and limit"),
         "randomize_vehicle": Keyword("vehicle randomization"),
         "trial_streams": Keyword("episode streams of numbered trials (first, stride)"),
+        "vehicle": Keyword("vehicle dynamics and controller limits"),
     }
 )
 
@@ -182,7 +184,9 @@ def _check_kind(keyword: str, value: Any, default: Any) -> None:
 def check_keywords(num_envs: Any, kwargs: Mapping[str, Any]) -> dict[str, Any]:
     """The keywords as the simulator takes them, or TypeError / ValueError naming the keyword
     and the value: lists and arrays become tuples (JSON and TOML configs have no tuples), a
-    single desired speed ``v_des`` becomes the range (v, v), None stays None (the default).
+    single desired speed ``v_des`` becomes the range (v, v), a ``vehicle`` mapping becomes
+    :class:`~asyncnav.QuadrotorParams` (:func:`asyncnav.vehicle.as_vehicle`), None stays None
+    (the default).
     Keywords the simulator's defaults do not list pass unchecked (the simulator names an
     unknown one)."""
     _check_int("num_envs", num_envs, 1)
@@ -192,6 +196,9 @@ def check_keywords(num_envs: Any, kwargs: Mapping[str, Any]) -> dict[str, Any]:
             v = tuple(v.tolist() if isinstance(v, np.ndarray) else v)
         if k == "v_des" and _is_real(v):
             v = (float(v), float(v))
+        if k == "vehicle":
+            out[k] = None if v is None else as_vehicle(v, label(k))
+            continue
         default = _KIND.get(k, NAV_DEFAULTS.get(k))
         if v is not None and default is not None:
             _check_kind(k, v, default)

@@ -178,7 +178,9 @@ class ForestNavVectorEnv(VectorEnv):
     (start and goal y drawn in [-lateral, lateral] m; 2 lateral < flight_half_width, and
     lateral + flight_half_width <= width / 2 keeps prisms all over the band),
     ``reward_weights`` (static safety, velocity, height, attitude), ``terminal_rewards``
-    (goal, collision, limit), ``randomize_vehicle``, ``seed``.
+    (goal, collision, limit), ``randomize_vehicle``, ``seed``, ``vehicle`` (the dynamics and
+    controller limits: an :class:`~asyncnav.QuadrotorParams` or a mapping of its keywords; the
+    collision shape is the sphere of ``vehicle_radius``; :mod:`asyncnav.vehicle`).
     """
 
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -247,6 +249,11 @@ class ForestNavVectorEnv(VectorEnv):
         if self.render_mode == "rgb_array":
             return _render(self._batch, self._trace, self._last_obs, self._radii)
         return None
+
+    @property
+    def vehicle(self) -> Any:
+        """The :class:`~asyncnav.QuadrotorParams` the envs fly (a copy)."""
+        return self._batch.vehicle
 
     @property
     def batch(self) -> Any:

@@ -53,10 +53,10 @@ class Condition:
 class Model:
     """A line of a figure or a row of a table: ``label``; ``source`` for
     :func:`~asyncnav.pilots.make_pilot` (a policy file, "pretrained", a shipped model's name,
-    or a scripted pilot: "planner", "mapping", "gap"); ``slow_timing``: "async" or "sync",
-    how it flies at a slow perception rate; ``ideal_only``: it flies with ideal perception in
-    Fig. 4 (the paper's *Ideal Case*); ``oracle``: it reads the true world (marked so in every
-    table); ``shield``: its actions pass through the safety shield."""
+    or a scripted pilot: "kinodynamic", "planner", "mapping", "gap"); ``slow_timing``:
+    "async" or "sync", how it flies at a slow perception rate; ``ideal_only``: it flies with
+    ideal perception in Fig. 4 (the paper's *Ideal Case*); ``oracle``: it reads the true world
+    (marked so in every table); ``shield``: its actions pass through the safety shield."""
 
     label: str
     source: str
@@ -135,7 +135,9 @@ EXPERIMENTS: dict[str, Experiment] = {
 #: policy, and its 11 sweep points would triple ``experiment all`` (``--model`` picks the
 #: lines, it among them).
 MAPPING_PLANNER = Model("Mapping planner (EGO-Planner-v2 class)", "mapping")
-ORACLE = Model("Privileged planner (oracle)", "planner", oracle=True)
+ORACLE = Model("Kinodynamic planner (oracle)", "kinodynamic", oracle=True)
+#: The scripted pilots that read the true world: their rows are oracles.
+PRIVILEGED = frozenset({"planner", "kinodynamic"})
 
 
 def default_models(experiment: str, shipped: set[str]) -> tuple[list[Model], list[str]]:
@@ -169,8 +171,8 @@ def default_models(experiment: str, shipped: set[str]) -> tuple[list[Model], lis
 
 def parse_model(text: str) -> Model:
     """A model from ``LABEL=SOURCE[@TIMING]`` or ``SOURCE[@TIMING]``; TIMING is "async",
-    "sync" or "ideal" (ideal: flies with ideal perception in Fig. 4). The sources "planner"
-    (the privileged planner) are marked as oracles."""
+    "sync" or "ideal" (ideal: flies with ideal perception in Fig. 4). The privileged
+    planners' sources (:data:`PRIVILEGED`) are marked as oracles."""
     label, _, rest = text.rpartition("=")
     source, _, timing = rest.partition("@")
     if not source:
@@ -183,5 +185,5 @@ def parse_model(text: str) -> Model:
         source,
         "async" if timing == "ideal" else timing,
         ideal_only=timing == "ideal",
-        oracle=source == "planner",
+        oracle=source in PRIVILEGED,
     )

@@ -3,13 +3,14 @@ is heavy).
 
 - :mod:`.policy`: :class:`TEMPolicy` (CNN, temporal encoding, MLP, Beta actor, critic);
 - :mod:`.io`: policy files (:func:`save_policy`, :func:`load_policy`, :func:`export_policy`,
-  :func:`policy_provenance`, :func:`load_weights_into`).
+  :func:`policy_provenance`, :func:`policy_flight_record`, :func:`load_weights_into`).
 """
 
 from asyncnav.models.io import (
     export_policy,
     load_policy,
     load_weights_into,
+    policy_flight_record,
     policy_provenance,
     save_policy,
 )
@@ -27,6 +28,7 @@ __all__ = [
     "export_policy",
     "load_policy",
     "load_weights_into",
+    "policy_flight_record",
     "policy_provenance",
     "save_policy",
     "temporal_encoding_torch",

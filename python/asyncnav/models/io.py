@@ -10,6 +10,7 @@ import math
 import pickle
 import warnings
 import zipfile
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -21,6 +22,7 @@ from asyncnav.checkpoint import FORMAT, load_checkpoint, save_checkpoint
 from asyncnav.errors import CheckpointError, OutsideTrainingWarning, PolicyFileError
 from asyncnav.models.policy import CNN_CHANNELS, TEMPolicy
 from asyncnav.spec import NAV_DEFAULTS
+from asyncnav.vehicle import vehicle_record
 
 PRETRAINED = "pretrained"
 
@@ -39,10 +41,34 @@ def shipped_policies() -> list[str]:
     return [name for name in SHIPPED_POLICIES if _shipped_path(name).is_file()]
 
 
+#: The ForestNav keywords of the sensor that a policy file records beside its vehicle.
+SENSOR_KEYWORDS = ("lidar", "range_noise_std", "dropout", "perception_hz", "timing", "latency")
+
+
+def flight_record(env: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """What a policy was trained to fly with, from the ForestNav keywords ``env`` of its
+    training (None or left out: the env's defaults): ``{"vehicle": {"params": QuadrotorParams
+    keywords, "collision_radius": m}, "sensor": {lidar, range_noise_std, dropout,
+    perception_hz, timing, latency}}``, JSON-ready."""
+    env = {k: v for k, v in (env or {}).items() if v is not None}
+    sensor = {k: env.get(k, NAV_DEFAULTS[k]) for k in SENSOR_KEYWORDS}
+    return {
+        "vehicle": vehicle_record(env.get("vehicle"), env.get("vehicle_radius")),
+        "sensor": {k: list(v) if isinstance(v, tuple) else v for k, v in sensor.items()},
+    }
+
+
 def save_policy(
-    policy: TEMPolicy, out: str | Path, *, trained_env_steps: int, recipe: str = ""
+    policy: TEMPolicy,
+    out: str | Path,
+    *,
+    trained_env_steps: int,
+    recipe: str = "",
+    env: Mapping[str, Any] | None = None,
 ) -> Path:
-    """Write ``policy`` (weights and architecture) to a policy file ``load_policy`` reads."""
+    """Write ``policy`` (weights and architecture) to a policy file ``load_policy`` reads,
+    with its training budget, its ``recipe`` and the vehicle and sensor of the ForestNav
+    keywords ``env`` of its (last) training stage (:func:`flight_record`)."""
     hidden = [m.out_features for m in policy.trunk if isinstance(m, torch.nn.Linear)]
     return save_checkpoint(
         out,
@@ -54,6 +80,7 @@ def save_policy(
             "feature_frame": policy.feature_frame,
             "trained_env_steps": int(trained_env_steps),
             "recipe": recipe,
+            "flown_with": flight_record(env),
         },
     )
 
@@ -154,6 +181,16 @@ def policy_provenance(source: str | Path = PRETRAINED) -> tuple[int, str]:
     if "config" in state:  # a training checkpoint
         return int(sum(state["stage_steps"])), ""
     return int(state.get("trained_env_steps", 0)), str(state.get("recipe", ""))
+
+
+def policy_flight_record(source: str | Path = PRETRAINED) -> dict[str, Any] | None:
+    """The vehicle and sensor a policy file was trained with (:func:`flight_record`); for a
+    training checkpoint, those of its run's env keywords; None for a file that records
+    none (written before policy files kept them)."""
+    _, state = _read(source)
+    if "config" in state:
+        return flight_record(state["config"].get("env"))
+    return state.get("flown_with")
 
 
 def load_policy(source: str | Path = PRETRAINED) -> TEMPolicy:

@@ -7,6 +7,8 @@ Every pilot follows :class:`Pilot` (``reset()``, ``act(obs, env) -> (N, 3)`` flo
   perception frame (imports torch; loaded on first use);
 - :class:`GapFollower`: scripted, it reads only the observation (a baseline and a teacher);
 - :class:`ForestPlanner`: scripted and privileged, it reads the true world (a teacher);
+- :class:`KinodynamicPlanner`: scripted and privileged, a trajectory within the vehicle's
+  limits through the true world (the oracle of the evaluation tables);
 - :class:`MappingPlanner`: scripted, a classical mapping planner on a map of the LiDAR frames
   it is shown (a baseline);
 - :class:`ShieldedPilot`: any pilot with its actions passed through the safety shield.
@@ -22,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 from asyncnav.pilots.adapt import ActInPilot, CallablePilot, as_pilot
 from asyncnav.pilots.base import Pilot, frame_is_new
 from asyncnav.pilots.gap import GapFollower
+from asyncnav.pilots.kinodynamic import KinodynamicPlanner
 from asyncnav.pilots.mapping import MappingPlanner
 from asyncnav.pilots.planner import ForestPlanner
 from asyncnav.pilots.shielded import ShieldedPilot
@@ -33,13 +36,17 @@ if TYPE_CHECKING:
 SCRIPTED: dict[str, tuple[type, str]] = {
     "gap": (GapFollower, "scripted gap follower"),
     "planner": (ForestPlanner, "privileged forest planner (sees the true world)"),
+    "kinodynamic": (
+        KinodynamicPlanner,
+        "privileged kinodynamic planner (sees the true world, plans within the vehicle's limits)",
+    ),
     "mapping": (MappingPlanner, "classical mapping planner (local map from the LiDAR frames)"),
 }
 
 
 def scripted_pilot(
     name: str,
-) -> tuple[GapFollower | ForestPlanner | MappingPlanner, str] | None:
+) -> tuple[GapFollower | ForestPlanner | KinodynamicPlanner | MappingPlanner, str] | None:
     """(a new pilot, its description) for a name in :data:`SCRIPTED`, else None."""
     if name not in SCRIPTED:
         return None
@@ -48,7 +55,8 @@ def scripted_pilot(
 
 
 def make_pilot(source: str, shield: bool = False, *, deterministic: bool = True) -> Pilot:
-    """A pilot from a scripted pilot's name ("gap" | "planner" | "mapping", :data:`SCRIPTED`),
+    """A pilot from a scripted pilot's name ("gap" | "planner" | "kinodynamic" | "mapping",
+    :data:`SCRIPTED`),
     or from a policy source ("pretrained", a policy file or a training checkpoint) as a
     :class:`LearnedPilot` (its Beta's mode unless not ``deterministic``); with ``shield`` its
     actions pass through a default :class:`~asyncnav.safety.SafetyShield`."""
@@ -85,6 +93,7 @@ __all__ = [
     "CallablePilot",
     "ForestPlanner",
     "GapFollower",
+    "KinodynamicPlanner",
     "LearnedPilot",
     "MappingPlanner",
     "Pilot",

@@ -98,6 +98,10 @@ class GridPathPlanner:
     #: Cells closer than vehicle_radius + margin to a prism cost ``tight_cost`` per m.
     margin: float = 0.3
     tight_cost: float = 50.0
+    #: Cells closer than vehicle_radius + blocked_margin cost ``blocked_cost`` per m: a way
+    #: through them is taken only where there is no other (None: no such cells).
+    blocked_margin: float | None = None
+    blocked_cost: float = 1e4
     #: Below this clearance a step costs up to 1 + penalty times its length.
     comfort: float = 1.5
     penalty: float = 6.0
@@ -128,14 +132,18 @@ class GridPathPlanner:
     def cost_to_go(self, clearance: np.ndarray, origin: np.ndarray, goal: np.ndarray) -> _Plan:
         """The plan of a clearance grid (H, W) m whose cell (0, 0) is centred on ``origin``
         (2,): every cell's next step towards ``goal`` (3,) by Dijkstra from the goal's cell,
-        a step costing its length times 1 + penalty x (shortfall below comfort)^2, or
-        ``tight_cost`` below vehicle_radius + margin (8-connected; the search runs in
+        a step costing its length times 1 + penalty x (shortfall below comfort)^2,
+        ``tight_cost`` below vehicle_radius + margin, or ``blocked_cost`` below
+        vehicle_radius + blocked_margin (8-connected; the search runs in
         Rust, ``asyncnav._core.grid_cost_to_go``)."""
         height, width = clearance.shape
         clearance = clearance.ravel()
         tight = self.vehicle_radius + self.margin
         short = np.clip((self.comfort - clearance) / self.comfort, 0.0, 1.0)
         cost = np.where(clearance < tight, self.tight_cost, 1.0 + self.penalty * short**2)
+        if self.blocked_margin is not None:
+            blocked = clearance < self.vehicle_radius + self.blocked_margin
+            cost = np.where(blocked, self.blocked_cost, cost)
         goal_cell = self._cell_of(origin, goal[:2], height, width)
         next_cell = _core.grid_cost_to_go(cost.reshape(height, width), self.cell, goal_cell)
         return _Plan(origin, clearance.reshape(height, width), next_cell, np.asarray(goal))

@@ -41,8 +41,10 @@ class ImitationConfig:
     noise_correlation: float = 0.95
     timing: str = "ideal"
     #: "planner": the privileged :class:`~asyncnav.pilots.ForestPlanner` (true world and
-    #: position); "gap": the :class:`~asyncnav.pilots.GapFollower` (the student's own
-    #: observation).
+    #: position); "kinodynamic": the privileged
+    #: :class:`~asyncnav.pilots.KinodynamicPlanner` (true world and position, a trajectory
+    #: within the vehicle's limits); "gap": the :class:`~asyncnav.pilots.GapFollower` (the
+    #: student's own observation).
     teacher: str = "planner"
     #: Keyword arguments of the teacher's class (for example the planner's ``margin``).
     teacher_options: dict[str, Any] | None = None
@@ -95,7 +97,7 @@ class ImitationConfig:
             "0 <= noise_correlation < 1": 0 <= self.noise_correlation < 1,
             "timing in ideal/async/sync": self.timing in ("ideal", "async", "sync"),
             "teacher_timing in None/ideal/async": self.teacher_timing in (None, "ideal", "async"),
-            "teacher in planner/gap": self.teacher in ("planner", "gap"),
+            "teacher in planner/kinodynamic/gap": self.teacher in ("planner", "kinodynamic", "gap"),
             "collect_workers >= 1": self.collect_workers >= 1,
             "collect_workers > 1 needs expert_decay 1, gradient_steps 0, final_gradient_steps"
             " > 0": (

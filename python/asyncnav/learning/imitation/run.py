@@ -18,14 +18,16 @@ from asyncnav.learning.imitation.history import iteration_stats, log_iteration, 
 from asyncnav.learning.imitation.workers import collect_in_workers
 from asyncnav.learning.work_dir import claim_work_dir
 from asyncnav.models.policy import TEMPolicy
-from asyncnav.pilots import ForestPlanner, GapFollower, Pilot, as_pilot
+from asyncnav.pilots import ForestPlanner, GapFollower, KinodynamicPlanner, Pilot, as_pilot
 from asyncnav.pilots.learned import LearnedPilot
 
+#: The teachers by the name an imitation config gives.
+TEACHERS = {"planner": ForestPlanner, "kinodynamic": KinodynamicPlanner, "gap": GapFollower}
 
-def make_teacher(config: ImitationConfig) -> GapFollower | ForestPlanner:
+
+def make_teacher(config: ImitationConfig) -> GapFollower | ForestPlanner | KinodynamicPlanner:
     """The teacher ``config.teacher`` names, with ``config.teacher_options``."""
-    teacher_class = ForestPlanner if config.teacher == "planner" else GapFollower
-    return teacher_class(**(config.teacher_options or {}))
+    return TEACHERS[config.teacher](**(config.teacher_options or {}))
 
 
 def imitate(

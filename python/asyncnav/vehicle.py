@@ -1,0 +1,73 @@
+"""The vehicle an env flies, in the user's terms: its dynamics and controller limits
+(:class:`~asyncnav.QuadrotorParams`) and its collision sphere (``vehicle_radius``, m).
+
+``ForestNav-v0`` and :func:`asyncnav.envs.make_vec` take ``vehicle=`` as a
+``QuadrotorParams`` or as a mapping of its keywords (what a JSON or TOML config holds, and what
+a policy file records): ``{"max_tilt": 1.05, "mass": 1.2}``; keywords left out keep the default
+vehicle's values. :func:`vehicle_record` is the record of a vehicle that policy files and
+results keep, and :func:`as_vehicle` reads one back.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+from asyncnav import _core
+
+QuadrotorParams = _core.QuadrotorParams
+
+#: The keywords of QuadrotorParams (its ``to_dict`` of the default vehicle, plus the
+#: randomisation widths, which appear only when on).
+VEHICLE_KEYWORDS: tuple[str, ...] = (
+    *QuadrotorParams().to_dict(),
+    "randomize",
+    "mass_range",
+    "inertia_range",
+    "motor_constants_range",
+    "motor_time_constant_range",
+    "drag_range",
+    "gains_range",
+)
+
+
+def as_vehicle(value: Any, name: str = "vehicle") -> QuadrotorParams:
+    """``value`` (a QuadrotorParams, or a mapping of its keywords) as QuadrotorParams; a
+    TypeError or ValueError that starts with ``name`` (the keyword, in the caller's words),
+    says what is wrong and what was expected, and ends with the value given."""
+    if isinstance(value, QuadrotorParams):
+        return value
+    if not isinstance(value, Mapping):
+        raise TypeError(
+            f"{name} must be an asyncnav.QuadrotorParams or a mapping of its keywords (such as "
+            f"{{'max_tilt': 1.05}}), got {value!r}"
+        )
+    unknown = sorted(set(value) - set(VEHICLE_KEYWORDS))
+    if unknown:
+        raise ValueError(
+            f"{name} has no parameter {', '.join(map(repr, unknown))} (its parameters: "
+            f"{', '.join(VEHICLE_KEYWORDS)}), got {dict(value)!r}"
+        )
+    kwargs = {k: tuple(v) if isinstance(v, list | tuple) else v for k, v in value.items()}
+    for k, v in kwargs.items():
+        numbers_in = v if isinstance(v, tuple) else (v,)
+        if any(isinstance(x, float) and not math.isfinite(x) for x in numbers_in):
+            raise ValueError(f"{name}: {k} must be finite, got {v}")
+    try:
+        return QuadrotorParams(**kwargs)
+    except (TypeError, ValueError) as e:
+        raise type(e)(f"{name}: {e}") from e
+
+
+def vehicle_record(vehicle: Any = None, vehicle_radius: float | None = None) -> dict[str, Any]:
+    """The JSON-ready record of a vehicle: ``{"params": QuadrotorParams keywords,
+    "collision_radius": m}``; None takes the env's defaults."""
+    from asyncnav.spec import NAV_DEFAULTS
+
+    params = as_vehicle(NAV_DEFAULTS["vehicle"] if vehicle is None else vehicle)
+    radius = NAV_DEFAULTS["vehicle_radius"] if vehicle_radius is None else vehicle_radius
+    return {
+        "params": {k: list(v) if isinstance(v, tuple) else v for k, v in params.to_dict().items()},
+        "collision_radius": float(radius),
+    }
