@@ -11,6 +11,7 @@ from gymnasium.vector import AutoresetMode
 import asyncnav
 from asyncnav.envs.nav import REWARD_TERM_NAMES, ForestNavEnv, ForestNavVectorEnv
 from asyncnav.envs.render import BAND
+from asyncnav.spec import NAV_DEFAULTS
 
 ENV_ID = "asyncnav/ForestNav-v0"
 
@@ -354,3 +355,21 @@ def test_reward_weights_and_terminal_rewards_are_configurable():
     as_lists.close()
     with pytest.raises(ValueError, match=r"reward_weights\) must be finite"):
         ForestNavVectorEnv(1, reward_weights=(float("nan"), 1.0, 1.0, 1.0))
+
+
+def test_a_density_range_is_drawn_per_episode_and_a_fixed_one_deals_the_same_worlds():
+    area = NAV_DEFAULTS["path_length"] * NAV_DEFAULTS["width"]
+    env = ForestNavVectorEnv(64, seed=8, density=(0.1, 0.3))
+    env.reset(seed=8)
+    counts = np.array([len(env.batch.boxes(n)) for n in range(64)])
+    assert counts.min() >= round(0.1 * area) and counts.max() <= round(0.3 * area)
+    assert counts.min() < 0.15 * area and counts.max() > 0.25 * area
+    fixed = ForestNavVectorEnv(4, seed=8, density=0.2)
+    as_range = ForestNavVectorEnv(4, seed=8, density=(0.2, 0.2))
+    fixed.reset(seed=8)
+    as_range.reset(seed=8)
+    for n in range(4):
+        np.testing.assert_array_equal(fixed.batch.boxes(n), as_range.batch.boxes(n))
+        assert len(fixed.batch.boxes(n)) == round(0.2 * area)
+    with pytest.raises(ValueError, match=r"obstacle density \(density, prisms per m\^2\) must be"):
+        ForestNavVectorEnv(1, density=(0.3, 0.1))

@@ -160,6 +160,20 @@ def test_collect_states_keeps_one_in_keep_of_the_steps_plus_the_flagged_ones():
     assert np.any(every["aoi"] > 0)
 
 
+def test_collect_states_flies_the_configs_timing_and_env():
+    policy = load_policy("pretrained")
+    config = RefineConfig(num_envs=2, steps=50, keep=1, timing="ideal", env={"density": 0.0})
+    ideal = collect_states(policy, config, seed=3)
+    assert len(ideal["aoi"]) == 100 and np.all(ideal["aoi"] == 0)
+    # No prisms: only the ground is seen, in the rows below the horizon.
+    dense = collect_states(policy, RefineConfig(num_envs=2, steps=50, keep=1), seed=3)
+    far = float(ideal["image"].max())
+    assert np.all(ideal["image"][:, :, :7] == far)
+    assert np.any(dense["image"][:, :, :7] < far)
+    with pytest.raises(ValueError, match="timing"):
+        RefineConfig(timing="fast")
+
+
 def test_refine_config_refuses_bad_values():
     with pytest.raises(ValueError, match="rounds"):
         RefineConfig(rounds=0)

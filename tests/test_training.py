@@ -180,6 +180,18 @@ def test_the_curriculum_moves_from_ideal_to_async(tmp_path):
     assert set(timings) == {1} and trainer.stage_steps == [0, 64]
 
 
+def test_each_stage_flies_the_timing_its_config_gives(tmp_path):
+    trainer = Trainer(tiny_config(tmp_path, stage_timings=("sync", "ideal")), log=False)
+    seen = []
+    while not trainer.done():
+        seen.append((int(trainer.update_once()["stage"]), trainer.collector.env.step_dt))
+    # sync holds each decision for a perception period; ideal decides every control step.
+    first = dict(reversed(seen))  # the collector an update of each stage first flew
+    assert first == {0: pytest.approx(0.1), 1: pytest.approx(0.01)}
+    with pytest.raises(ValueError, match="stage_timings"):
+        tiny_config(tmp_path / "b", stage_timings=("ideal", "fast"))
+
+
 def test_bad_configs_raise(tmp_path):
     with pytest.raises(ValueError, match="unknown training config keys"):
         TrainConfig.from_dict({"numenvs": 3})

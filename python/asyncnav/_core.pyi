@@ -388,7 +388,7 @@ class NavBatch:
         drop_prob: float | None = None,
         path_length: float | None = None,
         width: float | None = None,
-        density: float | None = None,
+        density: tuple[float, float] | None = None,
         side: tuple[float, float] | None = None,
         height: tuple[float, float] | None = None,
         v_des: tuple[float, float] | None = None,

@@ -443,7 +443,7 @@ def _refine(args: argparse.Namespace) -> int:
         args.out,
         trained_env_steps=trained_steps + cfg.env_steps(),
         recipe=f"{recipe} | then {refined}" if recipe else refined,
-        env={"v_des": cfg.v_des},
+        env={**(cfg.env or {}), "timing": cfg.timing, "v_des": cfg.v_des},
     )
     print(f"policy: {out}")
     return 0

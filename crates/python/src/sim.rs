@@ -61,6 +61,22 @@ fn decimals<const N: usize>(v: [f32; N]) -> [f64; N] {
     v.map(decimal)
 }
 
+/// A keyword that takes one value or a range (lo, hi) drawn per episode.
+#[derive(FromPyObject)]
+enum OneOrRange {
+    One(f32),
+    Range((f32, f32)),
+}
+
+impl OneOrRange {
+    fn range(self) -> (f32, f32) {
+        match self {
+            Self::One(v) => (v, v),
+            Self::Range(r) => r,
+        }
+    }
+}
+
 /// The vehicle of a `vehicle` keyword: a `QuadrotorParams`, or a dict of its keywords (what
 /// `nav_defaults()["vehicle"]` and a JSON config hold).
 fn vehicle_of(v: &Bound<'_, PyAny>) -> PyResult<asyncnav_dynamics::QuadrotorParams> {
@@ -102,7 +118,7 @@ impl PyNavBatch {
         drop_prob: Option<f64>,
         path_length: Option<f32>,
         width: Option<f32>,
-        density: Option<f32>,
+        density: Option<OneOrRange>,
         side: Option<(f32, f32)>,
         height: Option<(f32, f32)>,
         v_des: Option<(f32, f32)>,
@@ -153,7 +169,7 @@ impl PyNavBatch {
         let t = &mut cfg.task;
         set(&mut t.path_length, path_length);
         set(&mut t.width, width);
-        set(&mut t.density, density);
+        set(&mut t.density, density.map(OneOrRange::range));
         set(&mut t.side, side);
         set(&mut t.height, height);
         set(&mut t.v_des, v_des);
@@ -367,7 +383,12 @@ fn nav_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("drop_prob", tc.drop_prob)?;
     d.set_item("path_length", decimal(t.path_length))?;
     d.set_item("width", decimal(t.width))?;
-    d.set_item("density", decimal(t.density))?;
+    // One density as a number (the default), a range as (lo, hi).
+    if t.density.0 == t.density.1 {
+        d.set_item("density", decimal(t.density.0))?;
+    } else {
+        d.set_item("density", (decimal(t.density.0), decimal(t.density.1)))?;
+    }
     d.set_item("side", (decimal(t.side.0), decimal(t.side.1)))?;
     d.set_item("height", (decimal(t.height.0), decimal(t.height.1)))?;
     d.set_item("v_des", (decimal(t.v_des.0), decimal(t.v_des.1)))?;

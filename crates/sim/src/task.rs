@@ -15,8 +15,10 @@ pub struct TaskConfig {
     /// (`flight_half_width`) so that prisms stand everywhere a pilot may fly and beyond: no
     /// route runs round the forest, and the image near the limit looks like the forest.
     pub width: f32,
-    /// Prisms per m^2 (the paper's dense field: 0.2).
-    pub density: f32,
+    /// Prisms per m^2 per episode, uniform in [lo, hi] (the paper's training: 0.1-0.3); fixed
+    /// when lo == hi (its Table I: 0.2), and then no draw is taken from the episode's stream,
+    /// so a fixed density deals the same worlds as before ranges existed.
+    pub density: (f32, f32),
     /// Horizontal side lengths of the prisms (the paper: 0.4-0.6 m).
     pub side: (f32, f32),
     /// Prism heights; all taller than the height corridor so that no policy can fly over.
@@ -58,7 +60,7 @@ impl Default for TaskConfig {
         Self {
             path_length: 20.0,
             width: 16.0,
-            density: 0.2,
+            density: (0.2, 0.2),
             side: (0.4, 0.6),
             height: (3.0, 6.0),
             v_des: (1.0, 4.0),
@@ -90,7 +92,10 @@ impl TaskConfig {
         let rules = [
             ("path_length > 0", self.path_length > 0.0),
             ("width > 0", self.width > 0.0),
-            ("density >= 0", self.density >= 0.0),
+            (
+                "0 <= density.0 <= density.1",
+                0.0 <= self.density.0 && self.density.0 <= self.density.1,
+            ),
             (
                 "0 < side.0 <= side.1",
                 0.0 < self.side.0 && self.side.0 <= self.side.1,
@@ -128,7 +133,8 @@ impl TaskConfig {
         let finite = [
             self.path_length,
             self.width,
-            self.density,
+            self.density.0,
+            self.density.1,
             self.side.0,
             self.side.1,
             self.height.0,
@@ -163,6 +169,8 @@ pub struct Episode {
     pub start: [f32; 3],
     pub goal: [f32; 3],
     pub v_des: f32,
+    /// Prisms per m^2 of this episode's forest.
+    pub density: f32,
     /// Seconds.
     pub time_limit: f64,
 }
@@ -176,10 +184,16 @@ impl Episode {
         let start = [0.0, lateral(rng), cfg.flight_height];
         let goal = [cfg.path_length, lateral(rng), cfg.flight_height];
         let v_des = rng.uniform(f64::from(cfg.v_des.0), f64::from(cfg.v_des.1)) as f32;
+        let (lo, hi) = cfg.density;
+        let density = if lo < hi {
+            rng.uniform(f64::from(lo), f64::from(hi)) as f32
+        } else {
+            lo
+        };
         let params = ForestParams {
             length: cfg.path_length,
             width: cfg.width,
-            density: cfg.density,
+            density,
             side: cfg.side,
             height: cfg.height,
             keep_clear: vec![
@@ -197,6 +211,7 @@ impl Episode {
             start,
             goal,
             v_des,
+            density,
             time_limit,
         })
     }

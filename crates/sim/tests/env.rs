@@ -31,7 +31,7 @@ fn empty_course(num_envs: usize, path: f32, time_limit: f32) -> NavConfig {
     NavConfig {
         task: TaskConfig {
             path_length: path,
-            density: 0.0,
+            density: (0.0, 0.0),
             lateral: 0.0,
             v_des: (v_des, v_des),
             time_limit_factor: 1e-6,

@@ -68,8 +68,12 @@ KEYWORDS: Mapping[str, Keyword] = MappingProxyType(
     }
 )
 
-#: The kind of value of the keywords whose default (None) does not show it.
-_KIND = {"trial_streams": (0, 0)}
+#: The kind of value of the keywords whose default does not show it (None, or one number
+#: where a range is taken too).
+_KIND = {"trial_streams": (0, 0), "density": (0.0, 0.0)}
+
+#: The keywords that take one number or a range (low, high) drawn per episode.
+_RANGES = ("v_des", "density")
 
 #: Field names of the simulator's messages that are not keywords: the keyword that sets them.
 _FIELD_KEYWORD = {"latency_min_s": "latency", "latency_max_s": "latency"}
@@ -82,7 +86,9 @@ _Config = Mapping[str, Any]
 _TASK_RULES: Mapping[str, Mapping[str, Callable[[_Config], str]]] = {
     "path_length > 0": {"path_length": lambda c: "be > 0"},
     "width > 0": {"width": lambda c: "be > 0"},
-    "density >= 0": {"density": lambda c: "be >= 0"},
+    "0 <= density.0 <= density.1": {
+        "density": lambda c: "be >= 0 (one density, or a range (low, high) with 0 <= low <= high)"
+    },
     "0 < side.0 <= side.1": {"side": lambda c: "be (low, high) with 0 < low <= high"},
     "0 < height.0 <= height.1": {"height": lambda c: "be (low, high) with 0 < low <= high"},
     "0 < v_des.0 <= v_des.1": {
@@ -175,7 +181,8 @@ def _check_kind(keyword: str, value: Any, default: Any) -> None:
     elif isinstance(default, tuple):
         n = len(default)
         if not (isinstance(value, tuple) and len(value) == n and all(map(_is_real, value))):
-            raise TypeError(f"{label(keyword)} must be {n} numbers, got {_show(value)}")
+            what = "a number or a range (low, high)" if keyword in _RANGES else f"{n} numbers"
+            raise TypeError(f"{label(keyword)} must be {what}, got {_show(value)}")
     numbers_in = value if isinstance(value, tuple) else (value,)
     if any(_is_real(v) and not math.isfinite(v) for v in numbers_in):
         raise ValueError(f"{label(keyword)} must be finite, got {_show(value)}")
@@ -184,9 +191,9 @@ def _check_kind(keyword: str, value: Any, default: Any) -> None:
 def check_keywords(num_envs: Any, kwargs: Mapping[str, Any]) -> dict[str, Any]:
     """The keywords as the simulator takes them, or TypeError / ValueError naming the keyword
     and the value: lists and arrays become tuples (JSON and TOML configs have no tuples), a
-    single desired speed ``v_des`` becomes the range (v, v), a ``vehicle`` mapping becomes
-    :class:`~asyncnav.QuadrotorParams` (:func:`asyncnav.vehicle.as_vehicle`), None stays None
-    (the default).
+    single desired speed ``v_des`` or ``density`` becomes the range (v, v), a ``vehicle``
+    mapping becomes :class:`~asyncnav.QuadrotorParams` (:func:`asyncnav.vehicle.as_vehicle`),
+    None stays None (the default).
     Keywords the simulator's defaults do not list pass unchecked (the simulator names an
     unknown one)."""
     _check_int("num_envs", num_envs, 1)
@@ -194,7 +201,9 @@ def check_keywords(num_envs: Any, kwargs: Mapping[str, Any]) -> dict[str, Any]:
     for k, v in kwargs.items():
         if isinstance(v, list | np.ndarray):
             v = tuple(v.tolist() if isinstance(v, np.ndarray) else v)
-        if k == "v_des" and _is_real(v):
+        if k in _RANGES and _is_real(v):
+            if not math.isfinite(v):
+                raise ValueError(f"{label(k)} must be finite, got {_show(v)}")
             v = (float(v), float(v))
         if k == "vehicle":
             out[k] = None if v is None else as_vehicle(v, label(k))

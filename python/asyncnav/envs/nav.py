@@ -170,7 +170,8 @@ class ForestNavVectorEnv(VectorEnv):
     default is in :data:`asyncnav.spec.NAV_DEFAULTS`):
     ``timing`` ("ideal" | "async" | "sync"), ``perception_hz``, ``control_hz``, ``latency``
     (min, max) s, ``latency_distribution`` ("uniform" | "normal": truncated to the range),
-    ``drop_prob``, ``density``, ``path_length``, ``width`` (of the forest, 16 m),
+    ``drop_prob``, ``density`` (prisms per m^2: one, or a range (lo, hi) drawn per episode),
+    ``path_length``, ``width`` (of the forest, 16 m),
     ``flight_half_width`` (|y - y_goal| beyond it, 5 m, is a limit violation: the forest is
     wider than the flight area, so no route runs round it), ``side``, ``height``,
     ``v_des`` (lo, hi) m/s or a fixed float, ``lidar`` ("grid" | "mid360"), ``range_noise_std``,

@@ -168,6 +168,10 @@ class RefineConfig:
     #: perception, AoI 0), the Table I setting the async flights never show the student.
     ideal_rounds: int = 4
     v_des: tuple[float, float] = (1.75, 3.25)
+    #: Timing of the flights ("async", "ideal" or "sync": the model's own), and extra
+    #: ForestNav keyword arguments of every flight (a density range, the vehicle, the LiDAR).
+    timing: str = "async"
+    env: dict[str, Any] | None = None
     seed: int = 5000
     #: Which states are kept: those the shield at flag_radius would change, 1 in keep others.
     flag_radius: float = 0.45
@@ -204,6 +208,8 @@ class RefineConfig:
             bad.append("ideal_rounds")
         if self.goal_weight < 0 or self.goal_zone <= 0 or self.goal_speed < 0:
             bad.append("goal_weight, goal_zone, goal_speed")
+        if self.timing not in ("async", "ideal", "sync"):
+            bad.append("timing (async, ideal or sync)")
         if bad or not 0.0 <= self.unsafe_fraction < 1.0 or self.learning_rate <= 0:
             raise ValueError(
                 f"RefineConfig: {', '.join(bad) or 'values'} out of range (counts >= 1, "
@@ -214,14 +220,19 @@ class RefineConfig:
 
 @torch.no_grad()
 def collect_states(
-    policy: TEMPolicy, config: RefineConfig, seed: int, timing: str = "async"
+    policy: TEMPolicy, config: RefineConfig, seed: int, timing: str | None = None
 ) -> dict[str, np.ndarray]:
     """Fly ``policy``'s mode bare (a :class:`~asyncnav.pilots.LearnedPilot`: its CNN run once
     per perception frame) and keep its observations (image float16, state, aoi): those whose
     command a shield at ``config.flag_radius`` would change, and one in ``config.keep`` of the
-    others at random."""
+    others at random. ``timing`` (None: ``config.timing``) sets the flights' timing."""
+    timing = timing or config.timing
     rng = np.random.default_rng(seed)
-    env = ForestNavVectorEnv(config.num_envs, seed=seed, timing=timing, v_des=config.v_des)
+    env = ForestNavVectorEnv(
+        config.num_envs,
+        seed=seed,
+        **{**(config.env or {}), "timing": timing, "v_des": config.v_des},
+    )
     flag = dataclasses.replace(SafetyShield(), radius=config.flag_radius).for_env(env)
     pilot = LearnedPilot(policy)
     obs, _ = env.reset(seed=seed)
@@ -376,7 +387,7 @@ def refine(
             log(f"refine: resumed after round {finished} from {work_dir}")
     for k in range(finished, config.rounds):
         started = time.monotonic()
-        timings = ["async"] + ["ideal"] * (k >= config.rounds - config.ideal_rounds)
+        timings = [config.timing] + ["ideal"] * (k >= config.rounds - config.ideal_rounds)
         flights = [
             collect_states(student, config, config.seed + 1000 * k + 500 * i, timing)
             for i, timing in enumerate(timings)

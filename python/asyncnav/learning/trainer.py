@@ -28,7 +28,9 @@ from asyncnav.learning.rollout import RolloutCollector
 from asyncnav.models.policy import CNN_CHANNELS, TEMPolicy
 from asyncnav.spec import NAV_DEFAULTS
 
+#: The paper's curriculum: stage I synchronous with ideal perception, stage II asynchronous.
 STAGES = ("ideal", "async")
+TIMINGS = ("ideal", "async", "sync")
 
 
 def require_tensorboard(who: str) -> None:
@@ -55,6 +57,9 @@ class TrainConfig:
     stage1_success: float = 0.9
     #: Perception rate of stage II (Hz); the env's default, 10 Hz as in the paper.
     perception_hz: float = float(NAV_DEFAULTS["perception_hz"])
+    #: The timing of stage I and of stage II (:data:`TIMINGS`): the paper's curriculum by
+    #: default; ("ideal", "ideal") trains its Ideal Case, ("sync", "sync") its Baseline.
+    stage_timings: tuple[str, str] = STAGES
     use_tem: bool = True
     hidden_dims: tuple[int, ...] = (256, 256)
     cnn_channels: tuple[int, int, int] = CNN_CHANNELS
@@ -90,6 +95,8 @@ class TrainConfig:
             "torch_threads >= 1": self.torch_threads >= 1,
             "checkpoint_every >= 1": self.checkpoint_every >= 1,
             "critic_warmup_updates >= 0": self.critic_warmup_updates >= 0,
+            "stage_timings: two of ideal/async/sync": len(self.stage_timings) == 2
+            and all(t in TIMINGS for t in self.stage_timings),
         }
         bad = [rule for rule, ok in rules.items() if not ok]
         if bad:
@@ -141,7 +148,7 @@ class Trainer:
         env = ForestNavVectorEnv(
             cfg.num_envs,
             seed=cfg.seed + 1000 * self.stage,
-            timing=STAGES[self.stage],
+            timing=cfg.stage_timings[self.stage],
             perception_hz=cfg.perception_hz,
             **cfg.env,
         )
@@ -234,7 +241,7 @@ class Trainer:
         return stats
 
     def _advance(self) -> None:
-        """Stage I -> II: async timing, a fresh collector and success window."""
+        """Stage I -> II: stage II's timing, a fresh collector and success window."""
         self.stage = 1
         self.recent.clear()
         self.collector = self._collector()
@@ -251,7 +258,7 @@ class Trainer:
             done_updates += 1
             bar.update(sum(self.stage_steps) - before)
             bar.set_postfix(
-                stage=STAGES[int(stats["stage"])],
+                stage=self.config.stage_timings[int(stats["stage"])],
                 success=f"{stats['success_rate']:.2f}",
                 sps=f"{stats['env_steps_per_s']:.0f}",
             )
