@@ -104,6 +104,7 @@ class KinodynamicPlanner(GridPathPlanner):
         self._pack = None
 
     def _forest_plan(self, batch: Any, env: int) -> _Plan:
+        """The cost-to-go field of env ``env``'s episode over the true forest of ``batch``."""
         boxes = batch.boxes(env)
         start, goal = (np.asarray(p, np.float64) for p in batch.start_goal(env))
         origin, shape = self.grid_frame(start, goal)
@@ -195,7 +196,11 @@ class KinodynamicPlanner(GridPathPlanner):
             self._references[n] = ref
         return ref
 
-    def _trajectory_from(self, plan, position, velocity, v_des, env):
+    def _trajectory_from(
+        self, plan: _Plan, position: np.ndarray, velocity: np.ndarray, v_des: float, env: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`trajectory` from ``position`` (3,) at the horizontal speed of ``velocity``
+        (3,) world m/s, for ``env``'s vehicle."""
         speed = float(np.linalg.norm(velocity[:2]))
         return self.trajectory(plan, position, speed, v_des, env.vehicle)
 
