@@ -162,12 +162,11 @@ def test_the_kinodynamic_planner_flies_dense_forests_fast():
     assert result["mean_speed"] > 2.5
 
 
-def test_rotate_is_the_rotation_matrix_of_each_quaternion():
-    from asyncnav.geometry import quaternion_matrix
-    from asyncnav.pilots.kinodynamic import rotate
+def test_rotate_vectors_is_the_rotation_matrix_of_each_quaternion():
+    from asyncnav.geometry import quaternion_matrix, rotate_vectors
 
     rng = np.random.default_rng(4)
     q = rng.normal(size=(16, 4))
     v = rng.normal(size=(16, 3))
     want = np.stack([quaternion_matrix(a) @ b for a, b in zip(q, v, strict=True)])
-    np.testing.assert_allclose(rotate(q, v), want, atol=1e-12)
+    np.testing.assert_allclose(rotate_vectors(q, v), want, atol=1e-12)

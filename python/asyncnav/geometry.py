@@ -1,6 +1,7 @@
 """Attitude quaternions (w, x, y, z, world from body), once in numpy and once in torch.
 
-numpy: :func:`quaternion_matrix` (the rotation matrix) and :func:`quaternion_yaw`; torch:
+numpy: :func:`quaternion_matrix` (the rotation matrix), :func:`rotate_vectors` (a batch of
+vectors) and :func:`quaternion_yaw`; torch:
 :func:`body_to_world` and :func:`quaternion_yaw_torch`. Importing this module does not import
 torch (the torch functions import it when called), so the envs can use it.
 """
@@ -25,6 +26,16 @@ def quaternion_matrix(q: np.ndarray) -> np.ndarray:
             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
         ]
     )
+
+
+def rotate_vectors(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Vectors v (N, 3) rotated by quaternions q (N, 4) (w x y z, normalised here), float64:
+    ``quaternion_matrix(q[n]) @ v[n]`` for every n at once."""
+    q = np.asarray(q, np.float64)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    w, u = q[:, :1], q[:, 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
 
 
 def quaternion_yaw(q: np.ndarray) -> np.ndarray:

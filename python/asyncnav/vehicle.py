@@ -18,18 +18,9 @@ from asyncnav import _core
 
 QuadrotorParams = _core.QuadrotorParams
 
-#: The keywords of QuadrotorParams (its ``to_dict`` of the default vehicle, plus the
-#: randomisation widths, which appear only when on).
-VEHICLE_KEYWORDS: tuple[str, ...] = (
-    *QuadrotorParams().to_dict(),
-    "randomize",
-    "mass_range",
-    "inertia_range",
-    "motor_constants_range",
-    "motor_time_constant_range",
-    "drag_range",
-    "gains_range",
-)
+#: The keywords of QuadrotorParams: those ``to_dict`` gives a randomising vehicle (the
+#: randomisation widths among them).
+VEHICLE_KEYWORDS: tuple[str, ...] = tuple(QuadrotorParams(randomize=True).to_dict())
 
 
 def as_vehicle(value: Any, name: str = "vehicle") -> QuadrotorParams:

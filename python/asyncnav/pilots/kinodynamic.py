@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from asyncnav.geometry import quaternion_yaw
+from asyncnav.geometry import quaternion_yaw, rotate_vectors
 from asyncnav.pilots.planner import GridPathPlanner, _Plan, grid_clearance
 from asyncnav.pilots.trajectory import (
     ClearanceField,
@@ -94,7 +94,8 @@ class KinodynamicPlanner(GridPathPlanner):
     cross_gain: float = 2.0
     #: Plan again from where the vehicle is when it is farther than this from its plan, m.
     replan_error: float = 0.5
-    #: Per env: the current trajectory; and all of them laid end to end (:meth:`_packed`).
+    #: Per env: the current trajectory; and all of them laid end to end (:meth:`_packed`;
+    #: None after any was made).
     _references: dict[int, _Reference] = field(default_factory=dict, repr=False)
     _pack: tuple | None = field(default=None, repr=False)
 
@@ -194,6 +195,7 @@ class KinodynamicPlanner(GridPathPlanner):
                 episode, *self._trajectory_from(plan, position, velocity, v_des, env), plan
             )
             self._references[n] = ref
+            self._pack = None
         return ref
 
     def _trajectory_from(
@@ -205,24 +207,21 @@ class KinodynamicPlanner(GridPathPlanner):
         return self.trajectory(plan, position, speed, v_des, env.vehicle)
 
     def _packed(self, refs: list[_Reference]) -> tuple[np.ndarray, ...]:
-        """(offsets (N,), lengths (N,), points, velocities, accelerations (sum of lengths, 2))
-        of the envs' references laid end to end, rebuilt only when one of them changed."""
-        key = tuple(id(r.points) for r in refs)
-        if self._pack is None or self._pack[0] != key:
+        """(offsets (N,), lengths (N,), points, velocities, accelerations (sum of lengths, 2),
+        goals (N, 3)) of the envs' references laid end to end; built again only after a
+        trajectory was made (which drops the last one)."""
+        if self._pack is None:
             lengths = np.array([len(r.points) for r in refs])
             offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-            self._pack = (
-                key,
-                offsets,
-                lengths,
-                *(np.concatenate([getattr(r, k) for r in refs]) for k in _TRACKS),
-            )
-        return self._pack[1:]
+            tracks = (np.concatenate([getattr(r, k) for r in refs]) for k in _TRACKS)
+            goals = np.array([r.plan.goal for r in refs])
+            self._pack = (offsets, lengths, *tracks, goals)
+        return self._pack
 
     def _nearest(self, refs: list[_Reference], xy: np.ndarray) -> tuple[np.ndarray, ...]:
         """(index (N,) of each env's reference point nearest its position ``xy`` (N, 2) in a
         window from 5 points behind the last one to 80 ahead, its distance (N,) m)."""
-        offsets, lengths, points, _, _ = self._packed(refs)
+        offsets, lengths, points, *_ = self._packed(refs)
         last = np.array([r.index for r in refs])
         window = np.clip(last[:, None] + _WINDOW, 0, lengths[:, None] - 1)
         distance = np.linalg.norm(points[offsets[:, None] + window] - xy[:, None], axis=2)
@@ -237,7 +236,7 @@ class KinodynamicPlanner(GridPathPlanner):
         positions = np.asarray(env.batch.info()["position"], np.float64)
         state = np.asarray(obs["state"], np.float64)
         quaternions = state[:, STATE.quaternion]
-        velocities = rotate(quaternions, state[:, STATE.velocity])
+        velocities = rotate_vectors(quaternions, state[:, STATE.velocity])
         v_des = state[:, DESIRED_SPEED]
         refs = [
             self._reference_for(env, n, positions[n], velocities[n], float(v_des[n]))
@@ -249,14 +248,14 @@ class KinodynamicPlanner(GridPathPlanner):
                 refs[n].plan, positions[n], velocities[n], float(v_des[n]), env
             )
             index[n] = 0
+            self._pack = None
         for ref, i in zip(refs, index, strict=True):
             ref.index = int(i)
-        offsets, lengths, points, velocity, acceleration = self._packed(refs)
+        offsets, lengths, points, velocity, acceleration, goals = self._packed(refs)
         here = offsets + index
         speed = np.linalg.norm(velocity[here], axis=1)
         preview = np.maximum(1, np.round(speed * self.preview_s / self.spacing).astype(int))
         ahead = offsets + np.minimum(index + preview, lengths - 1)
-        goals = np.array([r.plan.goal for r in refs])
         gain = float(env.vehicle.velocity_gain[0])
         world = velocity[here] + acceleration[ahead] / gain
         world += self.cross_gain * (points[here] - positions[:, :2])
@@ -273,15 +272,6 @@ class KinodynamicPlanner(GridPathPlanner):
 _TRACKS = ("points", "velocity", "acceleration")
 #: The nearest-point search window, from the last index.
 _WINDOW = np.arange(-5, 80)
-
-
-def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Vectors v (N, 3) rotated by quaternions q (N, 4) (w x y z, world from body; normalised
-    here): the world-frame velocities of body-frame ones."""
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    w, u = q[:, :1], q[:, 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
