@@ -10,7 +10,7 @@ from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.learning.imitation.config import ImitationConfig
 from asyncnav.learning.imitation.dataset import LABEL_LIMIT, Dataset
 from asyncnav.pilots import Pilot
-from asyncnav.spec import OUTCOME_CODES
+from asyncnav.spec import DESIRED_SPEED, OUTCOME_CODES
 
 
 class Rollout:
@@ -33,6 +33,15 @@ class Rollout:
         cfg = self.config
         return ForestNavVectorEnv(cfg.num_envs, seed=cfg.seed, timing=timing, **(cfg.env or {}))
 
+    def speed_factor(self, state: np.ndarray) -> np.ndarray | float:
+        """Per-env factor (N, 1) on the noise std: min(1, (reference / v_des)^2) with the
+        config's ``noise_reference_speed``, 1 without one. ``state`` (N, 17)."""
+        reference = self.config.noise_reference_speed
+        if reference is None:
+            return 1.0
+        v_des = np.maximum(state[:, DESIRED_SPEED : DESIRED_SPEED + 1], 1e-6)
+        return np.minimum(1.0, (reference / v_des) ** 2)
+
     def run(
         self, steps: int, teacher: Pilot, student: Pilot | None, p_expert: float, data: Dataset
     ) -> np.ndarray:
@@ -53,7 +62,8 @@ class Rollout:
                 action = np.where(use_expert[:, None], label, student.act(self.obs, self.env))
             if cfg.action_noise > 0:
                 shock = rng.standard_normal(self.noise.shape)
-                self.noise = rho * self.noise + np.sqrt(1 - rho**2) * self.noise_scale * shock
+                scale = self.noise_scale * self.speed_factor(self.obs["state"])
+                self.noise = rho * self.noise + np.sqrt(1 - rho**2) * scale * shock
                 action = np.clip(action + self.noise, -1.0, 1.0).astype(np.float32)
             if step % cfg.keep_every == 0:
                 obs = self.obs

@@ -39,6 +39,10 @@ class ImitationConfig:
     #: data shows the teacher recovering from the deviations a student makes.
     action_noise: float = 0.0
     noise_correlation: float = 0.95
+    #: Above this desired speed (m/s) an env's noise std shrinks as (this / v_des)^2 (None:
+    #: never). The teacher at 4 m/s and 0.3 /m^2 reaches 88 % of goals under noise 0.05, 55 %
+    #: under 0.1 and 10 % under 0.2: fixed noise fills the fast data with crashes.
+    noise_reference_speed: float | None = None
     timing: str = "ideal"
     #: "planner": the privileged :class:`~asyncnav.pilots.ForestPlanner` (true world and
     #: position); "kinodynamic": the privileged
@@ -95,6 +99,9 @@ class ImitationConfig:
             "mode_loss_weight >= 0": self.mode_loss_weight >= 0,
             "action_noise >= 0": self.action_noise >= 0,
             "0 <= noise_correlation < 1": 0 <= self.noise_correlation < 1,
+            "noise_reference_speed None or > 0": (
+                self.noise_reference_speed is None or self.noise_reference_speed > 0
+            ),
             "timing in ideal/async/sync": self.timing in ("ideal", "async", "sync"),
             "teacher_timing in None/ideal/async": self.teacher_timing in (None, "ideal", "async"),
             "teacher in planner/kinodynamic/gap": self.teacher in ("planner", "kinodynamic", "gap"),
