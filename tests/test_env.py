@@ -336,6 +336,27 @@ def test_the_scan_drawn_lands_on_the_prisms():
     assert np.all(world.distance(pts.astype(np.float32)) < 0.5)
 
 
+def test_the_lidar_offset_moves_where_the_rays_start():
+    """With the grid LiDAR every return lies exactly along its pixel's centre: placed from the
+    body's position plus the rotated offset it lies on a prism; from the body's position, not."""
+    from asyncnav.envs.nav import scan_points_world
+    from asyncnav.geometry import rotate_vectors
+
+    offset = np.array([0.3, -0.2, 0.25])
+    venv = ForestNavVectorEnv(1, seed=6, density=0.4, lidar="grid", lidar_offset=tuple(offset))
+    obs, info = venv.reset(seed=6)
+    quaternion = obs["state"][0, 3:7].astype(np.float64)
+    mount = rotate_vectors(quaternion[None], offset[None])[0]
+    world = asyncnav.World.from_boxes(venv.batch.boxes(0))
+    image = obs["image"][0, 0]
+    on_mount = scan_points_world(image, info["position"][0] + mount, quaternion)
+    at_body = scan_points_world(image, info["position"][0], quaternion)
+    assert len(on_mount) > 10
+    assert np.abs(world.distance(on_mount.astype(np.float32))).max() < 1e-3
+    assert np.median(np.abs(world.distance(at_body.astype(np.float32)))) > 0.05
+    assert NAV_DEFAULTS["lidar_offset"] == (0.0, 0.0, 0.0)  # the body origin by default
+
+
 def test_reward_weights_and_terminal_rewards_are_configurable():
     venv = ForestNavVectorEnv(
         4, seed=0, reward_weights=(2.0, 0.5, 1.0, 1.0), terminal_rewards=(5.0, -50.0, -1.0)

@@ -68,6 +68,8 @@ REFUSED = [
     ("lidar", "velodyne", "'velodyne'", "must be 'grid' or 'mid360'", "mid360"),
     ("range_noise_std", -1.0, "-1", "must be finite and >= 0", 0.0),
     ("dropout", 1.5, "1.5", "must lie in [0, 1]", 1.0),
+    ("lidar_offset", (0.0, 0.0, NAN), "(0, 0, nan)", "must be finite", (0.0, 0.0, 0.1)),
+    ("lidar_offset", (0.0, 0.1), "(0, 0.1)", "must be 3 numbers", [0.1, 0.0, 0.1]),
     ("physics_dt", 0.0, "0", "must be finite and > 0", 0.01),
     ("v_max", (5.0, 5.0, -2.0), "(5, 5, -2)", "must be finite and > 0", (5.0, 5.0, 0.5)),
     ("goal_radius", 0.0, "0", "must be > 0", 0.1),
@@ -339,7 +341,7 @@ def test_the_pretrained_policy_envelope_is_the_speed_range_its_recipe_names():
     assert envelope.speed == (min(f[0] for f in found), max(f[1] for f in found))
     assert _warned(policy_or_path="pretrained", density=0.2, speed=2.5) == []  # Table I
     (message,) = _warned(policy_or_path="pretrained", density=0.2, speed=4.0)
-    assert "desired speed 4 m/s" in message and "the pretrained policy" in message
+    assert "desired speed 4 m/s" in message and "the shipped 'pretrained' policy" in message
 
 
 def test_a_bad_condition_to_check_is_a_value_error():
@@ -357,3 +359,16 @@ def test_a_corrupt_checkpoint_names_the_failure_without_torchs_advice(tmp_path):
     with pytest.raises(CheckpointError) as refused:
         load_checkpoint(path)
     assert "weights_only" not in str(refused.value)
+
+
+def test_pretrained_is_the_proposed_model_and_a_model_not_shipped_names_its_recipe(monkeypatch):
+    from asyncnav.models import io
+
+    proposed, pretrained = asyncnav.load_policy("proposed"), asyncnav.load_policy("pretrained")
+    for a, b in zip(proposed.state_dict().values(), pretrained.state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+    assert "proposed" in io.shipped_policies()
+    # A build without the Ideal Case's file: the message says how to make it.
+    monkeypatch.setitem(io.SHIPPED_POLICIES, "ideal", "no_such_policy.pt")
+    with pytest.raises(FileNotFoundError, match=r"ships no 'ideal' policy.*--recipe ideal"):
+        asyncnav.load_policy("ideal")

@@ -72,12 +72,12 @@ def test_models_parse_and_default_to_what_is_shipped():
     for bad in ("=", "a=b@fast"):
         with pytest.raises(ValueError):
             parse_model(bad)
-    rows, notes = default_models("table1", {"pretrained"})
-    assert [r.source for r in rows] == ["pretrained", "mapping", "kinodynamic"]
+    rows, notes = default_models("table1", {"proposed"})
+    assert [r.source for r in rows] == ["proposed", "mapping", "kinodynamic"]
     assert any("YOPO" in n for n in notes) and any("sync" in n for n in notes)
     assert not any("no-tem" in n or "ideal" in n for n in notes)  # not rows of Table I
-    lines, _ = default_models("fig4-speed", {"pretrained", "ideal", "no-tem", "sync"})
-    assert [m.source for m in lines[:4]] == ["pretrained", "ideal", "no-tem", "sync"]
+    lines, _ = default_models("fig4-speed", {"proposed", "ideal", "no-tem", "sync"})
+    assert [m.source for m in lines[:4]] == ["proposed", "ideal", "no-tem", "sync"]
     assert lines[1].fig4_condition(0.25, 4.0).ideal and lines[3].slow_timing == "sync"
     assert lines[-1].oracle and "mapping" not in [m.source for m in lines]
 
@@ -114,6 +114,7 @@ def test_table1_cells_match_evaluate_and_are_reused_only_for_the_same_run(tmp_pa
             speed=2.5,
             timing="ideal" if hz == 100 else timing,
             perception_hz=hz,
+            lidar="grid",
         )
         got = by[(label, hz)]
         assert got["success"] == pytest.approx(expected["success_rate"]), (label, hz)

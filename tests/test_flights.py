@@ -60,7 +60,7 @@ def fly_by_hand(pilot, seed, **env_kwargs):
 
 @pytest.fixture(scope="module")
 def short_async():
-    return record_flight(GapFollower(), seed=3, **SHORT)
+    return record_flight(GapFollower(), seed=3, lidar="grid", **SHORT)
 
 
 @pytest.mark.parametrize("timing", ["async", "ideal"])
@@ -80,7 +80,8 @@ def test_the_record_holds_what_the_env_reported(timing):
     assert np.mean(record.aoi[1:]) == pytest.approx(float(last["mean_aoi"]), rel=1e-5, abs=1e-9)
     assert record.outcome == OUTCOME_NAMES[int(last["outcome"])]
     assert record.step_dt == pytest.approx(1.0 / NAV_DEFAULTS["control_hz"])
-    np.testing.assert_allclose(np.diff(record.time), record.step_dt)
+    # Times are float32 seconds: a 0.01 s step is exact to a few ulps of the clock.
+    np.testing.assert_allclose(np.diff(record.time), record.step_dt, atol=1e-6)
 
 
 def test_a_sync_flight_is_timed_by_its_perception_period():

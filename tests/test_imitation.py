@@ -268,6 +268,43 @@ def test_the_packaged_recipes_parse():
     assert cfg.init_policy and cfg.critic_warmup_updates > 0
 
 
+def test_the_four_models_recipes_differ_only_in_what_the_paper_varies():
+    from asyncnav.learning.config_files import read_config_file
+    from asyncnav.recipes import FIG4_MODELS, recipe_path
+
+    configs = {name: read_config_file(recipe_path(name)) for name in FIG4_MODELS}
+    for data in configs.values():
+        ImitationConfig.from_dict(data)
+    proposed = configs["proposed"]
+    assert (proposed["timing"], proposed["use_tem"]) == ("async", True)
+    assert proposed["env"]["v_des"] == [1.0, 4.0] and proposed["env"]["density"] == [0.1, 0.3]
+    assert proposed["env"]["lidar"] == "mid360"
+
+    def differences(name):
+        return {
+            k
+            for k in proposed.keys() | configs[name].keys()
+            if proposed.get(k) != configs[name].get(k)
+        }
+
+    assert differences("ideal") == {"timing"} and configs["ideal"]["timing"] == "ideal"
+    assert differences("no-tem") == {"use_tem"} and not configs["no-tem"]["use_tem"]
+    # The baseline decides once per 10 Hz frame: a tenth of the steps, each kept, the noise
+    # correlated over a decision as over ten control steps.
+    sync = configs["sync"]
+    assert differences("sync") == {
+        "timing",
+        "use_tem",
+        "steps_per_iteration",
+        "keep_every",
+        "noise_correlation",
+    }
+    assert sync["steps_per_iteration"] * 10 == proposed["steps_per_iteration"]
+    assert sync["keep_every"] == 1 and (sync["timing"], sync["use_tem"]) == ("sync", False)
+    with pytest.raises(ValueError, match="recipe must be one of"):
+        recipe_path("fast")
+
+
 def test_a_privileged_teacher_sees_every_frame_while_the_async_student_flies():
     class Recorder(GapFollower):
         def actions(self, image, state):
@@ -330,18 +367,24 @@ def test_the_mirror_reflects_attitude_and_commutes_with_the_gap_follower():
     assert torch.equal(same[0], torch.from_numpy(image)) and torch.equal(same[2], label)
 
 
+class ConstantTeacher:
+    """A teacher that always commands ``ACTION`` and records the actions flown."""
+
+    ACTION = np.float32([0.3, 0.0, 0.0])
+
+    def __init__(self):
+        self.flown: list[np.ndarray] = []
+
+    def reset(self):
+        pass
+
+    def act(self, obs, env):
+        self.flown.append(obs["state"][:, 13:16].copy())  # a_prev: the action flown last step
+        return np.tile(self.ACTION, (env.num_envs, 1))
+
+
 def test_noise_injection_perturbs_the_flown_action_per_env_and_keeps_the_labels_clean():
-    class Constant:
-        """A teacher that always commands the same action and records the action flown."""
-
-        def reset(self):
-            pass
-
-        def act(self, obs, env):
-            flown.append(obs["state"][:, 13:16].copy())  # a_prev: the action flown last step
-            return np.tile(np.float32([0.3, 0.0, 0.0]), (env.num_envs, 1))
-
-    flown: list[np.ndarray] = []
+    teacher = ConstantTeacher()
     cfg = ImitationConfig(
         num_envs=3,
         iterations=1,
@@ -353,10 +396,10 @@ def test_noise_injection_perturbs_the_flown_action_per_env_and_keeps_the_labels_
         env={"density": 0.0, "v_des": 1.0},
     )
     assert cfg.method() == "DART" and ImitationConfig().method() == "DAgger"
-    imitate(cfg, Constant(), log=lambda _: None)
-    a = np.stack(flown[1:])  # (T, N, 3); the first observation holds no previous action
+    imitate(cfg, teacher, log=lambda _: None)
+    a = np.stack(teacher.flown[1:])  # (T, N, 3); the first observation holds no previous action
     a = a[np.all(np.abs(a).sum(axis=2) > 0, axis=1)]  # skip resets (a_prev = 0 exactly)
-    deviation = a - np.float32([0.3, 0.0, 0.0])
+    deviation = a - ConstantTeacher.ACTION
     # Env 0 has no noise, env 1 half of it, env 2 all of it (0.2 action units).
     np.testing.assert_allclose(deviation[:, 0], 0.0, atol=1e-6)
     spread = deviation[:, 1:].std(axis=(0, 2))
@@ -366,6 +409,33 @@ def test_noise_injection_perturbs_the_flown_action_per_env_and_keeps_the_labels_
     assert np.corrcoef(d[:-1], d[1:])[0, 1] > 0.8
     with pytest.raises(ValueError, match="action_noise >= 0"):
         imitate(ImitationConfig(action_noise=-0.1))
+
+
+def test_the_noise_shrinks_with_the_square_of_the_desired_speed_above_its_reference():
+    runs = []
+    for reference in (None, 2.0, 5.0):
+        teacher = ConstantTeacher()
+        cfg = ImitationConfig(
+            num_envs=3,
+            iterations=1,
+            steps_per_iteration=200,
+            gradient_steps=1,
+            expert_decay=1.0,
+            action_noise=0.2,
+            noise_reference_speed=reference,
+            hidden_dims=(16,),
+            env={"density": 0.0, "v_des": 4.0},
+        )
+        imitate(cfg, teacher, log=lambda _: None)
+        runs.append(np.stack(teacher.flown[1:50]) - ConstantTeacher.ACTION)
+    full, slowed, above = runs
+    # The same shocks (the teacher never draws): at 4 m/s a 2 m/s reference scales the noise
+    # by (2 / 4)^2; a reference above v_des leaves it whole.
+    assert np.abs(full).max() > 0.05
+    np.testing.assert_allclose(slowed, 0.25 * full, atol=1e-6)
+    np.testing.assert_allclose(above, full, atol=1e-6)
+    with pytest.raises(ValueError, match="noise_reference_speed"):
+        ImitationConfig(noise_reference_speed=0.0).validate()
 
 
 def test_the_final_fit_decays_the_learning_rate_to_zero_and_keeps_the_policy_finite():

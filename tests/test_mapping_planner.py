@@ -231,7 +231,7 @@ def _wrapped(env: ForestNavVectorEnv):
 
 
 def test_it_flies_short_episodes_without_the_true_world_and_forgets_each_map():
-    env = ForestNavVectorEnv(4, seed=8, v_des=2.0, density=0.15, path_length=5.0)
+    env = ForestNavVectorEnv(4, seed=8, v_des=2.0, density=0.15, path_length=5.0, lidar="grid")
     obs, _ = env.reset(seed=8)
     planner, seen = MappingPlanner(), _wrapped(env)
     maps, ended = [], np.zeros(4, int)

@@ -406,6 +406,7 @@ class NavBatch:
         randomize_vehicle: bool | None = None,
         trial_streams: tuple[int, int] | None = None,
         vehicle: QuadrotorParams | dict[str, Any] | None = None,
+        lidar_offset: tuple[float, float, float] | None = None,
     ) -> None: ...
     @property
     def vehicle(self) -> QuadrotorParams:

@@ -4,11 +4,16 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from asyncnav.recipes import FIG4_MODELS as RECIPES
+from asyncnav.recipes import recipe_path
+
 _POLICY_SOURCES = (
-    "'pretrained' (the shipped policy), a policy file or a training checkpoint, or a scripted "
+    "a shipped policy ('pretrained' = 'proposed', 'ideal', 'no-tem', 'sync': the paper's four "
+    "models, where this build ships them), a policy file or a training checkpoint, or a scripted "
     "pilot: 'gap' (the gap follower), 'mapping' (the classical mapping planner, sees only the "
     "LiDAR frames), 'planner' (the privileged planner, sees the true world) or 'kinodynamic' "
     "(the privileged kinodynamic planner, the oracle: sees the true world and plans within the "
@@ -218,7 +223,14 @@ def _add_imitate(commands) -> None:
         _CONFIG_NOTE,
     )
     p.add_argument("--out", required=True, help="policy file to write (e.g. runs/bc/policy.pt)")
-    p.add_argument("--config", help="JSON or TOML file of ImitationConfig fields")
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--config", help="JSON or TOML file of ImitationConfig fields")
+    source.add_argument(
+        "--recipe",
+        choices=RECIPES,
+        help="a shipped recipe: one of the paper's four models (Fig. 4), as the shipped policy "
+        "of that name was made",
+    )
     p.add_argument("--iterations", type=int, help="collection and fit rounds")
     p.add_argument("--envs", type=int, help="envs flown per worker")
     p.add_argument("--seed", type=int, help="seed of the run (worlds, noise, weights)")
@@ -388,6 +400,7 @@ def _imitate(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
+    from asyncnav.learning.config_files import training_env
     from asyncnav.learning.imitation import ImitationConfig, imitate
     from asyncnav.models.io import save_policy
 
@@ -397,7 +410,9 @@ def _imitate(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "collect_workers": args.workers,
     }
-    cfg = _config(ImitationConfig, args.config, overrides)
+    path = args.config or (args.recipe and str(recipe_path(args.recipe)))
+    cfg = _config(ImitationConfig, path, overrides)
+    t0 = time.perf_counter()
     policy, history = imitate(
         cfg, log=lambda line: print(line, flush=True), work_dir=args.work_dir, ray_address=args.ray
     )
@@ -407,7 +422,8 @@ def _imitate(args: argparse.Namespace) -> int:
         trained_env_steps=history[-1]["env_steps"],
         recipe=f"{cfg.method()} of the {cfg.teacher} teacher: "
         f"{json.dumps(dataclasses.asdict(cfg))}",
-        env={**(cfg.env or {}), "timing": cfg.timing},
+        env={**training_env(cfg.env), "timing": cfg.timing},
+        wall_time_s=time.perf_counter() - t0,
     )
     Path(out).with_suffix(".history.json").write_text(json.dumps(history, indent=1))
     print(f"policy: {out}")
@@ -418,6 +434,7 @@ def _refine(args: argparse.Namespace) -> int:
     import dataclasses
     import json
 
+    from asyncnav.learning.config_files import training_env
     from asyncnav.learning.refine import RefineConfig, refine
     from asyncnav.models.io import load_policy, policy_provenance, save_policy
 
@@ -443,7 +460,7 @@ def _refine(args: argparse.Namespace) -> int:
         args.out,
         trained_env_steps=trained_steps + cfg.env_steps(),
         recipe=f"{recipe} | then {refined}" if recipe else refined,
-        env={**(cfg.env or {}), "timing": cfg.timing, "v_des": cfg.v_des},
+        env={**training_env(cfg.env), "timing": cfg.timing, "v_des": cfg.v_des},
     )
     print(f"policy: {out}")
     return 0

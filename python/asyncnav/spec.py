@@ -131,6 +131,15 @@ CONTROL_DT: float = 1.0 / float(NAV_DEFAULTS["control_hz"])
 #: evaluations and flights. Not an env default: the env draws v_des from ``NAV_DEFAULTS["v_des"]``.
 TABLE_I_SPEED: float = 2.5
 
+#: The ForestNav keywords every trainer (imitation, refinement, PPO) adds to its config's
+#: ``env`` where that does not set them: the Mid-360-like LiDAR (the env's default) with the
+#: vendor's range precision, 2 cm (1 sigma at 10 m). The vendor publishes no dropout rate and
+#: the mount is the user's (``lidar_offset``), so both stay at the env's defaults (none, the
+#: body origin).
+TRAINING_SENSOR: Mapping[str, object] = MappingProxyType(
+    {"lidar": "mid360", "range_noise_std": 0.02}
+)
+
 __all__ = [
     "ACTION_SCALE",
     "CONTROL_DT",
@@ -146,5 +155,6 @@ __all__ = [
     "STATE_DIM",
     "StateLayout",
     "TABLE_I_SPEED",
+    "TRAINING_SENSOR",
     "V_MAX",
 ]

@@ -104,7 +104,7 @@ impl PyNavBatch {
         range_noise_std = None, dropout = None, physics_dt = None, v_max = None,
         goal_radius = None, vehicle_radius = None, lateral = None, flight_half_width = None,
         reward_weights = None, terminal_rewards = None, randomize_vehicle = None,
-        trial_streams = None, vehicle = None,
+        trial_streams = None, vehicle = None, lidar_offset = None,
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -136,6 +136,7 @@ impl PyNavBatch {
         randomize_vehicle: Option<bool>,
         trial_streams: Option<(u64, u64)>,
         vehicle: Option<Bound<'_, PyAny>>,
+        lidar_offset: Option<[f32; 3]>,
         py: Python<'_>,
     ) -> PyResult<Self> {
         let mut cfg = NavConfig {
@@ -207,6 +208,7 @@ impl PyNavBatch {
         let mut noise = cfg.lidar.noise;
         set(&mut noise.range_std, range_noise_std);
         set(&mut noise.dropout, dropout);
+        set(&mut cfg.lidar.mount.translation, lidar_offset);
         cfg.set_sensor(kind, noise);
         let inner = py.detach(|| CoreBatch::new(cfg)).map_err(to_py)?;
         Ok(Self { inner })
@@ -395,6 +397,8 @@ fn nav_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("lidar", SensorKind::of(&c.lidar.pattern).name())?;
     d.set_item("range_noise_std", decimal(c.lidar.noise.range_std))?;
     d.set_item("dropout", decimal(c.lidar.noise.dropout))?;
+    let [ox, oy, oz] = decimals(c.lidar.mount.translation);
+    d.set_item("lidar_offset", (ox, oy, oz))?;
     d.set_item("physics_dt", decimal(c.physics_dt))?;
     let [vx, vy, vz] = decimals(c.v_max);
     d.set_item("v_max", (vx, vy, vz))?;

@@ -146,8 +146,9 @@ pub fn grid_pattern_for(grid: &PillarGrid) -> Pattern {
 
 impl Default for NavConfig {
     /// The paper's training setup: 20 m forests at 0.2 /m^2, v_des in [1, 4] m/s, async 10 Hz
-    /// perception with 5-30 ms latency, 100 Hz control, and (for cheap training) a grid LiDAR
-    /// with one ray per pillar of the 13 x 60 image, 10 m range.
+    /// perception with 5-30 ms latency, 100 Hz control, and the sensor it flies: the
+    /// Mid-360-like LiDAR (noise-free, at the body origin) seen through the 13 x 60 image.
+    /// The grid LiDAR ([`SensorKind::Grid`]) is the cheap idealised option.
     fn default() -> Self {
         let config = Self {
             num_envs: 1,
@@ -157,7 +158,7 @@ impl Default for NavConfig {
             timing: TimingConfig::default(),
             reward: RewardConfig::default(),
             lidar: LidarConfig {
-                pattern: SensorKind::Grid.pattern(&PillarGrid::default()),
+                pattern: SensorKind::Mid360.pattern(&PillarGrid::default()),
                 image_grid: PillarGrid::default(),
                 ..LidarConfig::default()
             },

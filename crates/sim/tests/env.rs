@@ -461,13 +461,13 @@ fn the_sensor_follows_the_seed_and_perception_rate_however_the_config_is_built()
         num_envs: 2,
         ..NavConfig::default()
     };
-    sensor_first.set_sensor(SensorKind::Grid, noise);
+    sensor_first.set_sensor(SensorKind::Mid360, noise);
     sensor_first.seed = seed;
     sensor_first.timing.perception_hz = perception_hz;
 
     let run = |config: NavConfig| {
         let mut batch = NavBatch::new(config).unwrap();
-        assert_sensor(&batch, SensorKind::Grid, perception_hz, seed);
+        assert_sensor(&batch, SensorKind::Mid360, perception_hz, seed);
         let actions = [0.5, 0.1, 0.0].repeat(batch.num_envs());
         (0..30)
             .map(|_| {
@@ -482,15 +482,15 @@ fn the_sensor_follows_the_seed_and_perception_rate_however_the_config_is_built()
         "struct update vs sensor first",
     );
 
-    // The Mid-360 keeps its own range and follows a rate set after it was chosen.
-    let mut mid360 = NavConfig {
+    // The grid sensor takes the image grid's range and follows a rate set after it was chosen.
+    let mut grid = NavConfig {
         num_envs: 1,
         ..updated
     };
-    mid360.set_sensor(SensorKind::Mid360, noise);
-    mid360.timing.perception_hz = 15.0;
-    let batch = NavBatch::new(mid360).unwrap();
-    assert_sensor(&batch, SensorKind::Mid360, 15.0, seed);
+    grid.set_sensor(SensorKind::Grid, noise);
+    grid.timing.perception_hz = 15.0;
+    let batch = NavBatch::new(grid).unwrap();
+    assert_sensor(&batch, SensorKind::Grid, 15.0, seed);
 }
 
 /// The worlds (prism rows) of the trials a `num_envs`-env batch with trial streams

@@ -54,6 +54,7 @@ KEYWORDS: Mapping[str, Keyword] = MappingProxyType(
         "lidar": Keyword("LiDAR model"),
         "range_noise_std": Keyword("standard deviation of the LiDAR range noise", "m"),
         "dropout": Keyword("probability that a LiDAR return is lost"),
+        "lidar_offset": Keyword("LiDAR position on the body, x y z", "m"),
         "physics_dt": Keyword("physics step", "s"),
         "v_max": Keyword("velocity per unit action, x y z", "m/s"),
         "goal_radius": Keyword("goal radius", "m"),

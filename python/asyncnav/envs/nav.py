@@ -174,8 +174,11 @@ class ForestNavVectorEnv(VectorEnv):
     ``path_length``, ``width`` (of the forest, 16 m),
     ``flight_half_width`` (|y - y_goal| beyond it, 5 m, is a limit violation: the forest is
     wider than the flight area, so no route runs round it), ``side``, ``height``,
-    ``v_des`` (lo, hi) m/s or a fixed float, ``lidar`` ("grid" | "mid360"), ``range_noise_std``,
-    ``dropout``, ``physics_dt``, ``v_max``, ``goal_radius``, ``vehicle_radius``, ``lateral``
+    ``v_des`` (lo, hi) m/s or a fixed float, ``lidar`` ("mid360", the default, | "grid": one
+    noise-free ray through each pillar's centre), ``range_noise_std``, ``dropout``,
+    ``lidar_offset`` (the sensor's position on the body, m, axes parallel to the body's; the
+    pseudo-image is centred on the sensor), ``physics_dt``, ``v_max``, ``goal_radius``,
+    ``vehicle_radius``, ``lateral``
     (start and goal y drawn in [-lateral, lateral] m; 2 lateral < flight_half_width, and
     lateral + flight_half_width <= width / 2 keeps prisms all over the band),
     ``reward_weights`` (static safety, velocity, height, attitude), ``terminal_rewards``

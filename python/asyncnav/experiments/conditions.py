@@ -158,11 +158,10 @@ def default_models(experiment: str, shipped: set[str]) -> tuple[list[Model], lis
     for name, label, timing, ideal, in_table1 in fig4:
         if table1 and not in_table1:
             continue
-        source = name if name in shipped else ("pretrained" if name == "proposed" else None)
-        if source is None:
+        if name not in shipped:
             notes.append(f"{label}: no trained policy file '{name}' in this build")
             continue
-        learned.append(Model(label, source, timing, ideal_only=ideal))
+        learned.append(Model(label, name, timing, ideal_only=ideal))
     if table1:
         notes.append("YOPO: no fair counterpart in asyncnav, row left empty")
         return learned + [MAPPING_PLANNER, ORACLE], notes

@@ -1,13 +1,23 @@
-"""Reading run configurations: JSON or TOML files into validated dataclasses."""
+"""Reading run configurations: JSON or TOML files into validated dataclasses, and the sensor
+every training stage flies unless its config says otherwise."""
 
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import fields
 from pathlib import Path
 from typing import Any, TypeVar
 
+from asyncnav.spec import TRAINING_SENSOR
+
 T = TypeVar("T")
+
+
+def training_env(env: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The ForestNav keywords a training stage flies: :data:`asyncnav.spec.TRAINING_SENSOR` under ``env``
+    (a config's ``env``; None: none)."""
+    return {**TRAINING_SENSOR, **(env or {})}
 
 
 def read_config_file(path: str | Path) -> dict[str, Any]:

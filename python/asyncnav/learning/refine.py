@@ -44,7 +44,7 @@ from asyncnav.checkpoint import load_checkpoint, save_checkpoint
 from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.files import write_atomically
 from asyncnav.geometry import quaternion_yaw_torch
-from asyncnav.learning.config_files import config_from_dict
+from asyncnav.learning.config_files import config_from_dict, training_env
 from asyncnav.learning.imitation.fit import beta_mode
 from asyncnav.learning.work_dir import claim_work_dir
 from asyncnav.models.policy import TEMPolicy
@@ -231,7 +231,7 @@ def collect_states(
     env = ForestNavVectorEnv(
         config.num_envs,
         seed=seed,
-        **{**(config.env or {}), "timing": timing, "v_des": config.v_des},
+        **{**training_env(config.env), "timing": timing, "v_des": config.v_des},
     )
     flag = dataclasses.replace(SafetyShield(), radius=config.flag_radius).for_env(env)
     pilot = LearnedPilot(policy)

@@ -22,7 +22,7 @@ import torch
 
 from asyncnav.checkpoint import load_checkpoint, save_checkpoint
 from asyncnav.envs.nav import ForestNavVectorEnv
-from asyncnav.learning.config_files import config_from_dict, read_config_file
+from asyncnav.learning.config_files import config_from_dict, read_config_file, training_env
 from asyncnav.learning.ppo import PPOConfig, PPOLearner
 from asyncnav.learning.rollout import RolloutCollector
 from asyncnav.models.policy import CNN_CHANNELS, TEMPolicy
@@ -150,7 +150,7 @@ class Trainer:
             seed=cfg.seed + 1000 * self.stage,
             timing=cfg.stage_timings[self.stage],
             perception_hz=cfg.perception_hz,
-            **cfg.env,
+            **training_env(cfg.env),
         )
         # The rollout seed moves with progress, so a resumed run sees new worlds, not replays.
         return RolloutCollector(env, self.policy, seed=cfg.seed + self.updates + 1000 * self.stage)

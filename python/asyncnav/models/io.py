@@ -1,5 +1,6 @@
 """Policy files: saving a TEMPolicy, loading one (a policy file, a training checkpoint or
-"pretrained", the policy shipped with the package), their provenance, the conditions they
+the name of a policy shipped with the package: "proposed", "ideal", "no-tem", "sync", and
+"pretrained" for the proposed one), their provenance, the conditions they
 were trained in (:func:`training_envelope`, :func:`check_envelope`) and export from a
 checkpoint."""
 
@@ -21,18 +22,23 @@ import torch
 from asyncnav.checkpoint import FORMAT, load_checkpoint, save_checkpoint
 from asyncnav.errors import CheckpointError, OutsideTrainingWarning, PolicyFileError
 from asyncnav.models.policy import CNN_CHANNELS, TEMPolicy
-from asyncnav.spec import NAV_DEFAULTS
+from asyncnav.recipes import FIG4_MODELS
+from asyncnav.spec import NAV_DEFAULTS, TRAINING_SENSOR
 from asyncnav.vehicle import vehicle_record
 
 PRETRAINED = "pretrained"
 
 
-#: The policy files shipped in the package's data folder, by the name :func:`load_policy`
-#: takes.
-SHIPPED_POLICIES = {PRETRAINED: "pretrained_policy.pt"}
+#: The policy files of the paper's four models (Fig. 4) in the package's data folder, by the
+#: name :func:`load_policy` takes; each is made by the recipe of the same name in
+#: ``asyncnav/data/recipes`` (``asyncnav imitate --recipe NAME``).
+SHIPPED_POLICIES = {name: f"{name.replace('-', '_')}_policy.pt" for name in FIG4_MODELS}
+#: Other names of shipped policies: "pretrained" is the proposed model.
+POLICY_ALIASES = {PRETRAINED: "proposed"}
 
 
 def _shipped_path(name: str) -> Path:
+    name = POLICY_ALIASES.get(name, name)
     return Path(str(resources.files("asyncnav") / "data" / SHIPPED_POLICIES[name]))
 
 
@@ -41,8 +47,22 @@ def shipped_policies() -> list[str]:
     return [name for name in SHIPPED_POLICIES if _shipped_path(name).is_file()]
 
 
+def is_shipped_name(source: str | Path) -> bool:
+    """Whether ``source`` names a shipped policy (:data:`SHIPPED_POLICIES` or an alias)
+    rather than a path."""
+    return isinstance(source, str) and (source in SHIPPED_POLICIES or source in POLICY_ALIASES)
+
+
 #: The ForestNav keywords of the sensor that a policy file records beside its vehicle.
-SENSOR_KEYWORDS = ("lidar", "range_noise_std", "dropout", "perception_hz", "timing", "latency")
+SENSOR_KEYWORDS = (
+    "lidar",
+    "range_noise_std",
+    "dropout",
+    "lidar_offset",
+    "perception_hz",
+    "timing",
+    "latency",
+)
 
 
 def flight_record(env: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -65,10 +85,12 @@ def save_policy(
     trained_env_steps: int,
     recipe: str = "",
     env: Mapping[str, Any] | None = None,
+    wall_time_s: float | None = None,
 ) -> Path:
     """Write ``policy`` (weights and architecture) to a policy file ``load_policy`` reads,
-    with its training budget, its ``recipe`` and the vehicle and sensor of the ForestNav
-    keywords ``env`` of its (last) training stage (:func:`flight_record`)."""
+    with its training budget (env steps, and ``wall_time_s``, the training's wall time in s,
+    where known), its ``recipe`` and the vehicle and sensor of the ForestNav keywords ``env``
+    of its (last) training stage (:func:`flight_record`)."""
     hidden = [m.out_features for m in policy.trunk if isinstance(m, torch.nn.Linear)]
     return save_checkpoint(
         out,
@@ -80,6 +102,7 @@ def save_policy(
             "feature_frame": policy.feature_frame,
             "trained_env_steps": int(trained_env_steps),
             "recipe": recipe,
+            "training_wall_s": None if wall_time_s is None else float(wall_time_s),
             "flown_with": flight_record(env),
         },
     )
@@ -104,15 +127,16 @@ def export_policy(checkpoint: str | Path, out: str | Path) -> Path:
 
 def policy_file(source: str | Path) -> Path:
     """The file behind a policy source: a path (its existence is not checked), or the shipped
-    file of a name in :data:`SHIPPED_POLICIES` ("pretrained")."""
-    name = str(source)
-    if name not in SHIPPED_POLICIES:
+    file of a name in :data:`SHIPPED_POLICIES` or :data:`POLICY_ALIASES`."""
+    if not is_shipped_name(source):
         return Path(source)
+    name = POLICY_ALIASES.get(str(source), str(source))
     path = _shipped_path(name)
     if not path.is_file():
         raise FileNotFoundError(
-            f"this build of asyncnav ships no {name!r} policy; train one with `asyncnav "
-            "imitate` or `asyncnav train` and pass its file instead"
+            f"this build of asyncnav ships no {name!r} policy; make it with `asyncnav imitate "
+            f"--recipe {name} --out {name}.pt --work-dir runs/{name}` (its recipe) and pass "
+            f"the file instead (shipped: {', '.join(shipped_policies()) or 'none'})"
         )
     return path
 
@@ -121,7 +145,7 @@ def policy_file(source: str | Path) -> Path:
 EXPECTED = (
     "expected a policy file written by asyncnav.save_policy (as `asyncnav imitate` and "
     "`asyncnav refine` write them), a training checkpoint (checkpoint.pt of `asyncnav train`) "
-    'or "pretrained"'
+    f"or a shipped policy's name ({', '.join([*SHIPPED_POLICIES, *POLICY_ALIASES])})"
 )
 
 
@@ -189,7 +213,7 @@ def policy_flight_record(source: str | Path = PRETRAINED) -> dict[str, Any] | No
     none (written before policy files kept them)."""
     _, state = _read(source)
     if "config" in state:
-        return flight_record(state["config"].get("env"))
+        return flight_record({**TRAINING_SENSOR, **(state["config"].get("env") or {})})
     return state.get("flown_with")
 
 
@@ -351,8 +375,8 @@ def check_envelope(
             given = density if name == "density" else speed
             raise ValueError(f"{name} must be a finite number or (lo, hi), got {given!r}")
     envelope = training_envelope(policy_or_path)
-    if str(policy_or_path) == PRETRAINED:
-        what = "the pretrained policy"
+    if is_shipped_name(policy_or_path):
+        what = f"the shipped {policy_or_path!r} policy"
     elif isinstance(policy_or_path, str | Path):
         what = f"the policy in {policy_or_path}"
     else:

@@ -83,6 +83,10 @@ class KinodynamicPlanner(GridPathPlanner):
     #: max_turn_rate / curvature): the velocity loop answers in about 1 / K_v, and a
     #: sharper turn at low speed is cut short by the lag more than the acceleration shows.
     max_turn_rate: float = 2.0
+    #: The plan cruises at this times v_des: above 1 it makes up on straights for the time
+    #: lost speeding up from rest and on bends, so that the episode's mean speed comes nearer
+    #: v_des (the paper's policy flies 2.54 m/s where 2.5 are asked).
+    cruise_factor: float = 1.0
     #: Speed falls linearly from v_des at slow_clearance (beyond vehicle_radius) to
     #: min_speed at the vehicle's radius.
     slow_clearance: float = 0.0
@@ -153,12 +157,13 @@ class KinodynamicPlanner(GridPathPlanner):
         a_max = self.accel_fraction * vehicle.gravity * np.tan(vehicle.max_tilt)
         kappa = curvature(path, self.curvature_baseline)
         kappa = np.maximum(kappa, 1e-9)
+        cruise = self.cruise_factor * v_des
         limit = np.minimum.reduce(
-            [np.full(len(path), v_des), np.sqrt(a_max / kappa), self.max_turn_rate / kappa]
+            [np.full(len(path), cruise), np.sqrt(a_max / kappa), self.max_turn_rate / kappa]
         )
         if self.slow_clearance > 0:
             room = np.clip((field_.at(path) - self.vehicle_radius) / self.slow_clearance, 0, 1)
-            limit = np.minimum(limit, self.min_speed + (v_des - self.min_speed) * room)
+            limit = np.minimum(limit, self.min_speed + (cruise - self.min_speed) * room)
         speeds = speed_profile(self.spacing, limit, accel=a_max, start_speed=speed)
         d = np.gradient(path, axis=0)
         tangent = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
@@ -260,7 +265,8 @@ class KinodynamicPlanner(GridPathPlanner):
         world = velocity[here] + acceleration[ahead] / gain
         world += self.cross_gain * (points[here] - positions[:, :2])
         at_end = index == lengths - 1  # at the end: straight at the goal
-        world[at_end] = v_des[at_end, None] * _unit(goals[at_end, :2] - positions[at_end, :2])
+        cruise = self.cruise_factor * v_des[at_end, None]
+        world[at_end] = cruise * _unit(goals[at_end, :2] - positions[at_end, :2])
         yaw = quaternion_yaw(quaternions)
         c, s = np.cos(yaw), np.sin(yaw)
         vz = np.clip(self.height_gain * (goals[:, 2] - positions[:, 2]), -1.0, 1.0)

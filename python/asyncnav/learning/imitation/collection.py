@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from asyncnav.envs.nav import ForestNavVectorEnv
+from asyncnav.learning.config_files import training_env
 from asyncnav.learning.imitation.config import ImitationConfig
 from asyncnav.learning.imitation.dataset import LABEL_LIMIT, Dataset
 from asyncnav.pilots import Pilot
@@ -31,7 +32,8 @@ class Rollout:
 
     def _make_env(self, timing: str) -> ForestNavVectorEnv:
         cfg = self.config
-        return ForestNavVectorEnv(cfg.num_envs, seed=cfg.seed, timing=timing, **(cfg.env or {}))
+        env = training_env(cfg.env)
+        return ForestNavVectorEnv(cfg.num_envs, seed=cfg.seed, timing=timing, **env)
 
     def speed_factor(self, state: np.ndarray) -> np.ndarray | float:
         """Per-env factor (N, 1) on the noise std: min(1, (reference / v_des)^2) with the

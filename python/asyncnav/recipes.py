@@ -1,0 +1,24 @@
+"""The shipped training recipes: one per model of the paper's Fig. 4, in ``asyncnav/data/recipes``.
+
+Each recipe is an :class:`~asyncnav.learning.imitation.ImitationConfig` file; the four differ
+only in what the paper varies (perception timing, the TEM). ``asyncnav imitate --recipe NAME``
+runs one, and the shipped policy file of the same name (:func:`asyncnav.load_policy`) is what
+it made. This module imports nothing heavy: the command line reads it to build its parser.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+#: The paper's four models (Fig. 4) by the names of their recipes and shipped policy files:
+#: Proposed (async 10 Hz, TEM), Ideal Case (ideal 100 Hz perception), Ablation (async, no TEM),
+#: Baseline (sync: one decision per LiDAR frame, the command held between frames).
+FIG4_MODELS = ("proposed", "ideal", "no-tem", "sync")
+
+
+def recipe_path(name: str) -> Path:
+    """The JSON file of the shipped recipe ``name`` (one of :data:`FIG4_MODELS`)."""
+    if name not in FIG4_MODELS:
+        raise ValueError(f"recipe must be one of {', '.join(FIG4_MODELS)}, got {name!r}")
+    return Path(str(resources.files("asyncnav") / "data" / "recipes" / f"{name}.json"))
