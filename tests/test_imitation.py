@@ -657,3 +657,18 @@ def test_imitate_gives_the_callers_torch_thread_count_back(monkeypatch):
     with pytest.raises(RuntimeError, match="teacher failed"):
         imitate(cfg, Failing(), log=lambda _: None)
     assert calls[-1] == 7
+
+
+def test_a_sync_run_counts_its_budget_in_control_ticks():
+    from asyncnav.envs.nav import ForestNavVectorEnv, control_ticks_per_step
+
+    cfg = ImitationConfig(
+        num_envs=2, iterations=1, steps_per_iteration=3, gradient_steps=1, hidden_dims=(16,)
+    )
+    for timing, ticks in (("sync", 10), ("async", 1), ("ideal", 1)):
+        _, history = imitate(dataclasses.replace(cfg, timing=timing), log=lambda _: None)
+        assert history[-1]["env_steps"] == 2 * 3 * ticks
+        env = ForestNavVectorEnv(1, timing=timing)
+        assert env.step_dt == pytest.approx(ticks * env.batch.control_dt)
+        assert control_ticks_per_step({"timing": timing}) == ticks
+    assert control_ticks_per_step({"timing": "sync", "perception_hz": 20.0}) == 5

@@ -292,13 +292,22 @@ class ForestNavVectorEnv(VectorEnv):
         return self._radii
 
 
-def _nominal_step_dt(control_dt: float, kwargs: Mapping[str, Any]) -> float:
-    """:attr:`ForestNavVectorEnv.step_dt` of a batch built from ``kwargs``."""
+def control_ticks_per_step(kwargs: Mapping[str, Any]) -> int:
+    """Control ticks one :meth:`ForestNavVectorEnv.step` of a batch built from the keywords
+    ``kwargs`` advances an env, nominally: 1 in ideal and async timing, the perception period
+    in ticks in sync timing (10 at 10 Hz). For counting env steps in control ticks, the unit
+    that compares the timings' budgets."""
     timing = kwargs.get("timing") or NAV_DEFAULTS["timing"]
     if timing != "sync":
-        return float(control_dt)
+        return 1
+    control_hz = float(kwargs.get("control_hz") or NAV_DEFAULTS["control_hz"])
     hz = float(kwargs.get("perception_hz") or NAV_DEFAULTS["perception_hz"])
-    return float(control_dt) * max(1, round(1.0 / (hz * control_dt)))
+    return max(1, round(control_hz / hz))
+
+
+def _nominal_step_dt(control_dt: float, kwargs: Mapping[str, Any]) -> float:
+    """:attr:`ForestNavVectorEnv.step_dt` of a batch built from ``kwargs``."""
+    return float(control_dt) * control_ticks_per_step(kwargs)
 
 
 class ForestNavEnv(gym.Env):

@@ -15,8 +15,8 @@ T = TypeVar("T")
 
 
 def training_env(env: Mapping[str, Any] | None) -> dict[str, Any]:
-    """The ForestNav keywords a training stage flies: :data:`asyncnav.spec.TRAINING_SENSOR` under ``env``
-    (a config's ``env``; None: none)."""
+    """The ForestNav keywords a training stage flies: :data:`asyncnav.spec.TRAINING_SENSOR`
+    under ``env`` (a config's ``env``; None: none)."""
     return {**TRAINING_SENSOR, **(env or {})}
 
 

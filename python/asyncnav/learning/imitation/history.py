@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from asyncnav.envs.nav import control_ticks_per_step
 from asyncnav.learning.imitation.config import ImitationConfig
 from asyncnav.spec import OUTCOME_CODES, Outcome
 
@@ -38,10 +39,13 @@ def iteration_stats(
         "loss": float(np.mean(losses[-50:])) if losses else None,
         "fresh_mode_error": fresh_error,
         "samples": samples,
+        # In control ticks (a sync step is a decision of a perception period's ticks), so
+        # that runs of every timing count their budget alike.
         "env_steps": (it + 1)
         * config.num_envs
         * config.collect_workers
-        * config.steps_per_iteration,
+        * config.steps_per_iteration
+        * control_ticks_per_step({**(config.env or {}), "timing": config.timing}),
         "rollout_s": rollout_s,
         "train_s": train_s,
     }
