@@ -535,6 +535,7 @@ def _eval(args: argparse.Namespace) -> int:
 
     from asyncnav.evaluation.evaluate import evaluate
     from asyncnav.pilots import make_pilot
+    from asyncnav.spec import NAV_DEFAULTS
     from asyncnav.threads import thread_counts
 
     if args.trials < 1:
@@ -555,6 +556,9 @@ def _eval(args: argparse.Namespace) -> int:
             lidar=args.lidar,
             **scale,
         )
+    # What flew: the result names its sensor (the env's defaults for what the flags leave).
+    result["sensor"] = {k: NAV_DEFAULTS[k] for k in ("range_noise_std", "dropout", "lidar_offset")}
+    result["sensor"]["lidar"] = args.lidar
     print(json.dumps(result, indent=2))
     if args.json:
         from asyncnav.experiments.cells import write_json
