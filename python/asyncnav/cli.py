@@ -1,4 +1,5 @@
-"""The ``asyncnav`` command line: demo, fly, eval, experiment, train, imitate and refine."""
+"""The ``asyncnav`` command line: demo, fly, eval, experiment, train, imitate, refine and
+export."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from asyncnav.deploy import commands as deploy_commands
 from asyncnav.recipes import FIG4_MODELS as RECIPES
 from asyncnav.recipes import recipe_path
 
@@ -47,6 +49,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_train(commands)
     _add_imitate(commands)
     _add_refine(commands)
+    deploy_commands.add_export(lambda name, help: _command(commands, name, help))
     return parser
 
 
@@ -301,6 +304,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "refine": _refine,
         "demo": _demo,
         "fly": _fly,
+        **deploy_commands.COMMANDS,
     }.get(args.command)
     if run is None:
         parser.print_help()

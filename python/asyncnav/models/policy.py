@@ -11,7 +11,7 @@ import torch
 from torch import nn
 from torch.distributions import Beta
 
-from asyncnav.geometry import body_to_world, quaternion_yaw_torch
+from asyncnav.geometry import body_to_world
 from asyncnav.spec import DEFAULT_GRID, IMAGE_SHAPE, STATE, STATE_DIM
 from asyncnav.tem import AOI_RESOLUTION_S, TEM_DIM
 
@@ -157,8 +157,16 @@ def body_to_heading(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     """Body-frame vectors v (..., 3) in the heading frame (x forward, y left, z up, rotated by
     yaw only) of attitudes q (..., 4) (w x y z, world-from-body): R_z(-yaw) R(q) v."""
     world = body_to_world(q, v)
-    yaw = quaternion_yaw_torch(q)
-    c, s = torch.cos(yaw), torch.sin(yaw)
+    # cos and sin of the yaw atan2(r10, r00) straight from the rotation matrix's first column
+    # (the body x axis's horizontal direction): the same numbers without the angle, and an
+    # exported graph without atan2's many operations. An attitude whose x axis points straight
+    # up or down has yaw 0, as atan2(0, 0) gives.
+    w, x, y, z = q.unbind(-1)
+    r00, r10 = 1 - 2 * (y * y + z * z), 2 * (w * z + x * y)
+    norm = torch.sqrt(r00 * r00 + r10 * r10)
+    level = norm > 1e-6
+    c = torch.where(level, r00 / norm.clamp_min(1e-6), torch.ones_like(norm))
+    s = torch.where(level, r10 / norm.clamp_min(1e-6), torch.zeros_like(norm))
     x, y = world[..., 0], world[..., 1]
     return torch.stack([c * x + s * y, -s * x + c * y, world[..., 2]], dim=-1)
 
