@@ -1,5 +1,5 @@
-"""The ``asyncnav`` command line: demo, fly, eval, experiment, train, imitate, refine and
-export."""
+"""The ``asyncnav`` command line: demo, fly, eval, experiment, train, imitate, refine,
+export, ros2 (run, sim) and replay."""
 
 from __future__ import annotations
 
@@ -50,6 +50,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_imitate(commands)
     _add_refine(commands)
     deploy_commands.add_export(lambda name, help: _command(commands, name, help))
+    deploy_commands.add_ros2(lambda name, help: _command(commands, name, help))
     return parser
 
 

@@ -205,7 +205,12 @@ class FlightRuntime:
         self._feature: _Feature | None = None
         self._odometry: Odometry | None = None
         self._goal: np.ndarray | None = None
+        # The command of the last decision and of the one before, as actions: a decision made
+        # again for the same time (a lockstep simulator re-sending a tick) sees the same
+        # previous action as the first.
         self._previous_action = np.zeros(3)
+        self._action_before = np.zeros(3)
+        self._decided_at = -np.inf
         self._last_now = -np.inf
         self._log = DecisionLog(log) if log is not None else None
 
@@ -230,8 +235,13 @@ class FlightRuntime:
             return True
 
     def _skip(self, reason: str, detail: str) -> bool:
+        """Count a skipped frame; the first of each reason is logged as a warning, the rest
+        at debug level (a driver that repeats a fault would flood the log)."""
         self.counters[reason] += 1
-        logger.warning("LiDAR frame skipped (%s): %s", reason, detail)
+        level = logging.WARNING if self.counters[reason] == 1 else logging.DEBUG
+        logger.log(
+            level, "LiDAR frame skipped (%s, %d so far): %s", reason, self.counters[reason], detail
+        )
         return False
 
     def on_cloud(self, points, stamp: float, now: float) -> bool:
@@ -271,6 +281,11 @@ class FlightRuntime:
             self.counters["frames"] += 1
         return True
 
+    def latest_image(self) -> np.ndarray | None:
+        """The pseudo-image (n_phi, n_theta) of the kept frame, m (None before one)."""
+        with self._lock:
+            return None if self._feature is None else self._feature.image[0].copy()
+
     # --- control -------------------------------------------------------------------------
 
     def _check_clock(self, now: float) -> None:
@@ -281,7 +296,8 @@ class FlightRuntime:
                 "clock went back %.3f s: dropping the old time line's data", self._last_now - now
             )
             self._feature, self._odometry = None, None
-            self._previous_action = np.zeros(3)
+            self._previous_action, self._action_before = np.zeros(3), np.zeros(3)
+            self._decided_at = -np.inf
         self._last_now = now
 
     def step(self, now: float) -> Decision:
@@ -292,7 +308,8 @@ class FlightRuntime:
         with self._lock:
             self._check_clock(now)
             feature, odometry, goal = self._feature, self._odometry, self._goal
-            previous = self._previous_action.copy()
+            again = now == self._decided_at
+            previous = (self._action_before if again else self._previous_action).copy()
         aoi = max(now - feature.stamp, 0.0) if feature is not None else np.nan
         override = ""
         if odometry is None:
@@ -337,7 +354,10 @@ class FlightRuntime:
         elif override == "shield":
             self.counters["shield"] += 1
         with self._lock:
+            if not again:
+                self._action_before = self._previous_action
             self._previous_action = command / np.asarray(V_MAX)
+            self._decided_at = now
         world = np.array([*(yaw_rotation @ command[:2]), command[2]])
         decision = Decision(
             stamp=float(now),
