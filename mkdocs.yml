@@ -27,6 +27,7 @@ nav:
       - The paper's experiments: guide/experiments.md
       - Training recipes: guide/training.md
       - The safety shield: guide/safety.md
+      - Deployment: guide/deployment.md
   - Reproducing the figures: reproducing.md
   - The paper's experiments, measured: results/summary.md
   - The oracle over the paper's conditions: results/oracle/summary.md
@@ -42,6 +43,8 @@ nav:
       - asyncnav.workers: api/workers.md
       - asyncnav.learning: api/learning.md
       - asyncnav.safety: api/safety.md
+      - asyncnav.deploy: api/deploy.md
+      - asyncnav.ros2: api/ros2.md
       - asyncnav.geometry: api/geometry.md
       - asyncnav.checkpoint: api/checkpoint.md
       - asyncnav._core: api/core.md

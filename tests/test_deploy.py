@@ -75,10 +75,10 @@ def test_onnx_graphs_match_torch(flown, exported, no_tem_file, tmp_path, source,
     assert z_onnx.shape == z.shape and action_onnx.shape == (batch, 3)
     assert np.abs(z_onnx - z).max() <= 1e-5
     assert np.abs(action_onnx - action).max() <= 1e-5
-    # The concentrations reach 1e4 for a confident policy, where a float32 ulp is 1e-3: they
-    # match relatively.
-    np.testing.assert_allclose(alpha_onnx, alpha, rtol=1e-5)
-    np.testing.assert_allclose(beta_onnx, beta, rtol=1e-5)
+    # The concentrations reach 1e4 for a confident policy, where a float32 ulp is 1e-3: their
+    # error is measured against the largest of them, the scale of the last layer's rounding.
+    for ours, theirs in ((alpha_onnx, alpha), (beta_onnx, beta)):
+        assert np.abs(ours - theirs).max() <= 1e-5 * max(1.0, np.abs(theirs).max())
 
 
 def test_export_metadata_describes_the_policy(exported, no_tem_file, tmp_path):

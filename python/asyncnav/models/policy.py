@@ -11,7 +11,7 @@ import torch
 from torch import nn
 from torch.distributions import Beta
 
-from asyncnav.geometry import body_to_world
+from asyncnav.geometry import heading_matrix_torch, quaternion_matrix_torch
 from asyncnav.spec import DEFAULT_GRID, IMAGE_SHAPE, STATE, STATE_DIM
 from asyncnav.tem import AOI_RESOLUTION_S, TEM_DIM
 
@@ -156,19 +156,8 @@ def feature_width(frame: str) -> int:
 def body_to_heading(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     """Body-frame vectors v (..., 3) in the heading frame (x forward, y left, z up, rotated by
     yaw only) of attitudes q (..., 4) (w x y z, world-from-body): R_z(-yaw) R(q) v."""
-    world = body_to_world(q, v)
-    # cos and sin of the yaw atan2(r10, r00) straight from the rotation matrix's first column
-    # (the body x axis's horizontal direction): the same numbers without the angle, and an
-    # exported graph without atan2's many operations. An attitude whose x axis points straight
-    # up or down has yaw 0, as atan2(0, 0) gives.
-    w, x, y, z = q.unbind(-1)
-    r00, r10 = 1 - 2 * (y * y + z * z), 2 * (w * z + x * y)
-    norm = torch.sqrt(r00 * r00 + r10 * r10)
-    level = norm > 1e-6
-    c = torch.where(level, r00 / norm.clamp_min(1e-6), torch.ones_like(norm))
-    s = torch.where(level, r10 / norm.clamp_min(1e-6), torch.zeros_like(norm))
-    x, y = world[..., 0], world[..., 1]
-    return torch.stack([c * x + s * y, -s * x + c * y, world[..., 2]], dim=-1)
+    heading = heading_matrix_torch(quaternion_matrix_torch(q))
+    return (heading @ v[..., None])[..., 0]
 
 
 def state_features(state: torch.Tensor, frame: str = "body") -> torch.Tensor:
@@ -187,12 +176,19 @@ def state_features(state: torch.Tensor, frame: str = "body") -> torch.Tensor:
     if frame not in FEATURE_FRAMES:
         raise ValueError(f"frame must be one of {FEATURE_FRAMES}, got {frame!r}")
     p_body, q = state[..., STATE.goal_offset], state[..., STATE.quaternion]
-    p_rel = p_body if frame == "body" else body_to_heading(q, p_body)
+    v_body = state[..., STATE.velocity]
+    if frame == "body":
+        p_rel, velocity = p_body, v_body
+    else:
+        # One rotation matrix per state moves the offset and the velocity together.
+        r = quaternion_matrix_torch(q)
+        moved = heading_matrix_torch(r) @ torch.stack([p_body, v_body], dim=-1)
+        p_rel, velocity = moved[..., 0], moved[..., 1]
     # Every quantity but the goal offset, in the state's order, the velocity in the chosen frame.
     pieces = []
     for name, part in STATE.items():
-        if name == "velocity" and frame != "body":
-            pieces.append(body_to_heading(q, state[..., part]))
+        if name == "velocity":
+            pieces.append(velocity)
         elif name != "goal_offset":
             pieces.append(state[..., part])
     rest = torch.cat(pieces, dim=-1)
@@ -202,8 +198,8 @@ def state_features(state: torch.Tensor, frame: str = "body") -> torch.Tensor:
     scales = rest.new_tensor(_STATE_SCALES)
     parts = [direction, near, rest / scales]
     if frame == "heading_offset":
-        offset = body_to_world(q, p_body)[..., :2] / rest.new_tensor(WORLD_OFFSET_SCALES)
-        parts.append(offset.clamp(-2.0, 2.0))
+        offset = (r[..., :2, :] @ p_body[..., None])[..., 0]
+        parts.append((offset / rest.new_tensor(WORLD_OFFSET_SCALES)).clamp(-2.0, 2.0))
     return torch.cat(parts, dim=-1)
 
 

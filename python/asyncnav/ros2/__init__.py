@@ -1,0 +1,5 @@
+"""ROS 2 around the flight runtime: the policy node (:mod:`asyncnav.ros2.policy_node`), a
+lockstep simulator node (:mod:`asyncnav.ros2.sim_node`), message conversions
+(:mod:`asyncnav.ros2.messages`) and bags (:mod:`asyncnav.ros2.bag`). The nodes need the
+``ros2`` extra (``pip install 'asyncnav[ros2]'``); the message conversions and bags need only
+rosbags' message classes or rclpy's."""
