@@ -180,7 +180,10 @@ impl NavConfig {
     /// kind, the noise, the mount, the blind zone and the image grid are kept from `lidar`;
     /// the rest follows from them and the config: the pattern and range are the kind's
     /// ([`SensorKind::pattern`], [`SensorKind::max_range`]) for `lidar.image_grid`, the frame
-    /// rate is `timing.perception_hz` (Hz) and the noise stream's seed is `seed`.
+    /// rate is `timing.perception_hz` (Hz) and the noise stream's seed is `seed`. A frame
+    /// keeps the points of one of the sensor's native frames (`lidar`'s points_per_second /
+    /// rate_hz: 20,000 for the Mid-360-like sensor) at every perception rate, so that the
+    /// ideal 100 Hz case sees full frames, fresher, and not a tenth of one.
     /// [`NavBatch::new`](crate::NavBatch::new) builds its sensor from this, so a config made
     /// with struct-update syntax gets a sensor that matches its seed and timing. Fitting a
     /// fitted config changes nothing.
@@ -190,6 +193,8 @@ impl NavConfig {
         LidarConfig {
             pattern: kind.pattern(grid),
             rate_hz: self.timing.perception_hz,
+            points_per_second: self.lidar.points_per_second / self.lidar.rate_hz
+                * self.timing.perception_hz,
             max_range: kind.max_range(grid),
             seed: self.seed,
             ..self.lidar.clone()

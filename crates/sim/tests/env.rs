@@ -564,3 +564,20 @@ fn trial_streams_give_each_trial_its_world_whatever_the_batch_layout() {
         assert!(err.contains("trial_streams"), "{err}");
     }
 }
+
+#[test]
+fn a_frame_holds_the_sensors_native_frame_at_any_perception_rate() {
+    let rays = |perception_hz: f64| {
+        let mut config = NavConfig::default();
+        config.timing.perception_hz = perception_hz;
+        let lidar = config.fitted_lidar();
+        assert_eq!(
+            config.fitted_lidar().points_per_second,
+            lidar.points_per_second
+        );
+        (lidar.points_per_second / lidar.rate_hz).round()
+    };
+    assert_eq!(rays(10.0), 20_000.0);
+    assert_eq!(rays(100.0), 20_000.0);
+    assert_eq!(rays(5.0), 20_000.0);
+}

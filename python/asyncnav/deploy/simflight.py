@@ -77,7 +77,11 @@ class SimulatedFlight:
         self.frame_period = 1.0 / perception_hz
         latency = env_kwargs.get("latency", NAV_DEFAULTS["latency"])
         self._latency = (float(latency[0]), float(latency[1]))
-        self.lidar = _core.Lidar(lidar, rate_hz=perception_hz, seed=seed)
+        # The env's sensor: a native frame's rays at every rate (NavConfig::fitted_lidar).
+        native = _core.Lidar(lidar).rays_per_frame
+        self.lidar = _core.Lidar(
+            lidar, rate_hz=perception_hz, points_per_second=native * perception_hz, seed=seed
+        )
         self.world = _core.World.from_boxes(self.env.batch.boxes(0))
         self.start, self.goal = (np.asarray(p, float) for p in self.env.batch.start_goal(0))
         self._rng = np.random.default_rng([seed, trial])
