@@ -59,7 +59,7 @@ def part_one(policy_source: str, folder: Path) -> dict[str, dict[str, float]]:
     policy = load_policy(policy_source)
     onnx = OnnxPolicy(folder, threads=1)
     frame = mid360_frame()
-    runtime = FlightRuntime(policy_source)
+    runtime = FlightRuntime(folder)
     image = asyncnav.pillarize(frame)[None, None]
     state = np.zeros((1, asyncnav.STATE_DIM), np.float32)
     state[0, asyncnav.STATE.quaternion.start] = 1.0
@@ -82,7 +82,7 @@ def part_one(policy_source: str, folder: Path) -> dict[str, dict[str, float]]:
         rows = {
             "preprocess": {
                 "asyncnav.pillarize": per_call_ms(lambda: asyncnav.pillarize(frame)),
-                "runtime perception path (pillarize + encode)": per_call_ms(runtime_path),
+                "runtime perception path (+ onnxruntime encode)": per_call_ms(runtime_path),
             },
             "perception": {
                 "torch": per_call_ms(lambda: policy.encode(t_image)),

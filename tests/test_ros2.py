@@ -29,15 +29,14 @@ def ros():
 @pytest.fixture(scope="module")
 def flown_over_ros(ros, tmp_path_factory):
     """Trials flown by the sim node and the policy node over DDS, recorded to a bag."""
-    from rclpy.executors import MultiThreadedExecutor
-
+    from asyncnav.ros2 import make_executor
     from asyncnav.ros2.policy_node import PolicyNode
     from asyncnav.ros2.sim_node import SimNode
 
     bag = tmp_path_factory.mktemp("bags") / "flights"
     sim = SimNode(TRIALS, seed=SEED, speed=SPEED, density=0.2, record=bag)
     policy = PolicyNode(policy="proposed", trigger="odometry", desired_speed=SPEED)
-    executor = MultiThreadedExecutor(num_threads=3)
+    executor = make_executor()
     executor.add_node(sim)
     executor.add_node(policy)
     spinner = threading.Thread(target=executor.spin, daemon=True)

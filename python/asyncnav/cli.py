@@ -289,7 +289,9 @@ def _add_refine(commands) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``asyncnav`` console script; returns the exit status."""
     parser = _parser()
+    argv, ros_args = deploy_commands.split_ros_args(list(sys.argv[1:] if argv is None else argv))
     args = parser.parse_args(argv)
+    args.ros_args = ros_args
     if args.version:
         import asyncnav
 

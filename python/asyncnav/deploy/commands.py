@@ -45,6 +45,15 @@ def export(args: argparse.Namespace) -> int:
     return 0
 
 
+def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
+    """(asyncnav's arguments, ROS's): everything from ``--ros-args`` on is rclpy's, as ROS
+    command lines have it."""
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        return argv[:i], argv[i:]
+    return argv, []
+
+
 def require_ros2(who: str) -> None:
     """ImportError naming the install command unless rclpy and rosbags are importable."""
     import importlib.util
@@ -75,7 +84,6 @@ def add_ros2(command: Callable[..., argparse.ArgumentParser]) -> None:
         help="an export folder (onnxruntime), a "
         "policy file, a checkpoint or a shipped policy's name (torch)",
     )
-    run.add_argument("ros_args", nargs=argparse.REMAINDER, help="--ros-args ...")
     sim = modes.add_parser(
         "sim",
         help="fly ForestNav trials over the policy node's topics, in lockstep (sim time)",
@@ -113,8 +121,7 @@ def ros2(args: argparse.Namespace) -> int:
     require_ros2("asyncnav ros2")
     import rclpy
 
-    ros_args = [a for a in args.ros_args if a != "--"] if args.ros2_command == "run" else []
-    rclpy.init(args=["asyncnav", *ros_args])
+    rclpy.init(args=["asyncnav", *getattr(args, "ros_args", [])])
     try:
         return _ros2_run(args) if args.ros2_command == "run" else _ros2_sim(args)
     finally:
@@ -123,12 +130,13 @@ def ros2(args: argparse.Namespace) -> int:
 
 
 def _ros2_run(args: argparse.Namespace) -> int:
-    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
 
+    from asyncnav.ros2 import make_executor
     from asyncnav.ros2.policy_node import PolicyNode
 
     node = PolicyNode(policy=args.policy)
-    executor = MultiThreadedExecutor(num_threads=2)
+    executor = make_executor()
     executor.add_node(node)
     try:
         executor.spin()
@@ -143,8 +151,7 @@ def _ros2_run(args: argparse.Namespace) -> int:
 def _ros2_sim(args: argparse.Namespace) -> int:
     import threading
 
-    from rclpy.executors import MultiThreadedExecutor
-
+    from asyncnav.ros2 import make_executor
     from asyncnav.ros2.sim_node import SimNode, write_results
 
     if args.trials < 1:
@@ -165,7 +172,7 @@ def _ros2_sim(args: argparse.Namespace) -> int:
         nodes.append(
             PolicyNode(policy=args.policy, trigger="odometry", desired_speed=float(args.speed))
         )
-    executor = MultiThreadedExecutor(num_threads=3)
+    executor = make_executor()
     for node in nodes:
         executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, daemon=True)

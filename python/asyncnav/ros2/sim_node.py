@@ -83,6 +83,8 @@ class SimNode(Node):
         self._decisions: dict[int, dict[str, str]] = {}
         self.recorder = BagRecorder(record, storage=storage) if record else None
         self.resends = 0
+        #: The AoI (s) of every decision whose command was the policy's (no override).
+        self.aois: list[float] = []
         #: Simulated time at the start of the current flight: flights follow each other on
         #: one clock, a second apart, so that the policy's clock never goes back.
         self.clock_offset = 0.0
@@ -182,7 +184,9 @@ class SimNode(Node):
                     self._decisions.pop(key, None)
             with self._lock:
                 command = self._commands.pop(key, np.zeros(3))
-                self._decisions.pop(key, None)
+                decision = self._decisions.pop(key, None) or decision
+            if decision is not None and decision.get("override") == "":
+                self.aois.append(float(decision.get("aoi", "nan")))
             cmd = TwistStamped()
             cmd.header.stamp = seconds_stamp(self._now(flight), type(cmd.header.stamp))
             cmd.twist.linear.x, cmd.twist.linear.y, cmd.twist.linear.z = (float(c) for c in command)
