@@ -340,8 +340,9 @@ def test_the_pretrained_policy_envelope_is_the_speed_range_its_recipe_names():
     envelope = training_envelope("pretrained")
     assert envelope.speed == (min(f[0] for f in found), max(f[1] for f in found))
     assert _warned(policy_or_path="pretrained", density=0.2, speed=2.5) == []  # Table I
-    (message,) = _warned(policy_or_path="pretrained", density=0.2, speed=4.0)
-    assert "desired speed 4 m/s" in message and "the shipped 'pretrained' policy" in message
+    assert _warned(policy_or_path="pretrained", density=0.3, speed=4.0) == []  # Fig. 4's edge
+    (message,) = _warned(policy_or_path="pretrained", density=0.2, speed=4.5)
+    assert "desired speed 4.5 m/s" in message and "the shipped 'pretrained' policy" in message
 
 
 def test_a_bad_condition_to_check_is_a_value_error():

@@ -443,7 +443,7 @@ def _refine(args: argparse.Namespace) -> int:
 
     from asyncnav.learning.config_files import training_env
     from asyncnav.learning.refine import RefineConfig, refine
-    from asyncnav.models.io import load_policy, policy_provenance, save_policy
+    from asyncnav.models.io import load_policy, policy_provenance, policy_wall_time, save_policy
 
     overrides = {
         "rounds": args.rounds,
@@ -454,6 +454,7 @@ def _refine(args: argparse.Namespace) -> int:
     }
     cfg = _config(RefineConfig, args.config, overrides)
     trained_steps, recipe = policy_provenance(args.policy)
+    started = time.perf_counter()
     policy = refine(
         load_policy(args.policy),
         cfg,
@@ -468,9 +469,16 @@ def _refine(args: argparse.Namespace) -> int:
         trained_env_steps=trained_steps + cfg.env_steps(),
         recipe=f"{recipe} | then {refined}" if recipe else refined,
         env={**training_env(cfg.env), "timing": cfg.timing, "v_des": cfg.v_des},
+        wall_time_s=_after(policy_wall_time(args.policy), time.perf_counter() - started),
     )
     print(f"policy: {out}")
     return 0
+
+
+def _after(earlier_s: float | None, this_s: float) -> float | None:
+    """The wall time of a training stage after another (None where the earlier one's is not
+    recorded: the sum would understate it)."""
+    return None if earlier_s is None else earlier_s + this_s
 
 
 def _writable_file(path: str | None, flag: str) -> None:

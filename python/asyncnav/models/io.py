@@ -207,6 +207,14 @@ def policy_provenance(source: str | Path = PRETRAINED) -> tuple[int, str]:
     return int(state.get("trained_env_steps", 0)), str(state.get("recipe", ""))
 
 
+def policy_wall_time(source: str | Path = PRETRAINED) -> float | None:
+    """The wall time (s) its training took, as a policy file records it (``training_wall_s``
+    of :func:`save_policy`); None where it records none (a checkpoint, an older file)."""
+    _, state = _read(source)
+    wall = state.get("training_wall_s")
+    return None if wall is None else float(wall)
+
+
 def policy_flight_record(source: str | Path = PRETRAINED) -> dict[str, Any] | None:
     """The vehicle and sensor a policy file was trained with (:func:`flight_record`); for a
     training checkpoint, those of its run's env keywords; None for a file that records
