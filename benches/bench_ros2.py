@@ -18,7 +18,6 @@ import json
 import os
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -47,7 +46,7 @@ def in_process(policy: str, seed: int, trials: int) -> list[str]:
 def over_ros(policy: str, seed: int, trials: int, two_processes: bool):
     import rclpy
 
-    from asyncnav.ros2 import make_executor
+    from asyncnav.ros2 import spin_each
     from asyncnav.ros2.policy_node import PolicyNode
     from asyncnav.ros2.sim_node import SimNode
 
@@ -81,12 +80,10 @@ def over_ros(policy: str, seed: int, trials: int, two_processes: bool):
                 time.sleep(0.2)
         else:
             nodes.append(PolicyNode(policy=policy, trigger="odometry", desired_speed=SPEED))
-        executor = make_executor()
-        for node in nodes:
-            executor.add_node(node)
-        threading.Thread(target=executor.spin, daemon=True).start()
+        executors = spin_each(nodes)
         results = sim.run()
-        executor.shutdown()
+        for executor in executors:
+            executor.shutdown()
         return [r.outcome for r in results], np.asarray(sim.aois), sim.resends
     finally:
         if server is not None:
@@ -107,24 +104,25 @@ def main() -> None:
     import torch
 
     torch.set_num_threads(1)
-    rows = {}
-    t0 = time.perf_counter()
-    reference = in_process(args.policy, args.seed, args.trials)
-    rows["in process"] = (reference, None, 0, time.perf_counter() - t0)
-    for name, two in (("ROS 2, one process", False), ("ROS 2, two processes", True)):
-        t0 = time.perf_counter()
-        outcomes, aois, resends = over_ros(args.policy, args.seed, args.trials, two)
-        rows[name] = (outcomes, aois, resends, time.perf_counter() - t0)
     print(
         f"# {machine()}, {datetime.date.today()}, policy {args.policy}, seed {args.seed}, "
         f"{args.trials} trials at {DENSITY} /m^2 and {SPEED} m/s"
     )
     print(
         f"{'how':<22} {'success':>8} {'as in process':>14} {'AoI p50/p99/max ms':>20} "
-        f"{'resends':>8} {'s/flight':>9}"
+        f"{'resends':>8} {'s/flight':>9}",
+        flush=True,
     )
-    summary = {}
-    for name, (outcomes, aois, resends, wall) in rows.items():
+    summary, reference = {}, None
+    modes = (("in process", None), ("ROS 2, one process", False), ("ROS 2, two processes", True))
+    for name, two in modes:
+        t0 = time.perf_counter()
+        if two is None:
+            outcomes, aois, resends = in_process(args.policy, args.seed, args.trials), None, 0
+            reference = outcomes
+        else:
+            outcomes, aois, resends = over_ros(args.policy, args.seed, args.trials, two)
+        wall = time.perf_counter() - t0
         success = float(np.mean([o == "goal" for o in outcomes]))
         same = sum(a == b for a, b in zip(outcomes, reference, strict=True))
         aoi = (
@@ -136,7 +134,9 @@ def main() -> None:
             )
         )
         print(
-            f"{name:<22} {success:8.3f} {same:>14} {aoi:>20} {resends:>8} {wall / args.trials:9.2f}"
+            f"{name:<22} {success:8.3f} {same:>14} {aoi:>20} {resends:>8} "
+            f"{wall / args.trials:9.2f}",
+            flush=True,
         )
         summary[name] = {"success_rate": success, "same_outcome": same, "resends": resends}
     if args.json:

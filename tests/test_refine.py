@@ -165,11 +165,13 @@ def test_collect_states_flies_the_configs_timing_and_env():
     config = RefineConfig(num_envs=2, steps=50, keep=1, timing="ideal", env={"density": 0.0})
     ideal = collect_states(policy, config, seed=3)
     assert len(ideal["aoi"]) == 100 and np.all(ideal["aoi"] == 0)
-    # No prisms: only the ground is seen, in the rows below the horizon.
+    # No prisms: only the ground is seen. Rows 0-3 look more than 35 deg above the body's
+    # horizon (zenith angles below 55 deg), higher than the ground can reach at the vehicle's
+    # 35 deg tilt limit.
     dense = collect_states(policy, RefineConfig(num_envs=2, steps=50, keep=1), seed=3)
     far = float(ideal["image"].max())
-    assert np.all(ideal["image"][:, :, :7] == far)
-    assert np.any(dense["image"][:, :, :7] < far)
+    assert np.all(ideal["image"][:, :, :4] == far)
+    assert np.any(dense["image"][:, :, :4] < far)
     with pytest.raises(ValueError, match="timing"):
         RefineConfig(timing="fast")
 

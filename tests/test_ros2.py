@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import threading
-
 import numpy as np
 import pytest
 
@@ -29,22 +27,19 @@ def ros():
 @pytest.fixture(scope="module")
 def flown_over_ros(ros, tmp_path_factory):
     """Trials flown by the sim node and the policy node over DDS, recorded to a bag."""
-    from asyncnav.ros2 import make_executor
+    from asyncnav.ros2 import spin_each
     from asyncnav.ros2.policy_node import PolicyNode
     from asyncnav.ros2.sim_node import SimNode
 
     bag = tmp_path_factory.mktemp("bags") / "flights"
     sim = SimNode(TRIALS, seed=SEED, speed=SPEED, density=0.2, record=bag)
     policy = PolicyNode(policy="proposed", trigger="odometry", desired_speed=SPEED)
-    executor = make_executor()
-    executor.add_node(sim)
-    executor.add_node(policy)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
+    executors = spin_each([sim, policy])
     try:
         results = sim.run()
     finally:
-        executor.shutdown()
+        for executor in executors:
+            executor.shutdown()
         sim.destroy_node()
         policy.destroy_node()
     return results, bag

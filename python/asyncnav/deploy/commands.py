@@ -149,9 +149,7 @@ def _ros2_run(args: argparse.Namespace) -> int:
 
 
 def _ros2_sim(args: argparse.Namespace) -> int:
-    import threading
-
-    from asyncnav.ros2 import make_executor
+    from asyncnav.ros2 import spin_each
     from asyncnav.ros2.sim_node import SimNode, write_results
 
     if args.trials < 1:
@@ -172,15 +170,12 @@ def _ros2_sim(args: argparse.Namespace) -> int:
         nodes.append(
             PolicyNode(policy=args.policy, trigger="odometry", desired_speed=float(args.speed))
         )
-    executor = make_executor()
-    for node in nodes:
-        executor.add_node(node)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
+    executors = spin_each(nodes)
     try:
         results = sim.run()
     finally:
-        executor.shutdown()
+        for executor in executors:
+            executor.shutdown()
         for node in nodes:
             node.destroy_node()
     success = sum(r.outcome == "goal" for r in results) / len(results)

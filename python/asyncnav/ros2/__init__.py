@@ -6,9 +6,23 @@ rosbags' message classes or rclpy's."""
 
 
 def make_executor():
-    """The executor the nodes spin on: a three-thread MultiThreadedExecutor, so the policy
-    node's perception callback runs beside its control callbacks and a simulator's. (rclpy's
-    EventsExecutor, faster per message, stalled the lockstep flights here.)"""
-    from rclpy.executors import MultiThreadedExecutor
+    """A SingleThreadedExecutor: each node spins on its own (:func:`spin_each`). rclpy's
+    MultiThreadedExecutor kept the GIL in its futures loop here, and a lockstep tick's round
+    trip took 0.5-2 s instead of about 1 ms."""
+    from rclpy.executors import SingleThreadedExecutor
 
-    return MultiThreadedExecutor(num_threads=3)
+    return SingleThreadedExecutor()
+
+
+def spin_each(nodes) -> list:
+    """Spin every node on its own executor in its own daemon thread; returns the executors
+    (call ``shutdown()`` on each to stop)."""
+    import threading
+
+    executors = []
+    for node in nodes:
+        executor = make_executor()
+        executor.add_node(node)
+        threading.Thread(target=executor.spin, name=f"spin-{node.get_name()}", daemon=True).start()
+        executors.append(executor)
+    return executors
