@@ -107,7 +107,9 @@ class PolicyNode(Node):
         self.jitter_window: list[float] = []
         self.last_tick_wall: float | None = None
 
-        perception = MutuallyExclusiveCallbackGroup()  # the CNN runs beside the control loop
+        # Two groups, so that a multi-threaded executor may run the CNN beside the control
+        # callbacks; asyncnav spins each node on a single-threaded one (asyncnav.ros2).
+        perception = MutuallyExclusiveCallbackGroup()
         control = MutuallyExclusiveCallbackGroup()
         sensor = qos_profile_sensor_data
         self.create_subscription(
