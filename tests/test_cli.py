@@ -346,3 +346,51 @@ def test_bad_values_are_a_clear_error_with_status_2(tmp_path, capsys, argv, mess
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"asyncnav {argv[0]}: ") and message in err
+
+
+def test_recipe_runs_imitation_then_refinement_and_resumes_after_the_first(
+    tmp_path, capsys, monkeypatch
+):
+    """`asyncnav recipe NAME` chains the two stages of a model's recipe; a run stopped after
+    the imitation picks up at the refinement."""
+    from asyncnav import recipes
+    from asyncnav.models.io import policy_provenance
+
+    imitation = {
+        "seed": 1,
+        "num_envs": 4,
+        "iterations": 1,
+        "steps_per_iteration": 20,
+        "keep_every": 2,
+        "gradient_steps": 0,
+        "final_gradient_steps": 5,
+        "expert_decay": 1.0,
+        "teacher": "kinodynamic",
+        "timing": "async",
+        "use_tem": False,
+        "hidden_dims": [16],
+        "torch_threads": 1,
+    }
+    (tmp_path / "no-tem.json").write_text(json.dumps(imitation))
+    (tmp_path / "no-tem-refine.json").write_text(
+        json.dumps(
+            {"rounds": 1, "num_envs": 2, "steps": 20, "gradient_steps": 2, "ideal_rounds": 0}
+        )
+    )
+    monkeypatch.setattr(recipes, "recipe_path", lambda name: tmp_path / f"{name}.json")
+    import asyncnav.cli as cli
+
+    monkeypatch.setattr(cli, "recipe_path", recipes.recipe_path)
+    out, work = tmp_path / "model.pt", tmp_path / "work"
+    assert main(["recipe", "no-tem", "--out", str(out), "--work-dir", str(work)]) == 0
+    assert (work / "imitated.pt").is_file() and not load_policy(out).use_tem
+    steps, recipe = policy_provenance(out)
+    assert "kinodynamic teacher" in recipe and "then refined" in recipe
+    assert steps == policy_provenance(work / "imitated.pt")[0] + 2 * 20
+    # Stopped after the imitation: the refinement alone runs again, on the same student.
+    out.unlink()
+    imitated_before = (work / "imitated.pt").read_bytes()
+    capsys.readouterr()
+    assert main(["recipe", "no-tem", "--out", str(out), "--work-dir", str(work)]) == 0
+    assert "final fit" not in capsys.readouterr().out  # no imitation this time
+    assert (work / "imitated.pt").read_bytes() == imitated_before and out.is_file()

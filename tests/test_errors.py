@@ -371,5 +371,5 @@ def test_pretrained_is_the_proposed_model_and_a_model_not_shipped_names_its_reci
     assert "proposed" in io.shipped_policies()
     # A build without the Ideal Case's file: the message says how to make it.
     monkeypatch.setitem(io.SHIPPED_POLICIES, "ideal", "no_such_policy.pt")
-    with pytest.raises(FileNotFoundError, match=r"ships no 'ideal' policy.*--recipe ideal"):
+    with pytest.raises(FileNotFoundError, match=r"ships no 'ideal' policy.*asyncnav recipe ideal"):
         asyncnav.load_policy("ideal")

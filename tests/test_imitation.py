@@ -305,6 +305,29 @@ def test_the_four_models_recipes_differ_only_in_what_the_paper_varies():
         recipe_path("fast")
 
 
+def test_the_four_models_refinements_differ_only_in_timing_and_fly_the_same_ticks():
+    from asyncnav.learning.config_files import read_config_file
+    from asyncnav.learning.refine import RefineConfig
+    from asyncnav.recipes import FIG4_MODELS, refine_recipe_path
+
+    configs = {
+        n: RefineConfig.from_dict(read_config_file(refine_recipe_path(n))) for n in FIG4_MODELS
+    }
+    proposed = configs["proposed"]
+    assert proposed.v_des == (1.0, 4.0) and proposed.env == {"density": [0.1, 0.3]}
+    assert configs["no-tem"] == proposed
+    assert configs["ideal"] == dataclasses.replace(proposed, timing="ideal")
+    sync = configs["sync"]
+    assert dataclasses.replace(sync, timing="async", steps=proposed.steps, ideal_rounds=4) == (
+        proposed
+    )
+
+    def control_ticks(c):  # a sync decision spans ten control ticks
+        return c.env_steps() * (10 if c.timing == "sync" else 1)
+
+    assert control_ticks(sync) == control_ticks(proposed)
+
+
 def test_a_privileged_teacher_sees_every_frame_while_the_async_student_flies():
     class Recorder(GapFollower):
         def actions(self, image, state):

@@ -1,5 +1,5 @@
 """The ``asyncnav`` command line: demo, fly, eval, experiment, train, imitate, refine,
-export, ros2 (run, sim) and replay."""
+recipe, export, ros2 (run, sim) and replay."""
 
 from __future__ import annotations
 
@@ -49,6 +49,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_train(commands)
     _add_imitate(commands)
     _add_refine(commands)
+    _add_recipe(commands)
     deploy_commands.add_export(lambda name, help: _command(commands, name, help))
     deploy_commands.add_ros2(lambda name, help: _command(commands, name, help))
     return parser
@@ -286,6 +287,23 @@ def _add_refine(commands) -> None:
     )
 
 
+def _add_recipe(commands) -> None:
+    p = _command(
+        commands,
+        "recipe",
+        "train one of the paper's four models by its whole shipped recipe: imitation, then "
+        "refinement (resumable)",
+    )
+    p.add_argument("name", choices=list(RECIPES), help="the model whose recipe to run")
+    p.add_argument("--out", required=True, help="policy file to write")
+    p.add_argument(
+        "--work-dir",
+        required=True,
+        help="both stages' work (imitate/, imitated.pt, refine/): the same command resumes a "
+        "stopped run where it stopped; delete it once the policy is written (about 16 GB)",
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``asyncnav`` console script; returns the exit status."""
     parser = _parser()
@@ -305,6 +323,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "experiment": _experiment,
         "imitate": _imitate,
         "refine": _refine,
+        "recipe": _recipe,
         "demo": _demo,
         "fly": _fly,
         **deploy_commands.COMMANDS,
@@ -479,6 +498,22 @@ def _after(earlier_s: float | None, this_s: float) -> float | None:
     """The wall time of a training stage after another (None where the earlier one's is not
     recorded: the sum would understate it)."""
     return None if earlier_s is None else earlier_s + this_s
+
+
+def _recipe(args: argparse.Namespace) -> int:
+    from asyncnav.recipes import refine_recipe_path
+
+    _writable_file(args.out, "--out")
+    work = Path(args.work_dir)
+    imitated = work / "imitated.pt"
+    if not imitated.is_file():  # written whole at the end of its stage: its presence is done
+        stage = ["imitate", "--recipe", args.name, "--out", str(imitated)]
+        status = main([*stage, "--work-dir", str(work / "imitate")])
+        if status != 0:
+            return status
+    refine = ["refine", "--policy", str(imitated), "--out", args.out]
+    refine += ["--config", str(refine_recipe_path(args.name)), "--work-dir", str(work / "refine")]
+    return main(refine)
 
 
 def _writable_file(path: str | None, flag: str) -> None:

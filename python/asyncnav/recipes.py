@@ -1,9 +1,13 @@
 """The shipped training recipes: one per model of the paper's Fig. 4, in ``asyncnav/data/recipes``.
 
-Each recipe is an :class:`~asyncnav.learning.imitation.ImitationConfig` file; the four differ
-only in what the paper varies (perception timing, the TEM). ``asyncnav imitate --recipe NAME``
-runs one, and the shipped policy file of the same name (:func:`asyncnav.load_policy`) is what
-it made. This module imports nothing heavy: the command line reads it to build its parser.
+Each recipe is two stages: an :class:`~asyncnav.learning.imitation.ImitationConfig` file
+(``NAME.json``) and a :class:`~asyncnav.learning.refine.RefineConfig` file (``NAME-refine.json``);
+the four differ only in what the paper varies (perception timing, the TEM).
+``asyncnav recipe NAME`` runs both (``asyncnav imitate --recipe NAME`` the first alone), and the
+shipped policy file of the same name (:func:`asyncnav.load_policy`) is what it made. The sync
+model's refinement flies 600 decisions a flight and no ideal flights: one sync decision is ten
+control ticks, so its flights hold the same 48,000 control ticks per env as the others'.
+This module imports nothing heavy: the command line reads it to build its parser.
 """
 
 from __future__ import annotations
@@ -22,3 +26,9 @@ def recipe_path(name: str) -> Path:
     if name not in FIG4_MODELS:
         raise ValueError(f"recipe must be one of {', '.join(FIG4_MODELS)}, got {name!r}")
     return Path(str(resources.files("asyncnav") / "data" / "recipes" / f"{name}.json"))
+
+
+def refine_recipe_path(name: str) -> Path:
+    """The JSON file of the refinement stage of the shipped recipe ``name``."""
+    path = recipe_path(name)
+    return path.with_name(f"{name}-refine.json")

@@ -31,7 +31,7 @@ PRETRAINED = "pretrained"
 
 #: The policy files of the paper's four models (Fig. 4) in the package's data folder, by the
 #: name :func:`load_policy` takes; each is made by the recipe of the same name in
-#: ``asyncnav/data/recipes`` (``asyncnav imitate --recipe NAME``).
+#: ``asyncnav/data/recipes`` (``asyncnav recipe NAME``).
 SHIPPED_POLICIES = {name: f"{name.replace('-', '_')}_policy.pt" for name in FIG4_MODELS}
 #: Other names of shipped policies: "pretrained" is the proposed model.
 POLICY_ALIASES = {PRETRAINED: "proposed"}
@@ -134,8 +134,8 @@ def policy_file(source: str | Path) -> Path:
     path = _shipped_path(name)
     if not path.is_file():
         raise FileNotFoundError(
-            f"this build of asyncnav ships no {name!r} policy; make it with `asyncnav imitate "
-            f"--recipe {name} --out {name}.pt --work-dir runs/{name}` (its recipe) and pass "
+            f"this build of asyncnav ships no {name!r} policy; make it with `asyncnav recipe "
+            f"{name} --out {name}.pt --work-dir runs/{name}` (its recipe) and pass "
             f"the file instead (shipped: {', '.join(shipped_policies()) or 'none'})"
         )
     return path
