@@ -199,6 +199,13 @@ def test_bad_configs_raise(tmp_path):
         tiny_config(tmp_path, num_envs=0)
     with pytest.raises(ValueError, match="clip"):
         tiny_config(tmp_path, ppo={"clip": 2.0})
+    # The timing is the curriculum's, stage by stage: an env that sets it is refused by name,
+    # by the config and by a Trainer built on it.
+    with pytest.raises(ValueError, match="stage_timings"):
+        tiny_config(tmp_path, env={"timing": "sync"})
+    bypassed = TrainConfig(out_dir=str(tmp_path / "run"), env={"perception_hz": 5.0})
+    with pytest.raises(ValueError, match="perception_hz"):
+        Trainer(bypassed, log=False)
 
 
 def test_evaluation_reports_the_rates_and_exports_load(tmp_path):

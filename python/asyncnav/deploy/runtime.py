@@ -349,10 +349,8 @@ class FlightRuntime:
                     if changed[0]:
                         override, sent = "shield", safe[0].astype(np.float64)
                 command = sent * np.asarray(V_MAX)
-        if override and override != "shield":
+        if override:
             self.counters[override] += 1
-        elif override == "shield":
-            self.counters["shield"] += 1
         with self._lock:
             if not again:
                 self._action_before = self._previous_action

@@ -101,6 +101,13 @@ class TrainConfig:
         bad = [rule for rule, ok in rules.items() if not ok]
         if bad:
             raise ValueError(f"invalid training config: {', '.join(bad)}")
+        staged = sorted({"timing", "perception_hz"} & set(self.env or {}))
+        if staged:
+            raise ValueError(
+                f"invalid training config: env sets {', '.join(staged)}, which the curriculum "
+                'sets per stage: use stage_timings (e.g. ["sync", "sync"] for the sync '
+                "baseline) and perception_hz instead"
+            )
         PPOConfig(**self.ppo)
 
 
@@ -108,6 +115,7 @@ class Trainer:
     """Runs the curriculum; :meth:`run` trains until both stages' budgets are spent."""
 
     def __init__(self, config: TrainConfig, *, resume: bool = False, log: bool = True):
+        config.validate()
         if log:
             require_tensorboard("Trainer(log=True)")  # before any work: fail at once
         self.config = config
