@@ -323,3 +323,40 @@ def test_training_logs_without_tensorboard_name_the_install_command(tmp_path, mo
     assert cli.main(["train", "--out", str(tmp_path / "cli")]) == 2
     err = capsys.readouterr().err
     assert "asyncnav train" in err and "pip install 'asyncnav[train]'" in err
+
+
+def test_a_curriculum_of_any_stages_flies_each_with_its_timing_and_budget(tmp_path):
+    stages = [
+        {"timing": "ideal", "env_steps": 64},
+        {"timing": "sync", "env_steps": 64, "perception_hz": 5.0},
+        {"timing": "async", "env_steps": 32, "success": 0.5, "window": 10},
+    ]
+    trainer = Trainer(tiny_config(tmp_path, stages=stages), log=False)
+    assert [s.timing for s in trainer.stages] == ["ideal", "sync", "async"]
+    seen = []
+    while not trainer.done():
+        seen.append((int(trainer.update_once()["stage"]), trainer.collector.env.step_dt))
+    assert trainer.stage_steps == [64, 64, 32]
+    # The collector after each stage's first update (two updates a stage: still its own).
+    first = dict(reversed(seen))
+    # ideal decides every 10 ms; sync once per frame of its 5 Hz; async every 10 ms
+    assert first == {0: pytest.approx(0.01), 1: pytest.approx(0.2), 2: pytest.approx(0.01)}
+    # One stage: the sync baseline alone.
+    alone = Trainer(tiny_config(tmp_path / "b", stages=[stages[1]]), log=False)
+    while not alone.done():
+        alone.update_once()
+    assert alone.stage_steps == [64]
+    # A checkpoint of another curriculum does not resume into this one.
+    alone.config.out_dir = str(tmp_path / "b")
+    from asyncnav.checkpoint import save_checkpoint
+
+    save_checkpoint(alone.checkpoint_path, alone.state())
+    with pytest.raises(ValueError, match="1 curriculum stages; this config has 3"):
+        Trainer(tiny_config(tmp_path / "b", stages=stages), resume=True, log=False)
+    for bad, rule in [
+        ([], "at least one"),
+        ([{"timing": "fast", "env_steps": 8}], "stage 0: timing"),
+        ([{"timing": "ideal", "env_steps": 8, "success": 1.5}], "stage 0: 0 < success"),
+    ]:
+        with pytest.raises(ValueError, match=rule):
+            tiny_config(tmp_path / "c", stages=bad)

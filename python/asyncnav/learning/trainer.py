@@ -2,7 +2,9 @@
 
 Stage I trains with ideal perception (a new image every control step, AoI = 0) until it
 converges (its success rate over recent episodes reaches ``stage1_success`` or its step budget
-runs out); stage II continues the same network with asynchronous 10 Hz perception. Every
+runs out); stage II continues the same network with asynchronous 10 Hz perception. A config's
+``stages`` (:class:`Stage`) replaces the two with any sequence of timings, rates, budgets and
+switch rules: the sync baseline alone, one stage of ideal timing, or three stages. Every
 ``checkpoint_every`` updates an atomic checkpoint holds the model, optimiser, value normaliser,
 curriculum stage, step counters and RNG states; ``resume`` continues from it exactly.
 """
@@ -31,6 +33,36 @@ from asyncnav.spec import NAV_DEFAULTS
 #: The paper's curriculum: stage I synchronous with ideal perception, stage II asynchronous.
 STAGES = ("ideal", "async")
 TIMINGS = ("ideal", "async", "sync")
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One stage of a curriculum: ``env_steps`` env steps (its budget) with ``timing``
+    (:data:`TIMINGS`; sync flies one decision per frame) at ``perception_hz`` (Hz; ideal
+    perceives every control step whatever it says). With ``success`` the stage also ends once
+    the success rate over its last ``window`` episodes reaches it; the last stage always
+    flies its whole budget."""
+
+    timing: str
+    env_steps: int
+    perception_hz: float = float(NAV_DEFAULTS["perception_hz"])
+    success: float | None = None
+    window: int = 200
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Stage:
+        return config_from_dict(cls, data, "curriculum stage")
+
+    def problems(self) -> list[str]:
+        """The rules this stage breaks, in words (none: an empty list)."""
+        rules = {
+            f"timing one of {'/'.join(TIMINGS)}": self.timing in TIMINGS,
+            "env_steps >= 0": self.env_steps >= 0,
+            "perception_hz > 0": self.perception_hz > 0,
+            "0 < success <= 1": self.success is None or 0 < self.success <= 1,
+            "window >= 1": self.window >= 1,
+        }
+        return [rule for rule, ok in rules.items() if not ok]
 
 
 def require_tensorboard(who: str) -> None:
@@ -74,10 +106,25 @@ class TrainConfig:
     critic_warmup_updates: int = 0
     env: dict[str, Any] = field(default_factory=dict)
     ppo: dict[str, Any] = field(default_factory=dict)
+    #: The curriculum as a list of :class:`Stage` fields (dicts), e.g. ``[{"timing": "sync",
+    #: "env_steps": 6000000}]`` for the sync baseline alone. When given it replaces the two
+    #: stages that stage1_env_steps, stage2_env_steps, stage_timings, stage1_success and
+    #: perception_hz describe.
+    stages: list[dict[str, Any]] | None = None
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
         return config_from_dict(cls, data, "training")
+
+    def curriculum(self) -> list[Stage]:
+        """The stages this config trains, in order."""
+        if self.stages is not None:
+            return [Stage.from_dict(dict(stage)) for stage in self.stages]
+        first, second = self.stage_timings
+        return [
+            Stage(first, self.stage1_env_steps, self.perception_hz, success=self.stage1_success),
+            Stage(second, self.stage2_env_steps, self.perception_hz),
+        ]
 
     @classmethod
     def from_file(cls, path: str | Path) -> TrainConfig:
@@ -99,6 +146,10 @@ class TrainConfig:
             and all(t in TIMINGS for t in self.stage_timings),
         }
         bad = [rule for rule, ok in rules.items() if not ok]
+        if self.stages is not None and not self.stages:
+            bad.append("stages: at least one")
+        for k, stage in enumerate(self.curriculum() if self.stages else []):
+            bad += [f"stage {k}: {rule}" for rule in stage.problems()]
         if bad:
             raise ValueError(f"invalid training config: {', '.join(bad)}")
         staged = sorted({"timing", "perception_hz"} & set(self.env or {}))
@@ -112,7 +163,8 @@ class TrainConfig:
 
 
 class Trainer:
-    """Runs the curriculum; :meth:`run` trains until both stages' budgets are spent."""
+    """Runs the curriculum (:meth:`TrainConfig.curriculum`); :meth:`run` trains until the
+    last stage's budget is spent."""
 
     def __init__(self, config: TrainConfig, *, resume: bool = False, log: bool = True):
         config.validate()
@@ -130,10 +182,11 @@ class Trainer:
             feature_frame=config.feature_frame,
         )
         self.learner = PPOLearner(self.policy, PPOConfig(**config.ppo))
+        self.stages = config.curriculum()
         self.stage = 0
-        self.stage_steps = [0, 0]
+        self.stage_steps = [0] * len(self.stages)
         self.updates = 0
-        self.recent = deque(maxlen=200)  # 1 success, 0 otherwise
+        self.recent = deque(maxlen=self.stages[0].window)  # 1 success, 0 otherwise
         self.generator = torch.Generator().manual_seed(config.seed)
         if resume:
             self._restore(self.checkpoint_path)
@@ -156,8 +209,8 @@ class Trainer:
         env = ForestNavVectorEnv(
             cfg.num_envs,
             seed=cfg.seed + 1000 * self.stage,
-            timing=cfg.stage_timings[self.stage],
-            perception_hz=cfg.perception_hz,
+            timing=self.stages[self.stage].timing,
+            perception_hz=self.stages[self.stage].perception_hz,
             **training_env(cfg.env),
         )
         # The rollout seed moves with progress, so a resumed run sees new worlds, not replays.
@@ -182,12 +235,17 @@ class Trainer:
         self.policy.load_state_dict(s["model"])
         self.learner.optimizer.load_state_dict(s["optimizer"])
         self.learner.value_normalizer.load_state_dict(s["value_normalizer"])
+        if len(s["stage_steps"]) != len(self.stages):
+            raise ValueError(
+                f"{path} holds a run of {len(s['stage_steps'])} curriculum stages; this config "
+                f"has {len(self.stages)}"
+            )
         self.stage, self.stage_steps, self.updates = (
             s["stage"],
             list(s["stage_steps"]),
             s["updates"],
         )
-        self.recent.extend(s["recent"])
+        self.recent = deque(s["recent"], maxlen=self.stages[self.stage].window)
         torch.set_rng_state(s["torch_rng"])
         self.generator.set_state(s["generator"])
 
@@ -198,16 +256,21 @@ class Trainer:
         self.policy.train()
 
     def budget(self, stage: int) -> int:
-        return (self.config.stage1_env_steps, self.config.stage2_env_steps)[stage]
+        return self.stages[stage].env_steps
+
+    @property
+    def last(self) -> int:
+        """Index of the last stage."""
+        return len(self.stages) - 1
 
     def done(self) -> bool:
-        return self.stage >= 1 and self.stage_steps[1] >= self.budget(1)
+        return self.stage == self.last and self.stage_steps[self.last] >= self.budget(self.last)
 
     def update_once(self) -> dict[str, float]:
         """One rollout and one PPO update; advances the curriculum when stage I converges."""
         cfg, ppo = self.config, self.learner.config
-        if self.stage == 0 and self.stage_steps[0] >= self.budget(0):
-            self._advance()  # a stage I budget of 0 (or one spent before a resume): skip it
+        while self.stage < self.last and self.stage_steps[self.stage] >= self.budget(self.stage):
+            self._advance()  # a budget of 0 (or one spent before a resume): skip the stage
         t0 = time.perf_counter()
         sim0, pol0 = self.collector.sim_seconds, self.collector.policy_seconds
         batch, episodes = self.collector.collect(
@@ -237,11 +300,13 @@ class Trainer:
         if self.writer is not None:
             for k, v in stats.items():
                 self.writer.add_scalar(f"train/{k}", v, sum(self.stage_steps))
-        advance = self.stage == 0 and (
-            self.stage_steps[0] >= self.budget(0)
+        stage = self.stages[self.stage]
+        advance = self.stage < self.last and (
+            self.stage_steps[self.stage] >= self.budget(self.stage)
             or (
-                len(self.recent) == self.recent.maxlen
-                and stats["success_rate"] >= cfg.stage1_success
+                stage.success is not None
+                and len(self.recent) == self.recent.maxlen
+                and stats["success_rate"] >= stage.success
             )
         )
         if advance:
@@ -249,15 +314,15 @@ class Trainer:
         return stats
 
     def _advance(self) -> None:
-        """Stage I -> II: stage II's timing, a fresh collector and success window."""
-        self.stage = 1
-        self.recent.clear()
+        """On to the next stage: its timing, a fresh collector and success window."""
+        self.stage += 1
+        self.recent = deque(maxlen=self.stages[self.stage].window)
         self.collector = self._collector()
 
     def run(self, progress: bool = True, max_updates: int | None = None) -> None:
         from tqdm import tqdm
 
-        total = self.budget(0) + self.budget(1)
+        total = sum(stage.env_steps for stage in self.stages)
         bar = tqdm(total=total, initial=sum(self.stage_steps), unit="step", disable=not progress)
         done_updates = 0
         while not self.done() and (max_updates is None or done_updates < max_updates):
@@ -266,7 +331,7 @@ class Trainer:
             done_updates += 1
             bar.update(sum(self.stage_steps) - before)
             bar.set_postfix(
-                stage=self.config.stage_timings[int(stats["stage"])],
+                stage=self.stages[int(stats["stage"])].timing,
                 success=f"{stats['success_rate']:.2f}",
                 sps=f"{stats['env_steps_per_s']:.0f}",
             )
