@@ -80,9 +80,8 @@ def add_ros2(command: Callable[..., argparse.ArgumentParser]) -> None:
     )
     run.add_argument(
         "--policy",
-        default="pretrained",
-        help="an export folder (onnxruntime), a "
-        "policy file, a checkpoint or a shipped policy's name (torch)",
+        help="an export folder (onnxruntime), a policy file, a checkpoint or a shipped "
+        "policy's name (torch); overrides the ROS parameter policy (default: pretrained)",
     )
     sim = modes.add_parser(
         "sim",
@@ -135,7 +134,7 @@ def _ros2_run(args: argparse.Namespace) -> int:
     from asyncnav.ros2 import make_executor
     from asyncnav.ros2.policy_node import PolicyNode
 
-    node = PolicyNode(policy=args.policy)
+    node = PolicyNode(**({"policy": args.policy} if args.policy else {}))
     executor = make_executor()
     executor.add_node(node)
     try:

@@ -69,8 +69,9 @@ def decision_values(status: DiagnosticStatus) -> dict[str, str]:
 
 
 class PolicyNode(Node):
-    """The runtime behind the topics and parameters above; ``overrides`` set parameters (ROS
-    parameters given at launch override them in turn). rclpy must be initialised."""
+    """The runtime behind the topics and parameters above; ``overrides`` set parameters, over
+    the ROS parameters given at launch (``--ros-args -p``), as rclpy's parameter_overrides do.
+    rclpy must be initialised."""
 
     def __init__(self, name: str = "asyncnav_policy", **overrides):
         super().__init__(
