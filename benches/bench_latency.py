@@ -70,7 +70,7 @@ def part_one(policy_source: str, folder: Path) -> dict[str, dict[str, float]]:
     feeds = {"z": z, "state": state}
     if onnx.use_tem:
         feeds["tem"] = temporal_encoding(aoi)
-    control = onnx.sessions["control"]
+    control = onnx.graphs["control"]
     t_image, t_state, t_aoi = torch.from_numpy(image), torch.from_numpy(state), torch.tensor(aoi)
     t_z = torch.from_numpy(z)
     stamps = iter(np.arange(1e6) * 0.1)

@@ -1,7 +1,7 @@
 """Attitude quaternions (w, x, y, z, world from body), once in numpy and once in torch.
 
 numpy: :func:`quaternion_matrix` (the rotation matrix), :func:`rotate_vectors` (a batch of
-vectors) and :func:`quaternion_yaw`; torch: :func:`body_to_world`,
+vectors), :func:`heading_rotation` and :func:`quaternion_yaw`; torch: :func:`body_to_world`,
 :func:`quaternion_matrix_torch`, :func:`heading_matrix_torch` and
 :func:`quaternion_yaw_torch`. Importing this module does not import
 torch (the torch functions import it when called), so the envs can use it.
@@ -37,6 +37,16 @@ def rotate_vectors(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     w, u = q[:, :1], q[:, 1:]
     t = 2.0 * np.cross(u, v)
     return v + w * t + np.cross(u, t)
+
+
+def heading_rotation(q: np.ndarray) -> np.ndarray:
+    """World-from-heading rotation (2, 2) float64 in the horizontal plane of one quaternion q
+    (4,): [[cos yaw, -sin yaw], [sin yaw, cos yaw]], yaw read from the body x axis's
+    horizontal direction (yaw 0 when it points straight up or down, as atan2(0, 0) gives)."""
+    r = quaternion_matrix(q)
+    norm = np.hypot(r[0, 0], r[1, 0])
+    c, s = (r[0, 0] / norm, r[1, 0] / norm) if norm > 1e-6 else (1.0, 0.0)
+    return np.array([[c, -s], [s, c]])
 
 
 def quaternion_yaw(q: np.ndarray) -> np.ndarray:

@@ -13,10 +13,10 @@ from asyncnav.tem import temporal_encoding
 
 
 class OnnxPolicy:
-    """The two graphs of an export folder in onnxruntime sessions (CPU, ``threads`` intra-op
-    threads each). Loading checks the metadata and each graph's checksum
-    (:func:`~asyncnav.deploy.export.read_metadata`) and that the sessions' inputs are the ones
-    the metadata names."""
+    """The two graphs of an export folder, each loaded into an onnxruntime InferenceSession
+    (CPU, ``threads`` intra-op threads each) in :attr:`graphs`. Loading checks the metadata
+    and each graph's checksum (:func:`~asyncnav.deploy.export.read_metadata`) and that each
+    loaded graph takes the inputs the metadata names."""
 
     def __init__(self, folder: str | Path, *, threads: int = 1):
         require_onnx("OnnxPolicy")
@@ -28,18 +28,18 @@ class OnnxPolicy:
         options.intra_op_num_threads = int(threads)
         options.inter_op_num_threads = 1
         options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        self.sessions = {}
+        self.graphs = {}
         for role, graph in self.metadata["graphs"].items():
-            session = ort.InferenceSession(
+            runner = ort.InferenceSession(
                 str(self.folder / graph["file"]), options, providers=["CPUExecutionProvider"]
             )
-            names = [i.name for i in session.get_inputs()]
+            names = [i.name for i in runner.get_inputs()]
             if names != list(graph["inputs"]):
                 raise ValueError(
                     f"{self.folder / graph['file']} takes inputs {names}, its metadata says "
                     f"{list(graph['inputs'])}"
                 )
-            self.sessions[role] = session
+            self.graphs[role] = runner
         self.use_tem = bool(self.metadata["tem"]["used"])
         self.image_shape = tuple(self.metadata["graphs"]["perception"]["inputs"]["image"][1:])
         self.feature_dim = int(self.metadata["graphs"]["perception"]["outputs"]["z"][1])
@@ -51,7 +51,7 @@ class OnnxPolicy:
             raise ValueError(
                 f"images must be (B, {', '.join(map(str, self.image_shape))}), got {images.shape}"
             )
-        return self.sessions["perception"].run(None, {"image": images})[0]
+        return self.graphs["perception"].run(None, {"image": images})[0]
 
     def control(
         self, z: np.ndarray, state: np.ndarray, aoi: np.ndarray
@@ -64,7 +64,7 @@ class OnnxPolicy:
         }
         if self.use_tem:
             feeds["tem"] = temporal_encoding(np.asarray(aoi).reshape(-1))
-        action, alpha, beta = self.sessions["control"].run(None, feeds)
+        action, alpha, beta = self.graphs["control"].run(None, feeds)
         return action, alpha, beta
 
     def action(self, z: np.ndarray, state: np.ndarray, aoi: np.ndarray) -> np.ndarray:

@@ -37,7 +37,7 @@ import numpy as np
 from asyncnav import _core
 from asyncnav.deploy.backends import PolicyBackend, open_backend
 from asyncnav.deploy.log import DecisionLog
-from asyncnav.geometry import quaternion_matrix
+from asyncnav.geometry import heading_rotation, quaternion_matrix
 from asyncnav.spec import DEFAULT_GRID, STATE, STATE_DIM, TABLE_I_SPEED, V_MAX
 
 logger = logging.getLogger(__name__)
@@ -327,9 +327,7 @@ class FlightRuntime:
         yaw_rotation = np.eye(2)
         if odometry is not None:
             r = quaternion_matrix(odometry.quaternion)
-            heading = np.hypot(r[0, 0], r[1, 0])
-            c, s = (r[0, 0] / heading, r[1, 0] / heading) if heading > 1e-6 else (1.0, 0.0)
-            yaw_rotation = np.array([[c, -s], [s, c]])
+            yaw_rotation = heading_rotation(odometry.quaternion)
         if not override:
             offset_world = goal - odometry.position
             if np.linalg.norm(offset_world) <= cfg.goal_radius_m:

@@ -33,6 +33,7 @@ from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
 
 from asyncnav.deploy.simflight import FlightResult, SimulatedFlight
+from asyncnav.geometry import heading_rotation
 from asyncnav.ros2.bag import BagRecorder
 from asyncnav.ros2.messages import cloud_message, fill_odometry, seconds_stamp, stamp_seconds
 from asyncnav.ros2.policy_node import PARAMETERS, decision_values
@@ -230,12 +231,9 @@ def _saw(decision: dict[str, str], latest_frame) -> bool:
 
 def world_to_heading(velocity_world: np.ndarray, quaternion: np.ndarray) -> np.ndarray:
     """A world-frame velocity (3,) in the heading frame of attitude ``quaternion`` (w x y z)."""
-    w, x, y, z = quaternion
-    r00, r10 = 1 - 2 * (y * y + z * z), 2 * (w * z + x * y)
-    norm = math.hypot(r00, r10)
-    c, s = (r00 / norm, r10 / norm) if norm > 1e-6 else (1.0, 0.0)
-    vx, vy, vz = velocity_world
-    return np.array([c * vx + s * vy, -s * vx + c * vy, vz])
+    velocity_world = np.asarray(velocity_world, dtype=np.float64)
+    horizontal = heading_rotation(np.asarray(quaternion)).T @ velocity_world[:2]
+    return np.array([*horizontal, velocity_world[2]])
 
 
 def write_results(path: str | Path, trials, results: list[FlightResult]) -> None:
