@@ -264,7 +264,7 @@ def test_the_packaged_recipes_parse():
 
     recipes = resources.files("asyncnav") / "data" / "recipes"
     ImitationConfig.from_dict(read_config_file(str(recipes / "imitate.json")))
-    cfg = TrainConfig.from_file(str(recipes / "train.json"))
+    cfg = TrainConfig.from_file(str(recipes / "ppo-finetune.json"))
     assert cfg.init_policy and cfg.critic_warmup_updates > 0
 
 

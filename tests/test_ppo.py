@@ -4,6 +4,7 @@ import pytest
 import torch
 
 from asyncnav.learning import PPOConfig, PPOLearner, RolloutBatch, RunningMeanStd, compute_gae
+from asyncnav.learning.ppo import Minibatch, frame_minibatches
 from asyncnav.models import TEMPolicy
 from asyncnav.models.policy import BetaActionHead
 
@@ -66,15 +67,15 @@ def test_ppo_loss_falls_on_a_fixed_batch():
     policy = TEMPolicy(hidden_dims=(64, 64))
     learner = PPOLearner(policy, PPOConfig(epochs=1, minibatches=1, learning_rate=1e-3))
     batch = fixed_batch(policy)
-    idx = torch.arange(len(batch))
+    whole = Minibatch.whole(batch.frame_index)
     learner.value_normalizer.update(batch.returns)
     with torch.no_grad():
-        before = learner.losses(batch, idx)["loss"].item()
+        before = learner.losses(batch, whole)["loss"].item()
     for _ in range(30):
         stats = learner.update(batch)
         assert stats["skipped"] == 0
     with torch.no_grad():
-        after = learner.losses(batch, idx)["loss"].item()
+        after = learner.losses(batch, whole)["loss"].item()
     assert after < before - 0.05, (before, after)
 
 
@@ -100,6 +101,31 @@ def test_cnn_runs_once_per_frame_in_the_update():
     learner.update(batch)
     handle.remove()
     assert seen == [10]  # 300 control steps, 10 frames: the CNN saw 10 images
+
+
+def test_cnn_runs_once_per_frame_per_epoch_over_several_minibatches():
+    policy = TEMPolicy(hidden_dims=(32,))
+    learner = PPOLearner(policy, PPOConfig(epochs=2, minibatches=4))
+    batch = fixed_batch(policy, m=300, frames=40)
+    seen = []
+    handle = policy.cnn.register_forward_hook(lambda m, i, o: seen.append(i[0].shape[0]))
+    learner.update(batch)
+    handle.remove()
+    assert len(seen) == 8 and sum(seen) == 80  # each of the 40 frames once per epoch
+
+
+def test_frame_minibatches_cover_every_sample_once_with_its_own_frame():
+    g = torch.Generator().manual_seed(3)
+    frame_index = torch.randint(5, 60, (500,), generator=g)  # frames 5..59, unevenly shared
+    minibatches = frame_minibatches(frame_index, 7, g)
+    assert len(minibatches) == 7
+    samples = torch.cat([mb.samples for mb in minibatches])
+    assert sorted(samples.tolist()) == list(range(500))
+    frames = torch.cat([mb.frames for mb in minibatches])
+    assert sorted(frames.tolist()) == sorted(set(frame_index.tolist()))
+    for mb in minibatches:  # each sample's local index names the frame it saw
+        torch.testing.assert_close(mb.frames[mb.frame_of_sample], frame_index[mb.samples])
+    assert len(frame_minibatches(torch.zeros(9, dtype=torch.long), 4, g)) == 1  # one frame
 
 
 def test_config_is_validated():

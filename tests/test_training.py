@@ -16,6 +16,7 @@ from asyncnav.evaluation.evaluate import evaluate
 from asyncnav.learning.trainer import TrainConfig, Trainer
 from asyncnav.models import TEMPolicy
 from asyncnav.models.io import export_policy, load_policy
+from asyncnav.recipes import PPO_RECIPES
 
 
 def tiny_config(tmp_path, **kw):
@@ -360,3 +361,27 @@ def test_a_curriculum_of_any_stages_flies_each_with_its_timing_and_budget(tmp_pa
     ]:
         with pytest.raises(ValueError, match=rule):
             tiny_config(tmp_path / "c", stages=bad)
+
+
+@pytest.mark.parametrize("name", PPO_RECIPES)
+def test_each_shipped_ppo_recipe_trains_as_its_command_says(tmp_path, name):
+    """``asyncnav train --recipe NAME`` loads the recipe (and, for the fine-tune, the shipped
+    policy it starts from) and trains: two updates at 8 envs, through both stages of the
+    from-scratch curriculum."""
+    from asyncnav.cli import main
+    from asyncnav.recipes import ppo_recipe_path
+
+    out = tmp_path / name
+    steps = 8 * TrainConfig.from_file(ppo_recipe_path(name)).rollout_steps
+    args = ["train", "--recipe", name, "--out", str(out), "--envs", "8", "--max-updates", "2"]
+    if name == "ppo-scratch":
+        args += ["--stage1-steps", str(steps)]
+    assert main(args) == 0
+    state = load_checkpoint(out / "checkpoint.pt")
+    assert state["updates"] == 2
+    expected = [steps, steps] if name == "ppo-scratch" else [2 * steps]
+    assert state["stage_steps"] == expected
+    if name == "ppo-finetune":
+        start = load_policy("proposed").state_dict()
+        moved = [not torch.equal(start[k], v) for k, v in state["model"].items()]
+        assert any(moved) and all(start[k].shape == v.shape for k, v in state["model"].items())

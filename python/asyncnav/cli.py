@@ -11,7 +11,7 @@ from pathlib import Path
 
 from asyncnav.deploy import commands as deploy_commands
 from asyncnav.recipes import FIG4_MODELS as RECIPES
-from asyncnav.recipes import recipe_path
+from asyncnav.recipes import PPO_RECIPES, ppo_recipe_path, recipe_path
 
 _POLICY_SOURCES = (
     "a shipped policy ('pretrained' = 'proposed', 'ideal', 'no-tem', 'sync': the paper's four "
@@ -208,16 +208,34 @@ def _add_experiment(commands) -> None:
 
 
 def _add_train(commands) -> None:
-    p = _command(commands, "train", "PPO with the two-stage curriculum (resumable)", _CONFIG_NOTE)
-    p.add_argument("--config", help="JSON or TOML file of TrainConfig fields")
+    p = _command(
+        commands,
+        "train",
+        "PPO with the two-stage curriculum (resumable; data-parallel under torchrun: "
+        "torchrun --nproc-per-node K -m asyncnav train ...)",
+        _CONFIG_NOTE,
+    )
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--config", help="JSON or TOML file of TrainConfig fields")
+    source.add_argument(
+        "--recipe",
+        choices=PPO_RECIPES,
+        help="a shipped PPO recipe: ppo-scratch (the paper's method from random weights) or "
+        "ppo-finetune (PPO on the shipped imitation policy)",
+    )
     p.add_argument("--out", help="run folder (checkpoint.pt, tb/ logs, config.json)")
     p.add_argument("--envs", type=int, help="parallel envs")
-    p.add_argument("--stage1-steps", type=int, help="env steps of stage I (ideal timing)")
-    p.add_argument("--stage2-steps", type=int, help="env steps of stage II (async timing)")
+    p.add_argument("--stage1-steps", type=int, help="env steps of the first curriculum stage")
+    p.add_argument("--stage2-steps", type=int, help="env steps of the second curriculum stage")
     p.add_argument("--seed", type=int, help="seed of the run (envs, weights, sampling)")
     p.add_argument("--no-tem", action="store_true", help="the TEM ablation: no AoI input")
     p.add_argument("--resume", action="store_true", help="continue from --out/checkpoint.pt")
     p.add_argument("--max-updates", type=int, help="stop after this many PPO updates")
+    p.add_argument(
+        "--device", help="the learner's device: cpu, cuda[:K] or auto (the simulator stays on CPU)"
+    )
+    p.add_argument("--torch-threads", type=int, help="the learner's threads (default: the cores)")
+    p.add_argument("--sim-threads", type=int, help="the simulator's threads (default: the cores)")
 
 
 def _add_imitate(commands) -> None:
@@ -407,11 +425,14 @@ def _train(args: argparse.Namespace) -> int:
     overrides = {
         "out_dir": args.out,
         "num_envs": args.envs,
-        "stage1_env_steps": args.stage1_steps,
-        "stage2_env_steps": args.stage2_steps,
         "seed": args.seed,
+        "device": args.device,
+        "torch_threads": args.torch_threads,
+        "sim_threads": args.sim_threads,
     }
-    cfg = _config(TrainConfig, args.config, overrides)
+    path = args.config or (args.recipe and str(ppo_recipe_path(args.recipe)))
+    cfg = _config(TrainConfig, path, overrides)
+    cfg = cfg.with_budgets(args.stage1_steps, args.stage2_steps)
     if args.no_tem:
         cfg = dataclasses.replace(cfg, use_tem=False)
     cfg.validate()

@@ -19,6 +19,9 @@ from pathlib import Path
 #: Proposed (async 10 Hz, TEM), Ideal Case (ideal 100 Hz perception), Ablation (async, no TEM),
 #: Baseline (sync: one decision per LiDAR frame, the command held between frames).
 FIG4_MODELS = ("proposed", "ideal", "no-tem", "sync")
+#: The shipped PPO recipes (:class:`~asyncnav.learning.trainer.TrainConfig` files): the paper's
+#: method from random weights, and PPO as a second stage on an imitation policy.
+PPO_RECIPES = ("ppo-scratch", "ppo-finetune")
 
 
 def recipe_path(name: str) -> Path:
@@ -32,3 +35,10 @@ def refine_recipe_path(name: str) -> Path:
     """The JSON file of the refinement stage of the shipped recipe ``name``."""
     path = recipe_path(name)
     return path.with_name(f"{name}-refine.json")
+
+
+def ppo_recipe_path(name: str) -> Path:
+    """The JSON file of the shipped PPO recipe ``name`` (one of :data:`PPO_RECIPES`)."""
+    if name not in PPO_RECIPES:
+        raise ValueError(f"PPO recipe must be one of {', '.join(PPO_RECIPES)}, got {name!r}")
+    return Path(str(resources.files("asyncnav") / "data" / "recipes" / f"{name}.json"))

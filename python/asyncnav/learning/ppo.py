@@ -9,10 +9,11 @@ too short to see a tree and the goal coming; 0.995 looks 2 s ahead.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import torch
 
+from asyncnav.learning import distributed
 from asyncnav.models.policy import BetaActionHead, TEMPolicy
 
 
@@ -85,10 +86,17 @@ class RunningMeanStd:
         self.count = epsilon
 
     def update(self, x: torch.Tensor) -> None:
+        """Merge the batch ``x`` (over every rank, in data-parallel training); a batch holding a
+        non-finite value is left out whole."""
         x = x.detach().double().reshape(-1)
-        if x.numel() == 0 or not torch.isfinite(x).all():
+        if not torch.isfinite(x).all():
+            x = x[:0]
+        self.merge(*distributed.global_moments(x))
+
+    def merge(self, b_count: float, b_mean: float, b_var: float) -> None:
+        """Fold in a batch of ``b_count`` values of mean ``b_mean`` and variance ``b_var``."""
+        if b_count == 0:
             return
-        b_mean, b_var, b_count = x.mean().item(), x.var(unbiased=False).item(), x.numel()
         delta = b_mean - self.mean
         total = self.count + b_count
         self.mean += delta * b_count / total
@@ -119,7 +127,8 @@ class RolloutBatch:
 
     images (F, 1, n_phi, n_theta) holds each frame once; frame_index (M,) says which frame
     each step saw, so the CNN runs once per frame. states (M, 17), aoi (M,) seconds,
-    actions (M, 3) in [-1, 1], log_probs (M,), advantages (M,), returns (M,) (not normalised).
+    actions (M, 3) in [-1, 1], log_probs (M,), advantages (M,), returns (M,) (not normalised);
+    values (M,), the critic's denormalised values at collection, where recorded.
     """
 
     images: torch.Tensor
@@ -130,9 +139,72 @@ class RolloutBatch:
     log_probs: torch.Tensor
     advantages: torch.Tensor
     returns: torch.Tensor
+    values: torch.Tensor | None = None
 
     def __len__(self) -> int:
         return self.states.shape[0]
+
+    def to(self, device: torch.device) -> RolloutBatch:
+        """This batch on ``device`` (itself where it is there already)."""
+        moved = {
+            f.name: None if getattr(self, f.name) is None else getattr(self, f.name).to(device)
+            for f in fields(self)
+        }
+        return RolloutBatch(**moved)
+
+    def explained_variance(self) -> float:
+        """1 - Var(returns - values) / Var(returns): how much of the returns the critic
+        predicted (1 perfect, 0 no better than their mean); NaN without values."""
+        if self.values is None or len(self.returns) < 2:
+            return float("nan")
+        spread = self.returns.var(unbiased=False)
+        return float(
+            1.0 - (self.returns - self.values).var(unbiased=False) / spread.clamp_min(1e-12)
+        )
+
+
+@dataclass
+class Minibatch:
+    """Samples (S,) of a rollout and the frames (G,) they saw; frame_of_sample (S,) indexes
+    ``frames`` for each sample."""
+
+    samples: torch.Tensor
+    frames: torch.Tensor
+    frame_of_sample: torch.Tensor
+
+    def to(self, device: torch.device) -> Minibatch:
+        return Minibatch(*(t.to(device) for t in (self.samples, self.frames, self.frame_of_sample)))
+
+    @classmethod
+    def whole(cls, frame_index: torch.Tensor) -> Minibatch:
+        """Every sample of a rollout whose samples saw frames ``frame_index`` (M,)."""
+        frames, frame_of_sample = torch.unique(frame_index, return_inverse=True)
+        return cls(torch.arange(len(frame_index)), frames, frame_of_sample)
+
+
+def frame_minibatches(
+    frame_index: torch.Tensor, count: int, generator: torch.Generator | None = None
+) -> list[Minibatch]:
+    """One epoch's minibatches, drawn by perception frame: the frames in a random order cut
+    into ``count`` groups (fewer where there are fewer frames), each minibatch every sample
+    that saw a frame of its group. Each frame is in one minibatch, so the CNN runs once per
+    frame per epoch, not once per sample; with ideal timing (a frame per sample) this is a
+    plain shuffle. frame_index (M,) is each sample's frame."""
+    used, frame_of_sample, counts = torch.unique(
+        frame_index, return_inverse=True, return_counts=True
+    )
+    by_frame = torch.argsort(frame_of_sample, stable=True)
+    starts = torch.cumsum(counts, 0) - counts
+    order = torch.randperm(len(used), generator=generator)
+    minibatches = []
+    for group in torch.tensor_split(order, min(count, len(used))):
+        sizes = counts[group]
+        offsets = torch.cumsum(sizes, 0) - sizes
+        local = torch.repeat_interleave(torch.arange(len(group)), sizes)
+        within = torch.arange(len(local)) - offsets[local]
+        samples = by_frame[starts[group][local] + within]
+        minibatches.append(Minibatch(samples, used[group], local))
+    return minibatches
 
 
 class PPOLearner:
@@ -146,10 +218,10 @@ class PPOLearner:
         )
         self.value_normalizer = RunningMeanStd()
 
-    def losses(self, batch: RolloutBatch, idx: torch.Tensor) -> dict[str, torch.Tensor]:
-        """PPO losses on the samples ``idx`` of ``batch``; the CNN runs on their frames only."""
-        frames, inverse = torch.unique(batch.frame_index[idx], return_inverse=True)
-        z = self.policy.encode(batch.images[frames])[inverse]
+    def losses(self, batch: RolloutBatch, minibatch: Minibatch) -> dict[str, torch.Tensor]:
+        """PPO losses on one minibatch of ``batch``; the CNN runs once on each of its frames."""
+        idx = minibatch.samples
+        z = self.policy.encode(batch.images[minibatch.frames])[minibatch.frame_of_sample]
         dist, value = self.policy(z, batch.states[idx], batch.aoi[idx])
         log_prob = BetaActionHead.log_prob(dist, batch.actions[idx])
         adv = batch.advantages[idx]
@@ -181,32 +253,33 @@ class PPOLearner:
         finite is skipped (parameters untouched) and counted in ``skipped``. ``critic_only``
         steps the critic head alone on the value loss: the shared CNN and trunk, and so the
         actor, stay as they are."""
+        device = next(self.policy.parameters()).device
+        batch = batch.to(device)
         self.value_normalizer.update(batch.returns)
         cfg = self.config
-        size = len(batch)
-        mb = max(1, size // cfg.minibatches)
         sums: dict[str, float] = {}
         steps = skipped = 0
+        parameters = list(self.policy.parameters())
         critic = {id(p) for p in self.policy.critic.parameters()}
         for _ in range(cfg.epochs):
-            order = torch.randperm(size, generator=generator)
-            for start in range(0, size - mb + 1, mb):
-                out = self.losses(batch, order[start : start + mb])
+            minibatches = frame_minibatches(batch.frame_index.cpu(), cfg.minibatches, generator)
+            # Every rank must take the same number of steps: the gradient is averaged in each.
+            for minibatch in minibatches[: distributed.smallest(len(minibatches), device)]:
+                out = self.losses(batch, minibatch.to(device))
                 if critic_only:
                     out["loss"] = self.config.value_coef * out["value_loss"]
-                if not torch.isfinite(out["loss"]):
+                if not distributed.all_true(bool(torch.isfinite(out["loss"])), device):
                     skipped += 1
                     continue
                 self.optimizer.zero_grad(set_to_none=True)
                 out["loss"].backward()
                 if critic_only:
-                    for p in self.policy.parameters():
+                    for p in parameters:
                         if id(p) not in critic:
                             p.grad = None
-                grad_norm = torch.nn.utils.clip_grad_norm_(
-                    self.policy.parameters(), cfg.max_grad_norm
-                )
-                if not torch.isfinite(grad_norm):
+                distributed.average_gradients([p for p in parameters if p.grad is not None])
+                grad_norm = torch.nn.utils.clip_grad_norm_(parameters, cfg.max_grad_norm)
+                if not torch.isfinite(grad_norm):  # the same on every rank: gradients averaged
                     self.optimizer.zero_grad(set_to_none=True)
                     skipped += 1
                     continue
@@ -215,5 +288,5 @@ class PPOLearner:
                 for k, v in out.items():
                     sums[k] = sums.get(k, 0.0) + float(v.detach())
         stats = {k: v / max(steps, 1) for k, v in sums.items()}
-        stats.update(steps=steps, skipped=skipped)
+        stats.update(steps=steps, skipped=skipped, explained_variance=batch.explained_variance())
         return stats

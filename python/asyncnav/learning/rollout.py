@@ -19,8 +19,11 @@ import torch
 
 from asyncnav.learning.ppo import RolloutBatch, RunningMeanStd, compute_gae
 from asyncnav.models.policy import TEMPolicy
-from asyncnav.pilots.learned import encode_new_frames
+from asyncnav.pilots.learned import encode_new_frames, to_device
 from asyncnav.spec import Outcome
+
+#: The info entries :meth:`EpisodeLog.add` takes, in its order.
+EPISODE_FIELDS = ("outcome", "mean_speed", "episode_return", "mean_aoi")
 
 
 @dataclass
@@ -33,6 +36,18 @@ class EpisodeLog:
     timeout: int = 0
     speed_sum: float = 0.0
     return_sum: float = 0.0
+    aoi_sum: float = 0.0
+
+    def add(self, outcomes: np.ndarray, speeds: np.ndarray, returns: np.ndarray, aois: np.ndarray):
+        """Count the episodes that ended with ``outcomes`` (K,) Outcome codes, mean speeds,
+        returns and mean AoIs (K,)."""
+        self.success += int(np.count_nonzero(outcomes == Outcome.GOAL))
+        self.collision += int(np.count_nonzero(outcomes == Outcome.COLLISION))
+        self.limit += int(np.count_nonzero(outcomes == Outcome.LIMIT))
+        self.timeout += int(np.count_nonzero(outcomes == Outcome.TIMEOUT))
+        self.speed_sum += float(np.sum(speeds, dtype=np.float64))
+        self.return_sum += float(np.sum(returns, dtype=np.float64))
+        self.aoi_sum += float(np.sum(aois, dtype=np.float64))
 
     @property
     def episodes(self) -> int:
@@ -40,11 +55,15 @@ class EpisodeLog:
 
 
 class RolloutCollector:
-    """Steps a :class:`~asyncnav.envs.nav.ForestNavVectorEnv` with a policy for T steps."""
+    """Steps a :class:`~asyncnav.envs.nav.ForestNavVectorEnv` with a policy for T steps.
+
+    The policy may live on another device than the simulator's CPU: each step's observation
+    goes over in one pinned copy per array and the actions come back in one."""
 
     def __init__(self, env, policy: TEMPolicy, seed: int = 0):
         self.env = env
         self.policy = policy
+        self.device = next(policy.parameters()).device
         self.n = env.num_envs
         obs, info = env.reset(seed=seed)
         self.obs = obs
@@ -52,10 +71,18 @@ class RolloutCollector:
         # An env whose episode ended last step is reset by the next step (NEXT_STEP): that
         # transition's action is ignored, so it is left out of training.
         self.resetting = np.zeros(self.n, dtype=bool)
-        self.z = torch.zeros(self.n, policy.cnn.feature_dim)
+        self.z = torch.zeros(self.n, policy.cnn.feature_dim, device=self.device)
         self.frame_of_env = np.zeros(self.n, dtype=np.int64)
         self.sim_seconds = 0.0
         self.policy_seconds = 0.0
+
+    def _act(self, z: torch.Tensor, obs) -> tuple[torch.Tensor, ...]:
+        """(state, aoi, action, log_prob, value) on the CPU for the observation ``obs``."""
+        state = to_device(obs["state"], self.device)
+        aoi = to_device(np.ascontiguousarray(obs["aoi"][:, 0]), self.device)
+        action, log_prob, value = self.policy.act(z, state, aoi)
+        host = torch.cat([action, log_prob[:, None], value[:, None]], 1).cpu()
+        return state.cpu(), aoi.cpu(), host[:, :3], host[:, 3], host[:, 4]
 
     @torch.no_grad()
     def collect(
@@ -89,15 +116,13 @@ class RolloutCollector:
                 frames.append(torch.from_numpy(self.obs["image"][idx]))
                 self.frame_of_env[idx] = base + np.arange(len(idx))
             frame_index[t] = self.frame_of_env
-            state = torch.from_numpy(self.obs["state"])
-            aoi = torch.from_numpy(self.obs["aoi"][:, 0])
-            action, log_prob, value = self.policy.act(self.z, state, aoi)
+            states[t], aois[t], action, log_probs[t], value = self._act(self.z, self.obs)
+            actions[t] = action
             t1 = time.perf_counter()
             obs, reward, term, trunc, info = self.env.step(action.numpy())
             t2 = time.perf_counter()
             self.sim_seconds += t2 - t1
             self.policy_seconds += t1 - t0
-            states[t], aois[t], actions[t], log_probs[t] = state, aoi, action, log_prob
             values[t] = value_norm.denormalize(value)
             rewards[t] = torch.from_numpy(reward)
             valid[t] = torch.from_numpy(~self.resetting)
@@ -105,24 +130,15 @@ class RolloutCollector:
             done = term | trunc
             # The dummy reset transition also cuts the advantage chain.
             ended[t] = torch.from_numpy((done | self.resetting).astype(np.float32))
-            for k in np.flatnonzero(done):
-                outcome = int(info["outcome"][k])
-                log.success += outcome == Outcome.GOAL
-                log.collision += outcome == Outcome.COLLISION
-                log.limit += outcome == Outcome.LIMIT
-                log.timeout += outcome == Outcome.TIMEOUT
-                log.speed_sum += float(info["mean_speed"][k])
-                log.return_sum += float(info["episode_return"][k])
+            if done.any():
+                log.add(*(info[k][done] for k in EPISODE_FIELDS))
             self.resetting = done
             self.new_frame = info["new_frame"]
             self.obs = obs
         # Bootstrap value of the last observation (z of its frame).
         z = self.z.clone()
         encode_new_frames(self.policy, z, self.new_frame, self.obs["image"])
-        _, _, last = self.policy.act(
-            z, torch.from_numpy(self.obs["state"]), torch.from_numpy(self.obs["aoi"][:, 0])
-        )
-        values[steps] = value_norm.denormalize(last)
+        values[steps] = value_norm.denormalize(self._act(z, self.obs)[4])
         adv, ret = compute_gae(rewards, values[:-1], values[1:], terminated, ended, gamma, lam)
         keep = valid.reshape(-1)
         batch = RolloutBatch(
@@ -134,5 +150,6 @@ class RolloutCollector:
             log_probs=log_probs.reshape(-1)[keep],
             advantages=adv.reshape(-1)[keep],
             returns=ret.reshape(-1)[keep],
+            values=values[:-1].reshape(-1)[keep],
         )
         return batch, log

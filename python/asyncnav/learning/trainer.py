@@ -13,17 +13,20 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import time
 from collections import deque
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
+import asyncnav
 from asyncnav.checkpoint import load_checkpoint, save_checkpoint
 from asyncnav.envs.nav import ForestNavVectorEnv
+from asyncnav.learning import distributed
 from asyncnav.learning.config_files import config_from_dict, read_config_file, training_env
 from asyncnav.learning.ppo import PPOConfig, PPOLearner
 from asyncnav.learning.rollout import RolloutCollector
@@ -97,7 +100,13 @@ class TrainConfig:
     cnn_channels: tuple[int, int, int] = CNN_CHANNELS
     #: Frame of the goal offset and velocity the network sees (models.policy.FEATURE_FRAMES).
     feature_frame: str = "heading"
-    torch_threads: int = 1
+    #: Threads of the learner's torch ops (None: this process's share of the cores) and of
+    #: the simulator's Rust pool (None: the pool as it is, one thread per core by default).
+    torch_threads: int | None = None
+    sim_threads: int | None = None
+    #: The learner's device: "cpu", "cuda" (or "cuda:K") or "auto" (CUDA where there is one).
+    #: The simulator always runs on CPU threads.
+    device: str = "cpu"
     checkpoint_every: int = 10
     #: A policy file (for example from ``asyncnav imitate``) whose weights start the run.
     init_policy: str | None = None
@@ -126,6 +135,21 @@ class TrainConfig:
             Stage(second, self.stage2_env_steps, self.perception_hz),
         ]
 
+    def with_budgets(self, first: int | None, second: int | None) -> TrainConfig:
+        """This config with the env-step budgets of its first and second stages replaced
+        where given (None keeps one); ValueError for a stage the curriculum does not have."""
+        if self.stages is None:
+            budgets = {"stage1_env_steps": first, "stage2_env_steps": second}
+            return replace(self, **{k: v for k, v in budgets.items() if v is not None})
+        stages = [dict(stage) for stage in self.stages]
+        for k, steps in enumerate((first, second)):
+            if steps is None:
+                continue
+            if k >= len(stages):
+                raise ValueError(f"stage {k + 1}'s budget given, but the curriculum has one stage")
+            stages[k]["env_steps"] = steps
+        return replace(self, stages=stages)
+
     @classmethod
     def from_file(cls, path: str | Path) -> TrainConfig:
         """Read a JSON or TOML file of TrainConfig fields."""
@@ -139,7 +163,10 @@ class TrainConfig:
             "stage2_env_steps >= 0": self.stage2_env_steps >= 0,
             "0 < stage1_success <= 1": 0 < self.stage1_success <= 1,
             "perception_hz > 0": self.perception_hz > 0,
-            "torch_threads >= 1": self.torch_threads >= 1,
+            "torch_threads >= 1": self.torch_threads is None or self.torch_threads >= 1,
+            "sim_threads >= 1": self.sim_threads is None or self.sim_threads >= 1,
+            "device cpu, cuda[:K] or auto": self.device in ("cpu", "auto")
+            or self.device.split(":")[0] == "cuda",
             "checkpoint_every >= 1": self.checkpoint_every >= 1,
             "critic_warmup_updates >= 0": self.critic_warmup_updates >= 0,
             "stage_timings: two of ideal/async/sync": len(self.stage_timings) == 2
@@ -162,6 +189,35 @@ class TrainConfig:
         PPOConfig(**self.ppo)
 
 
+def resolve_device(name: str) -> torch.device:
+    """The device a config's ``device`` names; ValueError where CUDA is asked for and absent."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    device = torch.device(name)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {name!r}: torch sees no CUDA device here; use cpu or auto")
+    return device
+
+
+def share_of_cores(ranks: distributed.Ranks) -> int:
+    """This process's share of the cores it may run on: all of them in one process, 1/K of
+    them for each of K processes on one machine (at least one)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        cores = os.cpu_count() or 1
+    local = int(os.environ.get("LOCAL_WORLD_SIZE", str(ranks.world_size)))
+    return max(1, cores // max(local, 1))
+
+
+def move_optimizer_state(optimizer: torch.optim.Optimizer, device: torch.device) -> None:
+    """Move an optimiser's moment tensors (read from a checkpoint on the CPU) to ``device``."""
+    for state in optimizer.state.values():
+        for key, value in state.items():
+            if torch.is_tensor(value) and key != "step":
+                state[key] = value.to(device)
+
+
 class Trainer:
     """Runs the curriculum (:meth:`TrainConfig.curriculum`); :meth:`run` trains until the
     last stage's budget is spent."""
@@ -172,8 +228,16 @@ class Trainer:
             require_tensorboard("Trainer(log=True)")  # before any work: fail at once
         self.config = config
         self.out = Path(config.out_dir)
-        self.out.mkdir(parents=True, exist_ok=True)
-        torch.set_num_threads(config.torch_threads)
+        self.device = resolve_device(config.device)
+        self.ranks = distributed.init_ranks(self.device)
+        if self.ranks.main:
+            self.out.mkdir(parents=True, exist_ok=True)
+        torch.set_num_threads(config.torch_threads or share_of_cores(self.ranks))
+        if config.sim_threads:
+            asyncnav.set_num_threads(config.sim_threads)
+        # Adam's second moments of small gradients fall into float32's subnormal range, where
+        # a CPU's arithmetic is tens of times slower: the update's sqrt took a third of it.
+        torch.set_flush_denormal(True)
         torch.manual_seed(config.seed)
         self.policy = TEMPolicy(
             use_tem=config.use_tem,
@@ -181,6 +245,8 @@ class Trainer:
             cnn_channels=tuple(config.cnn_channels),
             feature_frame=config.feature_frame,
         )
+        # Each rank samples its own actions: the global stream drives the Beta's sampling.
+        torch.manual_seed(self.rank_seed + 1)
         self.learner = PPOLearner(self.policy, PPOConfig(**config.ppo))
         self.stages = config.curriculum()
         self.stage = 0
@@ -192,29 +258,42 @@ class Trainer:
             self._restore(self.checkpoint_path)
         elif config.init_policy:
             self._initialise_from(config.init_policy)
+        self.policy.to(self.device)
+        distributed.broadcast_parameters(self.policy)
+        move_optimizer_state(self.learner.optimizer, self.device)
         self.collector = self._collector()
         self.writer = None
-        if log:
+        if log and self.ranks.main:
             from torch.utils.tensorboard import SummaryWriter
 
             self.writer = SummaryWriter(str(self.out / "tb"))
-        (self.out / "config.json").write_text(json.dumps(asdict(config), indent=2))
+        if self.ranks.main:
+            (self.out / "config.json").write_text(json.dumps(asdict(config), indent=2))
+
+    @property
+    def rank_seed(self) -> int:
+        """The seed of this rank's envs and sampling (the config's on rank 0)."""
+        return self.config.seed + distributed.RANK_SEED_STRIDE * self.ranks.rank
 
     @property
     def checkpoint_path(self) -> Path:
-        return self.out / "checkpoint.pt"
+        """This rank's checkpoint: ``checkpoint.pt`` on rank 0, ``checkpoint.rankR.pt`` else."""
+        name = "checkpoint.pt" if self.ranks.main else f"checkpoint.rank{self.ranks.rank}.pt"
+        return self.out / name
 
     def _collector(self) -> RolloutCollector:
         cfg = self.config
         env = ForestNavVectorEnv(
             cfg.num_envs,
-            seed=cfg.seed + 1000 * self.stage,
+            seed=self.rank_seed + 1000 * self.stage,
             timing=self.stages[self.stage].timing,
             perception_hz=self.stages[self.stage].perception_hz,
             **training_env(cfg.env),
         )
         # The rollout seed moves with progress, so a resumed run sees new worlds, not replays.
-        return RolloutCollector(env, self.policy, seed=cfg.seed + self.updates + 1000 * self.stage)
+        return RolloutCollector(
+            env, self.policy, seed=self.rank_seed + self.updates + 1000 * self.stage
+        )
 
     def state(self) -> dict[str, Any]:
         return {
@@ -228,10 +307,16 @@ class Trainer:
             "torch_rng": torch.get_rng_state(),
             "generator": self.generator.get_state(),
             "config": asdict(self.config),
+            "world_size": self.ranks.world_size,
         }
 
     def _restore(self, path: Path) -> None:
         s = load_checkpoint(path)
+        if s.get("world_size", 1) != self.ranks.world_size:
+            raise ValueError(
+                f"{path} holds a run of {s.get('world_size', 1)} processes; this one has "
+                f"{self.ranks.world_size}: resume with as many as it was started with"
+            )
         self.policy.load_state_dict(s["model"])
         self.learner.optimizer.load_state_dict(s["optimizer"])
         self.learner.value_normalizer.load_state_dict(s["value_normalizer"])
@@ -280,18 +365,31 @@ class Trainer:
         critic_only = self.updates < cfg.critic_warmup_updates
         stats = self.learner.update(batch, generator=self.generator, critic_only=critic_only)
         t2 = time.perf_counter()
-        steps = cfg.rollout_steps * cfg.num_envs
+        steps = cfg.rollout_steps * cfg.num_envs * self.ranks.world_size
         self.stage_steps[self.stage] += steps
         self.updates += 1
-        self.recent.extend([1] * episodes.success + [0] * (episodes.episodes - episodes.success))
+        # Every rank's episodes, so that every rank sees the same success window and switches
+        # stage at the same update.
+        success, ended, collision, speed_sum, aoi_sum = distributed.summed(
+            [
+                episodes.success,
+                episodes.episodes,
+                episodes.collision,
+                episodes.speed_sum,
+                episodes.aoi_sum,
+            ]
+        )
+        success, ended = int(success), int(ended)
+        self.recent.extend([1] * success + [0] * (ended - success))
         sim = self.collector.sim_seconds - sim0
         stats.update(
             stage=self.stage,
             env_steps=sum(self.stage_steps),
             success_rate=float(np.mean(self.recent)) if self.recent else 0.0,
-            episodes=episodes.episodes,
-            collision_rate=episodes.collision / max(episodes.episodes, 1),
-            mean_speed=episodes.speed_sum / max(episodes.episodes, 1),
+            episodes=ended,
+            collision_rate=collision / max(ended, 1),
+            mean_speed=speed_sum / max(ended, 1),
+            mean_aoi=aoi_sum / max(ended, 1),
             env_steps_per_s=steps / (t2 - t0),
             sim_fraction=sim / (t2 - t0),
             policy_fraction=(self.collector.policy_seconds - pol0) / (t2 - t0),
@@ -323,7 +421,8 @@ class Trainer:
         from tqdm import tqdm
 
         total = sum(stage.env_steps for stage in self.stages)
-        bar = tqdm(total=total, initial=sum(self.stage_steps), unit="step", disable=not progress)
+        quiet = not progress or not self.ranks.main
+        bar = tqdm(total=total, initial=sum(self.stage_steps), unit="step", disable=quiet)
         done_updates = 0
         while not self.done() and (max_updates is None or done_updates < max_updates):
             before = sum(self.stage_steps)

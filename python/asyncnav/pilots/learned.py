@@ -25,11 +25,22 @@ def encode_new_frames(
 ) -> np.ndarray:
     """Re-encode ``z[idx] = policy.encode(images[idx])`` in place for the envs whose frame is
     ``fresh`` (N,) bool; ``images`` (N, 1, n_phi, n_theta) float32. Returns idx (N_new,) int64.
-    The one implementation of "the CNN runs once per perception frame"."""
+    The one implementation of "the CNN runs once per perception frame"; z and the policy may
+    be on another device than the images' CPU."""
     idx = np.flatnonzero(fresh)
     if len(idx):
-        z[idx] = policy.encode(torch.from_numpy(images[idx]))
+        rows = torch.from_numpy(idx).to(z.device)
+        z[rows] = policy.encode(to_device(np.ascontiguousarray(images[idx]), z.device))
     return idx
+
+
+def to_device(array: np.ndarray, device: torch.device) -> torch.Tensor:
+    """``array`` as a tensor on ``device``: shared with numpy on the CPU, else one copy through
+    pinned memory that does not block the host."""
+    host = torch.from_numpy(array)
+    if device.type == "cpu":
+        return host
+    return host.pin_memory().to(device, non_blocking=True)
 
 
 @torch.no_grad()
