@@ -124,17 +124,15 @@ def test_a_resumed_trainer_holds_the_state_it_was_saved_with(tmp_path):
 
 
 def test_a_resumed_trainer_makes_the_update_the_saving_one_would_have_made(tmp_path):
-    """From the same checkpoint and the same rollout worlds, the resumed trainer's next update
-    is bit for bit the one the saving trainer makes: the action samples (torch's RNG), the
-    minibatch order (the trainer's generator), the value normaliser's targets and AdamW's
-    moments all carry over."""
+    """From the same checkpoint, the resumed trainer's next update is bit for bit the one the
+    saving trainer makes: the episodes in flight (the env's state), the action samples
+    (torch's RNG), the minibatch order (the trainer's generator), the value normaliser's
+    targets and AdamW's moments all carry over."""
     first = Trainer(tiny_config(tmp_path), log=False)
     first.update_once()
     saved_rng = torch.get_rng_state()
     save_checkpoint(first.checkpoint_path, first.state())
     resumed = Trainer(tiny_config(tmp_path), resume=True, log=False)
-    # The saving trainer flies the next rollout on the worlds the resumed one meets.
-    first.collector = first._collector()
     resumed.update_once()
     torch.set_rng_state(saved_rng)
     first.update_once()
@@ -143,26 +141,62 @@ def test_a_resumed_trainer_makes_the_update_the_saving_one_would_have_made(tmp_p
         torch.testing.assert_close(q, p, rtol=0, atol=0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="the checkpoint holds no env state: a resumed trainer draws new rollout worlds "
-    "(its rollout seed moves with the update count) instead of flying on the episodes the "
-    "saving trainer was in the middle of",
-)
 def test_training_on_from_a_checkpoint_matches_training_straight_through(tmp_path):
+    """Five updates straight through, and three, a checkpoint, a new trainer and two more:
+    the same weights and the same env state, bit for bit. The stop falls in stage II, in the
+    middle of episodes, so the resumed run must fly on the saved episodes (the checkpoint
+    holds the simulator's state), not draw new ones."""
     straight = Trainer(tiny_config(tmp_path / "a"), log=False)
-    straight.update_once()
-    straight.update_once()
+    for _ in range(5):
+        straight.update_once()
     first = Trainer(tiny_config(tmp_path / "b"), log=False)
-    first.update_once()
+    for _ in range(3):
+        first.update_once()
     save_checkpoint(first.checkpoint_path, first.state())
+    del first
     resumed = Trainer(tiny_config(tmp_path / "b"), resume=True, log=False)
-    resumed.update_once()
-    assert resumed.updates == straight.updates == 2
+    assert resumed.stage == 1  # stage I's 64 steps were spent by the second update
+    for _ in range(2):
+        resumed.update_once()
+    assert resumed.updates == straight.updates == 5
     assert resumed.stage_steps == straight.stage_steps
     for p, q in zip(straight.policy.parameters(), resumed.policy.parameters(), strict=True):
         torch.testing.assert_close(q, p, rtol=0, atol=0)
+    assert resumed.collector.snapshot() == straight.collector.snapshot()
+
+
+def test_a_checkpoint_without_env_state_is_refused_by_name(tmp_path):
+    trainer = Trainer(tiny_config(tmp_path), log=False)
+    state = trainer.state()
+    del state["collector"]
+    save_checkpoint(trainer.checkpoint_path, state)
+    with pytest.raises(ValueError, match="holds no env state"):
+        Trainer(tiny_config(tmp_path), resume=True, log=False)
+
+
+def test_a_vector_env_restored_from_a_snapshot_flies_on_identically():
+    kwargs = dict(seed=3, density=0.25)
+    env = ForestNavVectorEnv(5, **kwargs)
+    env.reset(seed=8)
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        env.step(rng.uniform(-0.5, 1.0, (5, 3)))
+    saved = env.snapshot()
+    other = ForestNavVectorEnv(5, **kwargs)
+    other.reset(seed=77)
+    obs = other.restore(saved)
+    for k, v in env._observation().items():
+        np.testing.assert_array_equal(obs[k], v)
+    for _ in range(120):
+        a = rng.uniform(-0.5, 1.0, (5, 3))
+        mine, theirs = env.step(a), other.step(a)
+        for x, y in zip(mine[1:4], theirs[1:4], strict=True):
+            np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(mine[0]["image"], theirs[0]["image"])
+    with pytest.raises(ValueError, match="another config"):
+        ForestNavVectorEnv(5, seed=4, density=0.25).restore(saved)
+    with pytest.raises(ValueError, match="of 5 envs"):
+        ForestNavVectorEnv(4, **kwargs).restore(saved)
 
 
 def test_the_curriculum_moves_from_ideal_to_async(tmp_path):

@@ -36,6 +36,16 @@ impl EnvRng {
         r
     }
 
+    /// The stream's whole state: [`EnvRng::from_state`] continues the stream from it.
+    pub fn state(&self) -> u64 {
+        self.state
+    }
+
+    /// The stream whose [`EnvRng::state`] was `state`.
+    pub fn from_state(state: u64) -> Self {
+        Self { state }
+    }
+
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
         self.state = self.state.wrapping_add(GOLDEN);

@@ -343,6 +343,49 @@ impl QuadrotorBatch {
         Ok(())
     }
 
+    /// The vehicles' changing state (rigid body, rotors, controller memory) as f32 words:
+    /// [`QuadrotorBatch::restore_state`] on a batch of the same envs and parameters continues
+    /// exactly where this one is. The plant and gains are not included: they follow from the
+    /// parameters and the seed.
+    pub fn state_words(&self) -> Vec<f32> {
+        let mut words = Vec::with_capacity(self.state_word_count());
+        for (state, memory) in self.state.iter().zip(&self.memory) {
+            let (mut state, mut memory) = (*state, *memory);
+            for lane in state.lanes_mut().chain(memory.lanes_mut()) {
+                words.extend_from_slice(lane);
+            }
+        }
+        words
+    }
+
+    /// Length of [`QuadrotorBatch::state_words`].
+    pub fn state_word_count(&self) -> usize {
+        let (mut state, mut memory) = (StateBlock::zeroed(), ControlBlock::zeroed());
+        let lanes = state.lanes_mut().count() + memory.lanes_mut().count();
+        self.state.len() * lanes * LANES
+    }
+
+    /// Put back a state that [`QuadrotorBatch::state_words`] took.
+    pub fn restore_state(&mut self, words: &[f32]) -> Result<(), DynamicsError> {
+        let expected = self.state_word_count();
+        if words.len() != expected {
+            return Err(DynamicsError::Shape {
+                what: "vehicle state words",
+                rows: 1,
+                cols: expected,
+                expected,
+                got: words.len(),
+            });
+        }
+        let mut chunks = words.chunks_exact(LANES);
+        for (state, memory) in self.state.iter_mut().zip(self.memory.iter_mut()) {
+            for lane in state.lanes_mut().chain(memory.lanes_mut()) {
+                lane.copy_from_slice(chunks.next().expect("length checked above"));
+            }
+        }
+        Ok(())
+    }
+
     /// Put env `env` alone at `position` (m, world), level at `yaw` (rad), at rest on its hover
     /// thrust, with its controller's memory cleared; every other env is untouched. This is the
     /// autoreset of one env in a running batch.

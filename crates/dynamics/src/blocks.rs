@@ -116,6 +116,16 @@ pub(crate) struct GainBlock {
 }
 
 impl StateBlock {
+    /// Every lane array of the block, in field order (what a snapshot holds).
+    pub(crate) fn lanes_mut(&mut self) -> impl Iterator<Item = &mut Lane> {
+        self.position
+            .iter_mut()
+            .chain(&mut self.velocity)
+            .chain(&mut self.quaternion)
+            .chain(&mut self.angular_velocity)
+            .chain(&mut self.rotor_speed)
+    }
+
     pub(crate) fn zeroed() -> Self {
         Self {
             position: [ZERO; 3],
@@ -128,6 +138,14 @@ impl StateBlock {
 }
 
 impl ControlBlock {
+    /// Every lane array of the block, in field order (what a snapshot holds).
+    pub(crate) fn lanes_mut(&mut self) -> impl Iterator<Item = &mut Lane> {
+        self.integral
+            .iter_mut()
+            .chain(&mut self.heading)
+            .chain(&mut self.reference_velocity)
+    }
+
     pub(crate) fn zeroed() -> Self {
         Self {
             integral: [ZERO; 3],

@@ -11,7 +11,7 @@ use numpy::ndarray::{Array1, Array2, Array4};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray4, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyTuple};
+use pyo3::types::{PyBytes, PyDict, PyTuple};
 
 use crate::convert::{as_f32_rows, decimal};
 use crate::dynamics::PyQuadrotorParams;
@@ -263,6 +263,18 @@ impl PyNavBatch {
     #[pyo3(signature = (seed = None))]
     fn reset(&mut self, py: Python<'_>, seed: Option<u64>) -> PyResult<()> {
         py.detach(|| self.inner.reset_all(seed)).map_err(to_py)
+    }
+
+    /// The whole changing state of the envs (episodes, clocks, frames, random streams,
+    /// vehicles) as bytes for :meth:`restore`.
+    fn snapshot<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
+        PyBytes::new(py, &self.inner.snapshot())
+    }
+
+    /// Continue from a :meth:`snapshot` of a batch built with the same keywords (the same
+    /// seed); ValueError, changing nothing, for anything else.
+    fn restore(&mut self, py: Python<'_>, snapshot: &[u8]) -> PyResult<()> {
+        py.detach(|| self.inner.restore(snapshot)).map_err(to_py)
     }
 
     /// One decision for every env: actions (N, 3) in [-1, 1] (clipped); NaN or inf raises

@@ -9,6 +9,8 @@
 //! resets that env, ignores its action and returns the first observation of the new episode
 //! with reward 0 and neither flag set.
 
+mod snapshot;
+
 use asyncnav_core::{EnvRng, geometry};
 use asyncnav_dynamics::{QuadrotorBatch, StateField};
 use asyncnav_lidar::{Lidar, Pose};

@@ -1,6 +1,7 @@
 //! The asynchronous navigation simulator (paper Sections III-B, III-C, V): perception timing,
 //! rewards and episodes, batched over environments.
 
+mod bytes;
 mod config;
 pub mod env;
 mod error;

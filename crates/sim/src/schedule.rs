@@ -10,6 +10,7 @@
 
 use asyncnav_core::EnvRng;
 
+use crate::bytes::{Reader, Writer};
 use crate::error::{SimError, invalid};
 
 /// How perception reaches the policy.
@@ -273,6 +274,50 @@ impl PerceptionSchedule {
             latest_slot: 0,
             latest_measured_s: t0,
         })
+    }
+
+    /// Write the changing part of the schedule (its config is the batch's).
+    pub(crate) fn write(&self, w: &mut Writer) {
+        w.f64(self.next_capture_s);
+        for frame in &self.in_flight {
+            w.bool(frame.is_some());
+            let f = frame.unwrap_or(InFlight {
+                slot: 0,
+                measured_s: 0.0,
+                usable_s: 0.0,
+            });
+            w.u8(f.slot);
+            w.f64(f.measured_s);
+            w.f64(f.usable_s);
+        }
+        w.u8(self.latest_slot);
+        w.f64(self.latest_measured_s);
+    }
+
+    /// Read what [`PerceptionSchedule::write`] wrote into this schedule.
+    pub(crate) fn read(&mut self, r: &mut Reader<'_>) -> Result<(), SimError> {
+        self.next_capture_s = r.f64()?;
+        for frame in &mut self.in_flight {
+            let present = r.bool()?;
+            let f = InFlight {
+                slot: r.u8()?,
+                measured_s: r.f64()?,
+                usable_s: r.f64()?,
+            };
+            if usize::from(f.slot) >= self.config.slots() {
+                return invalid(format!("the snapshot names frame slot {}", f.slot));
+            }
+            *frame = present.then_some(f);
+        }
+        self.latest_slot = r.u8()?;
+        if usize::from(self.latest_slot) >= self.config.slots() {
+            return invalid(format!(
+                "the snapshot names frame slot {}",
+                self.latest_slot
+            ));
+        }
+        self.latest_measured_s = r.f64()?;
+        Ok(())
     }
 
     /// Slot of the newest usable frame.

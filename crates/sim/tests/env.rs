@@ -581,3 +581,90 @@ fn a_frame_holds_the_sensors_native_frame_at_any_perception_rate() {
     assert_eq!(rays(100.0), 20_000.0);
     assert_eq!(rays(5.0), 20_000.0);
 }
+
+/// Actions that vary by env and step, and send some envs into trees (so episodes end and
+/// autoreset within the run).
+fn varied_actions(num_envs: usize, step: usize) -> Vec<f32> {
+    (0..3 * num_envs)
+        .map(|k| {
+            let wiggle = (((k * 7 + step * 13) % 17) as f32 / 8.0 - 1.0) * 0.2;
+            // Env e flies full speed ahead, sideways or up: each ends soon, by a tree or a limit.
+            let push = if k % 3 == (k / 3) % 3 { 1.0 } else { 0.0 };
+            (push + wiggle).clamp(-1.0, 1.0)
+        })
+        .collect()
+}
+
+#[test]
+fn a_restored_snapshot_continues_exactly_where_the_batch_was() {
+    for timing in [Timing::Async, Timing::Ideal, Timing::Sync] {
+        let n = 6;
+        let mut straight = NavBatch::new(config(n, 21, timing)).unwrap();
+        for step in 0..150 {
+            straight.step(&varied_actions(n, step)).unwrap();
+        }
+        let saved = straight.snapshot();
+        let before = snapshot(straight.outputs());
+        // Another reset seed and another history: all of it must be overwritten.
+        let mut resumed = NavBatch::new(config(n, 21, timing)).unwrap();
+        resumed.reset_all(Some(99)).unwrap();
+        resumed.step(&varied_actions(n, 3)).unwrap();
+        resumed.restore(&saved).unwrap();
+        assert_eq!(
+            snapshot(resumed.outputs())[..4],
+            before[..4],
+            "{timing:?} observation"
+        );
+        let mut ended = 0;
+        for step in 150..400 {
+            straight.step(&varied_actions(n, step)).unwrap();
+            resumed.step(&varied_actions(n, step)).unwrap();
+            assert_eq!(
+                snapshot(resumed.outputs()),
+                snapshot(straight.outputs()),
+                "{timing:?}"
+            );
+            ended += straight
+                .outputs()
+                .outcome
+                .iter()
+                .filter(|&&c| c != 0)
+                .count();
+        }
+        assert!(
+            ended > 0,
+            "{timing:?}: no episode ended, so no autoreset was compared"
+        );
+        assert_eq!(resumed.snapshot(), straight.snapshot());
+    }
+}
+
+#[test]
+fn a_bad_snapshot_is_refused_and_changes_nothing() {
+    let mut batch = NavBatch::new(config(4, 5, Timing::Async)).unwrap();
+    batch.step(&varied_actions(4, 0)).unwrap();
+    let good = batch.snapshot();
+    let other = NavBatch::new(config(3, 5, Timing::Async))
+        .unwrap()
+        .snapshot();
+    let ideal = NavBatch::new(config(4, 5, Timing::Ideal))
+        .unwrap()
+        .snapshot();
+    let built_otherwise = NavBatch::new(config(4, 6, Timing::Async))
+        .unwrap()
+        .snapshot();
+    let mut long = good.clone();
+    long.push(0);
+    for (bad, says) in [
+        (b"junk".to_vec(), "not a NavBatch snapshot"),
+        (good[..good.len() - 3].to_vec(), "truncated"),
+        (long, "too many"),
+        (other, "3 envs"),
+        (ideal, "another config"),
+        (built_otherwise, "another config"),
+    ] {
+        let err = batch.restore(&bad).unwrap_err().to_string();
+        assert!(err.contains(says), "{err}");
+        assert_eq!(batch.snapshot(), good);
+    }
+}

@@ -249,6 +249,29 @@ class ForestNavVectorEnv(VectorEnv):
         self._trace.add(info["position"][0])
         return self._observation(), reward, terminated, truncated, info
 
+    def snapshot(self) -> dict[str, Any]:
+        """Everything this vector env needs to continue exactly where it is: the simulator's
+        state (bytes) and the last step's frame flags and episode numbers (lists), plain
+        values a checkpoint holds. :meth:`restore` puts it back."""
+        return {
+            "simulator": self._batch.snapshot(),
+            "new_frame": self._new_frame.tolist(),
+            "episode_id": self._episode_id.tolist(),
+        }
+
+    def restore(self, snapshot: dict[str, Any]) -> dict[str, np.ndarray]:
+        """Continue from a :meth:`snapshot` of a vector env made with the same arguments (its
+        seed among them); returns the observation it had. ValueError, changing nothing,
+        for a snapshot of anything else."""
+        new_frame = np.asarray(snapshot["new_frame"], dtype=bool)
+        episode_id = np.asarray(snapshot["episode_id"], dtype=np.int64)
+        if new_frame.shape != (self.num_envs,) or episode_id.shape != (self.num_envs,):
+            raise ValueError(f"the snapshot is of {len(new_frame)} envs, this env {self.num_envs}")
+        self._batch.restore(snapshot["simulator"])
+        self._new_frame, self._episode_id = new_frame, episode_id
+        self._trace.restart(_info(self._batch)["position"][0])
+        return self._observation()
+
     def render(self):
         if self.render_mode == "rgb_array":
             return _render(self._batch, self._trace, self._last_obs, self._radii)

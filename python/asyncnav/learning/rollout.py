@@ -84,6 +84,22 @@ class RolloutCollector:
         host = torch.cat([action, log_prob[:, None], value[:, None]], 1).cpu()
         return state.cpu(), aoi.cpu(), host[:, :3], host[:, 3], host[:, 4]
 
+    def snapshot(self) -> dict:
+        """What a resumed collector needs to fly on exactly as this one would: the env's
+        state and the flags of the last step (plain values a checkpoint holds). The features
+        z are not kept: every rollout re-encodes all frames at its first step."""
+        return {
+            "env": self.env.snapshot(),
+            "new_frame": self.new_frame.tolist(),
+            "resetting": self.resetting.tolist(),
+        }
+
+    def restore(self, snapshot: dict) -> None:
+        """Continue from a :meth:`snapshot` of a collector on an env made the same way."""
+        self.obs = self.env.restore(snapshot["env"])
+        self.new_frame = np.asarray(snapshot["new_frame"], dtype=bool)
+        self.resetting = np.asarray(snapshot["resetting"], dtype=bool)
+
     @torch.no_grad()
     def collect(
         self, steps: int, value_norm: RunningMeanStd, gamma: float, lam: float

@@ -254,14 +254,16 @@ class Trainer:
         self.updates = 0
         self.recent = deque(maxlen=self.stages[0].window)  # 1 success, 0 otherwise
         self.generator = torch.Generator().manual_seed(config.seed)
-        if resume:
-            self._restore(self.checkpoint_path)
-        elif config.init_policy:
+        saved = self._restore(self.checkpoint_path) if resume else None
+        if not resume and config.init_policy:
             self._initialise_from(config.init_policy)
         self.policy.to(self.device)
         distributed.broadcast_parameters(self.policy)
         move_optimizer_state(self.learner.optimizer, self.device)
         self.collector = self._collector()
+        if saved is not None:
+            # The episodes the saving run was flying go on: a resumed run is the unbroken one.
+            self.collector.restore(saved["collector"])
         self.writer = None
         if log and self.ranks.main:
             from torch.utils.tensorboard import SummaryWriter
@@ -290,7 +292,8 @@ class Trainer:
             perception_hz=self.stages[self.stage].perception_hz,
             **training_env(cfg.env),
         )
-        # The rollout seed moves with progress, so a resumed run sees new worlds, not replays.
+        # A stage's rollouts start from a reset of their own seed (a resume then restores
+        # the saved episodes over it).
         return RolloutCollector(
             env, self.policy, seed=self.rank_seed + self.updates + 1000 * self.stage
         )
@@ -308,10 +311,18 @@ class Trainer:
             "generator": self.generator.get_state(),
             "config": asdict(self.config),
             "world_size": self.ranks.world_size,
+            "collector": self.collector.snapshot(),
         }
 
-    def _restore(self, path: Path) -> None:
+    def _restore(self, path: Path) -> dict[str, Any]:
+        """Load the learner's and the curriculum's state from ``path``; returns the whole
+        checkpoint (its collector's state goes back once the collector is built)."""
         s = load_checkpoint(path)
+        if "collector" not in s:
+            raise ValueError(
+                f"{path} holds no env state (an older checkpoint): a resume could not fly on "
+                "the episodes it was flying; start the run again"
+            )
         if s.get("world_size", 1) != self.ranks.world_size:
             raise ValueError(
                 f"{path} holds a run of {s.get('world_size', 1)} processes; this one has "
@@ -333,6 +344,7 @@ class Trainer:
         self.recent = deque(s["recent"], maxlen=self.stages[self.stage].window)
         torch.set_rng_state(s["torch_rng"])
         self.generator.set_state(s["generator"])
+        return s
 
     def _initialise_from(self, path: str) -> None:
         from asyncnav.models.io import load_weights_into
