@@ -183,3 +183,16 @@ def test_importing_the_models_leaves_the_learning_code_unloaded():
     code = "import asyncnav.models, sys; print('asyncnav.learning' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_the_networks_elu_matches_torchs_in_value_and_gradient():
+    from asyncnav.models.policy import ELU
+
+    x = torch.linspace(-20.0, 20.0, 4001, dtype=torch.float32).requires_grad_()
+    ours, theirs = ELU()(x), torch.nn.functional.elu(x)
+    torch.testing.assert_close(ours, theirs, rtol=0, atol=1e-7)
+    (g_ours,) = torch.autograd.grad(ours.sum(), x)
+    (g_theirs,) = torch.autograd.grad(theirs.sum(), x)
+    torch.testing.assert_close(g_ours, g_theirs, rtol=0, atol=1e-7)
+    with torch.no_grad():
+        torch.testing.assert_close(ELU()(x), theirs.detach(), rtol=0, atol=1e-7)

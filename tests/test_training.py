@@ -392,9 +392,25 @@ def test_a_curriculum_of_any_stages_flies_each_with_its_timing_and_budget(tmp_pa
         ([], "at least one"),
         ([{"timing": "fast", "env_steps": 8}], "stage 0: timing"),
         ([{"timing": "ideal", "env_steps": 8, "success": 1.5}], "stage 0: 0 < success"),
+        ([{"timing": "ideal", "env_steps": 8, "env": {"timing": "sync"}}], "stage 0: env sets"),
     ]:
         with pytest.raises(ValueError, match=rule):
             tiny_config(tmp_path / "c", stages=bad)
+
+
+def test_a_stage_flies_its_own_env_keywords_over_the_configs(tmp_path):
+    stages = [
+        {"timing": "ideal", "env_steps": 32, "env": {"density": 0.0}},
+        {"timing": "async", "env_steps": 32},
+    ]
+    trainer = Trainer(tiny_config(tmp_path, stages=stages), log=False)  # env density 0.1
+    counts = []
+    while not trainer.done():
+        trainer.update_once()
+        counts.append(len(trainer.collector.env.batch.boxes(0)))
+    first = Trainer(tiny_config(tmp_path / "b", stages=stages), log=False)
+    assert len(first.collector.env.batch.boxes(0)) == 0  # stage I: an empty world
+    assert counts[-1] > 0  # stage II: the config's forest
 
 
 @pytest.mark.parametrize("name", PPO_RECIPES)

@@ -44,13 +44,16 @@ class Stage:
     (:data:`TIMINGS`; sync flies one decision per frame) at ``perception_hz`` (Hz; ideal
     perceives every control step whatever it says). With ``success`` the stage also ends once
     the success rate over its last ``window`` episodes reaches it; the last stage always
-    flies its whole budget."""
+    flies its whole budget. ``env`` holds ForestNav keywords of this stage alone, over the
+    config's ``env`` (for example ``{"lidar": "grid"}``: a cheaper sensor for a stage whose
+    perception is ideal)."""
 
     timing: str
     env_steps: int
     perception_hz: float = float(NAV_DEFAULTS["perception_hz"])
     success: float | None = None
     window: int = 200
+    env: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Stage:
@@ -64,6 +67,9 @@ class Stage:
             "perception_hz > 0": self.perception_hz > 0,
             "0 < success <= 1": self.success is None or 0 < self.success <= 1,
             "window >= 1": self.window >= 1,
+            "env sets neither timing nor perception_hz (the stage's own fields)": not (
+                {"timing", "perception_hz"} & set(self.env)
+            ),
         }
         return [rule for rule, ok in rules.items() if not ok]
 
@@ -284,13 +290,13 @@ class Trainer:
         return self.out / name
 
     def _collector(self) -> RolloutCollector:
-        cfg = self.config
+        cfg, stage = self.config, self.stages[self.stage]
         env = ForestNavVectorEnv(
             cfg.num_envs,
             seed=self.rank_seed + 1000 * self.stage,
-            timing=self.stages[self.stage].timing,
-            perception_hz=self.stages[self.stage].perception_hz,
-            **training_env(cfg.env),
+            timing=stage.timing,
+            perception_hz=stage.perception_hz,
+            **training_env({**cfg.env, **stage.env}),
         )
         # A stage's rollouts start from a reset of their own seed (a resume then restores
         # the saved episodes over it).

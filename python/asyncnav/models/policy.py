@@ -22,6 +22,40 @@ CNN_CHANNELS = (8, 16, 32)
 BETA_EPSILON = 1e-6
 
 
+class _ExpELUFunction(torch.autograd.Function):
+    """ELU's value and gradient from ``exp``: the gradient reuses the output,
+    d/dx = 1 for x > 0 and y + 1 = e^x otherwise."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
+        y = _exp_elu(x)
+        ctx.save_for_backward(y)
+        return y
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        (y,) = ctx.saved_tensors
+        return grad * y.clamp_max(0.0).add_(1.0)
+
+
+def _exp_elu(x: torch.Tensor) -> torch.Tensor:
+    return torch.exp(x.clamp_max(0.0)).sub_(1.0).add_(x.clamp_min(0.0))
+
+
+class ELU(nn.Module):
+    """ELU (alpha 1), the network's activation: ``nn.ELU``'s numbers to 6e-8, computed from a
+    vectorised ``exp`` instead of ``expm1``, which torch's CPU kernel evaluates an element at
+    a time: 7x faster forward, and with it the CNN and the PPO update (BENCHMARKS.md). Export
+    and compilation see ``nn.functional.elu``. No parameters: state dicts are ``nn.ELU``'s."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if torch.onnx.is_in_onnx_export() or torch.compiler.is_compiling():
+            return nn.functional.elu(x)
+        if x.requires_grad and torch.is_grad_enabled():
+            return _ExpELUFunction.apply(x)
+        return _exp_elu(x)
+
+
 def temporal_encoding_torch(aoi: torch.Tensor) -> torch.Tensor:
     """:func:`asyncnav.temporal_encoding` in torch: aoi (..., ) seconds -> (..., 4)."""
     t = torch.round(aoi / AOI_RESOLUTION_S) * AOI_RESOLUTION_S
@@ -55,16 +89,16 @@ class PerceptionCNN(nn.Module):
         # multiply-adds per image, a ninth of a 16/32/32 stack at full resolution.
         self.conv = nn.Sequential(
             nn.Conv2d(self.image_shape[0], c1, kernel_size=3, stride=(1, 2), padding=1),
-            nn.ELU(),
+            ELU(),
             nn.Conv2d(c1, c2, kernel_size=3, stride=2, padding=1),
-            nn.ELU(),
+            ELU(),
             nn.Conv2d(c2, c3, kernel_size=3, stride=2, padding=1),
-            nn.ELU(),
+            ELU(),
             nn.Flatten(),
         )
         with torch.no_grad():
             flat = self.conv(torch.zeros(1, *self.image_shape)).shape[1]
-        self.head = nn.Sequential(nn.Linear(flat, feature_dim), nn.ELU())
+        self.head = nn.Sequential(nn.Linear(flat, feature_dim), ELU())
         self.feature_dim = feature_dim
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:
@@ -236,7 +270,7 @@ class TEMPolicy(nn.Module):
         layers: list[nn.Module] = []
         width = feature_dim + feature_width(feature_frame) + (TEM_DIM if use_tem else 0)
         for h in hidden_dims:
-            layers += [nn.Linear(width, h), nn.ELU()]
+            layers += [nn.Linear(width, h), ELU()]
             width = h
         self.trunk = nn.Sequential(*layers)
         self.actor = BetaActionHead(width, action_dim)
