@@ -142,3 +142,26 @@ def test_log_prob_in_batch_is_consistent_with_act():
     z = policy.encode(batch.images)[batch.frame_index]
     dist, _ = policy(z, batch.states, batch.aoi)
     torch.testing.assert_close(BetaActionHead.log_prob(dist, batch.actions), batch.log_probs)
+
+
+def test_the_anchor_kl_is_zero_at_the_anchor_and_pulls_the_policy_back_to_it():
+    torch.manual_seed(0)
+    policy = TEMPolicy(hidden_dims=(32,))
+    anchor = TEMPolicy(hidden_dims=(32,))
+    anchor.load_state_dict(policy.state_dict())
+    batch = fixed_batch(policy, m=64, frames=8)
+    whole = Minibatch.whole(batch.frame_index)
+    learner = PPOLearner(policy, PPOConfig(anchor_kl=1.0), anchor=anchor)
+    assert learner.losses(batch, whole)["anchor_kl"].item() == pytest.approx(0.0, abs=1e-6)
+    with torch.no_grad():
+        policy.actor.linear.bias.add_(0.5)  # move the policy's Betas away from the anchor's
+    away = learner.losses(batch, whole)
+    z = anchor.encode(batch.images)[batch.frame_index]
+    reference = torch.distributions.kl_divergence(
+        anchor(z, batch.states, batch.aoi)[0],
+        policy(policy.encode(batch.images)[batch.frame_index], batch.states, batch.aoi)[0],
+    )
+    assert away["anchor_kl"].item() == pytest.approx(reference.sum(-1).mean().item(), rel=1e-5)
+    assert away["anchor_kl"].item() > 1e-3
+    with pytest.raises(ValueError, match="needs an anchor"):
+        PPOLearner(policy, PPOConfig(anchor_kl=1.0))

@@ -435,3 +435,20 @@ def test_each_shipped_ppo_recipe_trains_as_its_command_says(tmp_path, name):
         start = load_policy("proposed").state_dict()
         moved = [not torch.equal(start[k], v) for k, v in state["model"].items()]
         assert any(moved) and all(start[k].shape == v.shape for k, v in state["model"].items())
+
+
+def test_a_fine_tune_anchored_to_its_start_reports_the_kl_from_zero(tmp_path):
+    base = Trainer(tiny_config(tmp_path / "base"), log=False)
+    base.update_once()
+    save_checkpoint(base.checkpoint_path, base.state())
+    start = export_policy(base.checkpoint_path, tmp_path / "start.pt")
+    tuned = Trainer(
+        tiny_config(tmp_path / "tuned", init_policy=str(start), ppo=dict(anchor_kl=0.5)),
+        log=False,
+    )
+    stats = [tuned.update_once() for _ in range(2)]
+    assert 0 <= stats[0]["anchor_kl"] < stats[1]["anchor_kl"]  # the policy moves, the anchor not
+    for p, q in zip(tuned.learner.anchor.parameters(), base.policy.parameters(), strict=True):
+        torch.testing.assert_close(p, q, rtol=0, atol=0)
+    with pytest.raises(ValueError, match="anchors to init_policy"):
+        Trainer(tiny_config(tmp_path / "bare", ppo=dict(anchor_kl=0.5)), log=False)

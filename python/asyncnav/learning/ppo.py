@@ -31,9 +31,13 @@ class PPOConfig:
     gamma: float = 0.995
     gae_lambda: float = 0.95
     max_grad_norm: float = 5.0
+    #: Weight of KL(anchor || policy), the action distributions of a frozen anchor (the
+    #: policy a fine-tune starts from) against the policy's on the minibatch's states: 0 off.
+    anchor_kl: float = 0.0
 
     def __post_init__(self):
         checks = {
+            "anchor_kl": self.anchor_kl >= 0,
             "clip": 0 < self.clip < 1,
             "learning_rate": self.learning_rate > 0,
             "weight_decay": self.weight_decay >= 0,
@@ -210,9 +214,17 @@ def frame_minibatches(
 class PPOLearner:
     """Updates a :class:`TEMPolicy` from rollouts; the critic learns normalised returns."""
 
-    def __init__(self, policy: TEMPolicy, config: PPOConfig | None = None):
+    def __init__(
+        self, policy: TEMPolicy, config: PPOConfig | None = None, anchor: TEMPolicy | None = None
+    ):
         self.policy = policy
         self.config = config or PPOConfig()
+        if self.config.anchor_kl > 0 and anchor is None:
+            raise ValueError("PPOConfig.anchor_kl > 0 needs an anchor policy (init_policy)")
+        #: The frozen policy of the KL term (None without one).
+        self.anchor = anchor
+        if anchor is not None:
+            anchor.requires_grad_(False).eval()
         self.optimizer = torch.optim.AdamW(
             policy.parameters(), lr=self.config.learning_rate, weight_decay=self.config.weight_decay
         )
@@ -235,13 +247,23 @@ class PPOLearner:
         total = (
             policy_loss + self.config.value_coef * value_loss - self.config.entropy_coef * entropy
         )
-        return {
+        out = {
             "loss": total,
             "policy_loss": policy_loss,
             "value_loss": value_loss,
             "entropy": entropy,
             "clip_fraction": ((ratio - 1).abs() > clip).float().mean(),
         }
+        if self.anchor is not None:
+            with torch.no_grad():
+                z_anchor = self.anchor.encode(batch.images[minibatch.frames])
+                anchor_dist, _ = self.anchor(
+                    z_anchor[minibatch.frame_of_sample], batch.states[idx], batch.aoi[idx]
+                )
+            kl = torch.distributions.kl_divergence(anchor_dist, dist).sum(-1).mean()
+            out["loss"] = total + self.config.anchor_kl * kl
+            out["anchor_kl"] = kl
+        return out
 
     def update(
         self,

@@ -11,6 +11,7 @@ curriculum stage, step counters and RNG states; ``resume`` continues from it exa
 
 from __future__ import annotations
 
+import copy
 import importlib.util
 import json
 import os
@@ -253,7 +254,10 @@ class Trainer:
         )
         # Each rank samples its own actions: the global stream drives the Beta's sampling.
         torch.manual_seed(self.rank_seed + 1)
-        self.learner = PPOLearner(self.policy, PPOConfig(**config.ppo))
+        ppo = PPOConfig(**config.ppo)
+        self.learner = PPOLearner(
+            self.policy, ppo, anchor=self._anchor() if ppo.anchor_kl else None
+        )
         self.stages = config.curriculum()
         self.stage = 0
         self.stage_steps = [0] * len(self.stages)
@@ -263,6 +267,8 @@ class Trainer:
         saved = self._restore(self.checkpoint_path) if resume else None
         if not resume and config.init_policy:
             self._initialise_from(config.init_policy)
+        if self.learner.anchor is not None:
+            self.learner.anchor.to(self.device)
         self.policy.to(self.device)
         distributed.broadcast_parameters(self.policy)
         move_optimizer_state(self.learner.optimizer, self.device)
@@ -351,6 +357,16 @@ class Trainer:
         torch.set_rng_state(s["torch_rng"])
         self.generator.set_state(s["generator"])
         return s
+
+    def _anchor(self) -> TEMPolicy:
+        """The policy of ``init_policy``, the KL term's anchor (resumed or not)."""
+        if not self.config.init_policy:
+            raise ValueError("ppo.anchor_kl > 0 anchors to init_policy; the config has none")
+        from asyncnav.models.io import load_weights_into
+
+        anchor = copy.deepcopy(self.policy)
+        load_weights_into(anchor, self.config.init_policy)
+        return anchor
 
     def _initialise_from(self, path: str) -> None:
         from asyncnav.models.io import load_weights_into
