@@ -56,6 +56,13 @@ def join(rank: int, port: int) -> None:
     distributed.init_ranks(torch.device("cpu"))
 
 
+def leave() -> None:
+    # Both ranks reach the barrier before either tears gloo down: a rank that destroys the
+    # group while the other still reduces aborts the other.
+    torch.distributed.barrier()
+    torch.distributed.destroy_process_group()
+
+
 def averaged_gradient_worker(rank: int, port: int, out: str) -> None:
     from asyncnav.learning import distributed
 
@@ -67,7 +74,7 @@ def averaged_gradient_worker(rank: int, port: int, out: str) -> None:
     distributed.average_gradients(list(policy.parameters()))
     if rank == 0:
         torch.save([p.grad for p in policy.parameters()], out)
-    torch.distributed.destroy_process_group()
+    leave()
 
 
 def update_worker(rank: int, port: int, pattern: str) -> None:
@@ -77,7 +84,7 @@ def update_worker(rank: int, port: int, pattern: str) -> None:
     stats = learner.update(make_batch(seed=7), generator=torch.Generator().manual_seed(1))
     out = pattern.format(rank)
     torch.save({"params": [p.detach() for p in policy.parameters()], "stats": stats}, out)
-    torch.distributed.destroy_process_group()
+    leave()
 
 
 def test_two_ranks_average_their_gradients_to_the_one_process_gradient_of_both_batches(tmp_path):
