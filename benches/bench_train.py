@@ -1,6 +1,6 @@
 """End-to-end PPO throughput: env-steps/s of the from-scratch recipe per curriculum stage.
 
-    python benches/bench_train.py [--json] [--updates 4] [--recipe ppo-scratch]
+    python benches/bench_train.py [--json] [--updates 4] [--recipe ppo-scratch | --config F]
 
 Runs the recipe's trainer (its envs, network and PPO settings) for one warm-up update and
 ``--updates`` timed ones in each stage, rollout and update included, and prints the median
@@ -43,12 +43,14 @@ def stage_figures(config: TrainConfig, stage: int, updates: int) -> dict[str, fl
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--recipe", default="ppo-scratch")
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--recipe", default="ppo-scratch", help="a shipped PPO recipe")
+    source.add_argument("--config", help="a TrainConfig file instead of a recipe")
     parser.add_argument("--updates", type=int, default=4)
     parser.add_argument("--device", default=None, help="the learner's device (the recipe's)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    config = TrainConfig.from_file(ppo_recipe_path(args.recipe))
+    config = TrainConfig.from_file(args.config or ppo_recipe_path(args.recipe))
     with tempfile.TemporaryDirectory() as out:
         config = dataclasses.replace(config, out_dir=out)
         if args.device:
@@ -58,7 +60,7 @@ def main() -> None:
     if args.json:
         print(json.dumps(result))
         return
-    print(f"# {machine()}, {datetime.date.today()}, recipe {args.recipe}")
+    print(f"# {machine()}, {datetime.date.today()}, {args.config or 'recipe ' + args.recipe}")
     print("| stage | env-steps/s | simulation | rollout inference | update |")
     print("|---|---|---|---|---|")
     for name, f in zip(("I (ideal)", "II (async)"), figures, strict=True):

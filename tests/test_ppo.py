@@ -165,3 +165,10 @@ def test_the_anchor_kl_is_zero_at_the_anchor_and_pulls_the_policy_back_to_it():
     assert away["anchor_kl"].item() > 1e-3
     with pytest.raises(ValueError, match="needs an anchor"):
         PPOLearner(policy, PPOConfig(anchor_kl=1.0))
+
+
+def test_the_update_leaves_subnormal_arithmetic_as_it_found_it():
+    tiny = torch.tensor([1e-39], dtype=torch.float32)  # a float32 subnormal
+    policy = TEMPolicy(hidden_dims=(16,))
+    PPOLearner(policy, PPOConfig(epochs=1, minibatches=1)).update(fixed_batch(policy, 32, 4))
+    assert (tiny * 1.0).item() != 0.0

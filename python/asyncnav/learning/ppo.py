@@ -9,6 +9,7 @@ too short to see a tree and the goal coming; 0.995 looks 2 s ahead.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass, fields
 
 import torch
@@ -167,6 +168,18 @@ class RolloutBatch:
         )
 
 
+@contextmanager
+def flushed_subnormals():
+    """Subnormal floats read and written as zero inside the block, the IEEE default after it.
+    Adam's second moments of small gradients fall into float32's subnormal range, where a
+    CPU's arithmetic is tens of times slower: the update's sqrt took a third of its time."""
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(False)
+
+
 @dataclass
 class Minibatch:
     """Samples (S,) of a rollout and the frames (G,) they saw; frame_of_sample (S,) indexes
@@ -275,6 +288,12 @@ class PPOLearner:
         finite is skipped (parameters untouched) and counted in ``skipped``. ``critic_only``
         steps the critic head alone on the value loss: the shared CNN and trunk, and so the
         actor, stay as they are."""
+        with flushed_subnormals():
+            return self._update(batch, generator, critic_only)
+
+    def _update(
+        self, batch: RolloutBatch, generator: torch.Generator | None, critic_only: bool
+    ) -> dict:
         device = next(self.policy.parameters()).device
         batch = batch.to(device)
         self.value_normalizer.update(batch.returns)

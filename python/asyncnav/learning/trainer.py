@@ -242,9 +242,6 @@ class Trainer:
         torch.set_num_threads(config.torch_threads or share_of_cores(self.ranks))
         if config.sim_threads:
             asyncnav.set_num_threads(config.sim_threads)
-        # Adam's second moments of small gradients fall into float32's subnormal range, where
-        # a CPU's arithmetic is tens of times slower: the update's sqrt took a third of it.
-        torch.set_flush_denormal(True)
         torch.manual_seed(config.seed)
         self.policy = TEMPolicy(
             use_tem=config.use_tem,
