@@ -48,22 +48,33 @@ def main() -> None:
     source.add_argument("--config", help="a TrainConfig file instead of a recipe")
     parser.add_argument("--updates", type=int, default=4)
     parser.add_argument("--device", default=None, help="the learner's device (the recipe's)")
+    parser.add_argument("--stage", type=int, choices=(1, 2), help="measure this stage only")
+    parser.add_argument("--envs", type=int, help="envs instead of the recipe's")
+    parser.add_argument("--rollout-steps", type=int, help="rollout length instead of the recipe's")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     config = TrainConfig.from_file(args.config or ppo_recipe_path(args.recipe))
     with tempfile.TemporaryDirectory() as out:
         config = dataclasses.replace(config, out_dir=out)
-        if args.device:
-            config = dataclasses.replace(config, device=args.device)
-        figures = [stage_figures(config, k, args.updates) for k in range(2)]
-    result = {key: round(f["env_steps_per_s"]) for key, f in zip(STAGE_KEYS, figures, strict=True)}
+        for field, value in (
+            ("device", args.device),
+            ("num_envs", args.envs),
+            ("rollout_steps", args.rollout_steps),
+        ):
+            if value is not None:
+                config = dataclasses.replace(config, **{field: value})
+        stages = [args.stage - 1] if args.stage else [0, 1]
+        figures = [stage_figures(config, k, args.updates) for k in stages]
+    names = [("I (ideal)", "II (async)")[k] for k in stages]
+    keys = [STAGE_KEYS[k] for k in stages]
+    result = {key: round(f["env_steps_per_s"]) for key, f in zip(keys, figures, strict=True)}
     if args.json:
         print(json.dumps(result))
         return
     print(f"# {machine()}, {datetime.date.today()}, {args.config or 'recipe ' + args.recipe}")
     print("| stage | env-steps/s | simulation | rollout inference | update |")
     print("|---|---|---|---|---|")
-    for name, f in zip(("I (ideal)", "II (async)"), figures, strict=True):
+    for name, f in zip(names, figures, strict=True):
         print(
             f"| {name} | {f['env_steps_per_s']:,.0f} | {f['sim_fraction']:.2f} | "
             f"{f['policy_fraction']:.2f} | {f['update_fraction']:.2f} |"

@@ -452,3 +452,13 @@ def test_a_fine_tune_anchored_to_its_start_reports_the_kl_from_zero(tmp_path):
         torch.testing.assert_close(p, q, rtol=0, atol=0)
     with pytest.raises(ValueError, match="anchors to init_policy"):
         Trainer(tiny_config(tmp_path / "bare", ppo=dict(anchor_kl=0.5)), log=False)
+
+
+def test_a_stage_may_set_its_own_minibatch_count(tmp_path):
+    stages = [
+        {"timing": "ideal", "env_steps": 32, "minibatches": 4},
+        {"timing": "async", "env_steps": 32},
+    ]
+    trainer = Trainer(tiny_config(tmp_path, stages=stages), log=False)  # ppo: 2 x 2
+    assert trainer.update_once()["steps"] == 2 * 4
+    assert trainer.update_once()["steps"] == 2 * 2

@@ -283,16 +283,23 @@ class PPOLearner:
         batch: RolloutBatch,
         generator: torch.Generator | None = None,
         critic_only: bool = False,
+        minibatches: int | None = None,
     ) -> dict:
-        """Epochs x minibatches of clipped PPO steps. A minibatch whose loss or gradient is not
-        finite is skipped (parameters untouched) and counted in ``skipped``. ``critic_only``
-        steps the critic head alone on the value loss: the shared CNN and trunk, and so the
-        actor, stay as they are."""
+        """Epochs x minibatches of clipped PPO steps (``minibatches`` in place of the config's
+        where given). A minibatch whose loss or gradient is not finite is skipped (parameters
+        untouched) and counted in ``skipped``. ``critic_only`` steps the critic head alone on
+        the value loss: the shared CNN and trunk, and so the actor, stay as they are."""
         with flushed_subnormals():
-            return self._update(batch, generator, critic_only)
+            return self._update(
+                batch, generator, critic_only, minibatches or self.config.minibatches
+            )
 
     def _update(
-        self, batch: RolloutBatch, generator: torch.Generator | None, critic_only: bool
+        self,
+        batch: RolloutBatch,
+        generator: torch.Generator | None,
+        critic_only: bool,
+        count: int,
     ) -> dict:
         device = next(self.policy.parameters()).device
         batch = batch.to(device)
@@ -303,7 +310,7 @@ class PPOLearner:
         parameters = list(self.policy.parameters())
         critic = {id(p) for p in self.policy.critic.parameters()}
         for _ in range(cfg.epochs):
-            minibatches = frame_minibatches(batch.frame_index.cpu(), cfg.minibatches, generator)
+            minibatches = frame_minibatches(batch.frame_index.cpu(), count, generator)
             # Every rank must take the same number of steps: the gradient is averaged in each.
             for minibatch in minibatches[: distributed.smallest(len(minibatches), device)]:
                 out = self.losses(batch, minibatch.to(device))

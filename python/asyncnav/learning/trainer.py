@@ -55,6 +55,10 @@ class Stage:
     success: float | None = None
     window: int = 200
     env: dict[str, Any] = field(default_factory=dict)
+    #: PPO minibatches per epoch in this stage (None: the PPO config's). With ideal timing
+    #: every sample is a frame, and the CNN's activations of a minibatch of 4,096 frames
+    #: overflow the caches: 32 minibatches of 65,536 samples ran stage I 1.6x faster than 16.
+    minibatches: int | None = None
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Stage:
@@ -68,6 +72,7 @@ class Stage:
             "perception_hz > 0": self.perception_hz > 0,
             "0 < success <= 1": self.success is None or 0 < self.success <= 1,
             "window >= 1": self.window >= 1,
+            "minibatches >= 1": self.minibatches is None or self.minibatches >= 1,
             "env sets neither timing nor perception_hz (the stage's own fields)": not (
                 {"timing", "perception_hz"} & set(self.env)
             ),
@@ -394,7 +399,12 @@ class Trainer:
         )
         t1 = time.perf_counter()
         critic_only = self.updates < cfg.critic_warmup_updates
-        stats = self.learner.update(batch, generator=self.generator, critic_only=critic_only)
+        stats = self.learner.update(
+            batch,
+            generator=self.generator,
+            critic_only=critic_only,
+            minibatches=self.stages[self.stage].minibatches,
+        )
         t2 = time.perf_counter()
         steps = cfg.rollout_steps * cfg.num_envs * self.ranks.world_size
         self.stage_steps[self.stage] += steps
