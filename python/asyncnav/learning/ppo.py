@@ -172,7 +172,7 @@ class RolloutBatch:
 def flushed_subnormals():
     """Subnormal floats read and written as zero inside the block, the IEEE default after it.
     Adam's second moments of small gradients fall into float32's subnormal range, where a
-    CPU's arithmetic is tens of times slower: the update's sqrt took a third of its time."""
+    CPU's arithmetic is tens of times slower: AdamW's sqrt took 8 % of the update's profile."""
     torch.set_flush_denormal(True)
     try:
         yield
