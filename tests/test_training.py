@@ -462,3 +462,19 @@ def test_a_stage_may_set_its_own_minibatch_count(tmp_path):
     trainer = Trainer(tiny_config(tmp_path, stages=stages), log=False)  # ppo: 2 x 2
     assert trainer.update_once()["steps"] == 2 * 4
     assert trainer.update_once()["steps"] == 2 * 2
+
+
+def test_a_stage_without_the_tem_shows_the_network_a_fresh_frames_code(tmp_path):
+    stages = [
+        {"timing": "async", "env_steps": 32, "use_tem": False},
+        {"timing": "async", "env_steps": 32},
+    ]
+    trainer = Trainer(tiny_config(tmp_path, stages=stages), log=False)
+    batch, _ = trainer.collector.collect(16, trainer.learner.value_normalizer, 0.99, 0.95)
+    assert batch.aoi.abs().max() == 0  # async frames are 10-130 ms old; shown as 0
+    trainer.update_once()
+    trainer.update_once()  # on to stage II: the true ages
+    batch, _ = trainer.collector.collect(16, trainer.learner.value_normalizer, 0.99, 0.95)
+    assert batch.aoi.max() > 0.01
+    with pytest.raises(ValueError, match="use_tem true needs a network with a TEM"):
+        tiny_config(tmp_path / "b", use_tem=False, stages=[{**stages[1], "use_tem": True}])

@@ -60,9 +60,12 @@ class RolloutCollector:
     The policy may live on another device than the simulator's CPU: each step's observation
     goes over in one pinned copy per array and the actions come back in one."""
 
-    def __init__(self, env, policy: TEMPolicy, seed: int = 0):
+    def __init__(self, env, policy: TEMPolicy, seed: int = 0, show_aoi: bool = True):
         self.env = env
         self.policy = policy
+        #: False: the policy is shown an AoI of 0 (its TEM code of a fresh frame) whatever the
+        #: frame's age, in the rollout and in the batch the update reads.
+        self.show_aoi = show_aoi
         self.device = next(policy.parameters()).device
         self.n = env.num_envs
         obs, info = env.reset(seed=seed)
@@ -80,6 +83,8 @@ class RolloutCollector:
         """(state, aoi, action, log_prob, value) on the CPU for the observation ``obs``."""
         state = to_device(obs["state"], self.device)
         aoi = to_device(np.ascontiguousarray(obs["aoi"][:, 0]), self.device)
+        if not self.show_aoi:
+            aoi = torch.zeros_like(aoi)
         action, log_prob, value = self.policy.act(z, state, aoi)
         host = torch.cat([action, log_prob[:, None], value[:, None]], 1).cpu()
         return state.cpu(), aoi.cpu(), host[:, :3], host[:, 3], host[:, 4]

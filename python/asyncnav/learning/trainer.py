@@ -55,6 +55,9 @@ class Stage:
     success: float | None = None
     window: int = 200
     env: dict[str, Any] = field(default_factory=dict)
+    #: False: a network with a TEM is shown the code of AoI 0 in this stage whatever the
+    #: frame's age (None or True: the true AoI). A network without a TEM cannot take True.
+    use_tem: bool | None = None
     #: PPO minibatches per epoch in this stage (None: the PPO config's). With ideal timing
     #: every sample is a frame, and the CNN's activations of a minibatch of 4,096 frames
     #: overflow the caches: 32 minibatches of 65,536 samples ran stage I 1.6x faster than 16.
@@ -189,6 +192,8 @@ class TrainConfig:
             bad.append("stages: at least one")
         for k, stage in enumerate(self.curriculum() if self.stages else []):
             bad += [f"stage {k}: {rule}" for rule in stage.problems()]
+            if stage.use_tem and not self.use_tem:
+                bad.append(f"stage {k}: use_tem true needs a network with a TEM (use_tem)")
         if bad:
             raise ValueError(f"invalid training config: {', '.join(bad)}")
         staged = sorted({"timing", "perception_hz"} & set(self.env or {}))
@@ -309,7 +314,10 @@ class Trainer:
         # A stage's rollouts start from a reset of their own seed (a resume then restores
         # the saved episodes over it).
         return RolloutCollector(
-            env, self.policy, seed=self.rank_seed + self.updates + 1000 * self.stage
+            env,
+            self.policy,
+            seed=self.rank_seed + self.updates + 1000 * self.stage,
+            show_aoi=stage.use_tem is not False,
         )
 
     def state(self) -> dict[str, Any]:
