@@ -60,7 +60,7 @@ class Stage:
     use_tem: bool | None = None
     #: PPO minibatches per epoch in this stage (None: the PPO config's). With ideal timing
     #: every sample is a frame, and the CNN's activations of a minibatch of 4,096 frames
-    #: overflow the caches: 32 minibatches of 65,536 samples ran stage I 1.6x faster than 16.
+    #: overflow the caches: 64 minibatches of 65,536 samples ran stage I 1.9x faster than 16.
     minibatches: int | None = None
 
     @classmethod
