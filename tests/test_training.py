@@ -478,3 +478,16 @@ def test_a_stage_without_the_tem_shows_the_network_a_fresh_frames_code(tmp_path)
     assert batch.aoi.max() > 0.01
     with pytest.raises(ValueError, match="use_tem true needs a network with a TEM"):
         tiny_config(tmp_path / "b", use_tem=False, stages=[{**stages[1], "use_tem": True}])
+
+
+def test_the_learner_device_resolves_and_refuses_a_missing_gpu(tmp_path, monkeypatch):
+    from asyncnav.learning.trainer import resolve_device
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    assert resolve_device("auto") == torch.device("cpu")
+    with pytest.raises(ValueError, match="no CUDA device"):
+        resolve_device("cuda")
+    with pytest.raises(ValueError, match="device cpu, cuda"):
+        tiny_config(tmp_path, device="tpu")
+    trainer = Trainer(tiny_config(tmp_path, device="auto"), log=False)
+    assert next(trainer.policy.parameters()).device.type == "cpu"

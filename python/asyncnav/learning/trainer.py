@@ -206,13 +206,17 @@ class TrainConfig:
         PPOConfig(**self.ppo)
 
 
-def resolve_device(name: str) -> torch.device:
-    """The device a config's ``device`` names; ValueError where CUDA is asked for and absent."""
+def resolve_device(name: str, local_rank: int = 0) -> torch.device:
+    """The device a config's ``device`` names; "cuda" without an index is the GPU of this
+    process's ``local_rank`` (each torchrun rank its own). ValueError where CUDA is asked for
+    and absent."""
     if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+        name = "cuda" if torch.cuda.is_available() else "cpu"
     device = torch.device(name)
     if device.type == "cuda" and not torch.cuda.is_available():
         raise ValueError(f"device {name!r}: torch sees no CUDA device here; use cpu or auto")
+    if device.type == "cuda" and device.index is None:
+        device = torch.device("cuda", local_rank % torch.cuda.device_count())
     return device
 
 
@@ -245,13 +249,15 @@ class Trainer:
             require_tensorboard("Trainer(log=True)")  # before any work: fail at once
         self.config = config
         self.out = Path(config.out_dir)
-        self.device = resolve_device(config.device)
+        self.device = resolve_device(config.device, distributed.launched_ranks().local_rank)
         self.ranks = distributed.init_ranks(self.device)
         if self.ranks.main:
             self.out.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(config.torch_threads or share_of_cores(self.ranks))
-        if config.sim_threads:
-            asyncnav.set_num_threads(config.sim_threads)
+        # One process keeps the simulator's pool as it is (a thread per core); ranks sharing
+        # a machine split its cores, as two threads per rank on two cores oversubscribe them.
+        if config.sim_threads or self.ranks.parallel:
+            asyncnav.set_num_threads(config.sim_threads or share_of_cores(self.ranks))
         torch.manual_seed(config.seed)
         self.policy = TEMPolicy(
             use_tem=config.use_tem,
