@@ -57,10 +57,13 @@ def join(rank: int, port: int) -> None:
 
 
 def leave() -> None:
-    # Both ranks reach the barrier before either tears gloo down: a rank that destroys the
-    # group while the other still reduces aborts the other.
+    # Both ranks reach the barrier, so both results are written; then the rank exits at once.
+    # Tearing gloo down (or letting its destructors run at exit) while the other rank's
+    # threads still talk to it aborted a rank now and then on a loaded machine.
     torch.distributed.barrier()
-    torch.distributed.destroy_process_group()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def averaged_gradient_worker(rank: int, port: int, out: str) -> None:
