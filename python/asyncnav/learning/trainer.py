@@ -6,7 +6,9 @@ runs out); stage II continues the same network with asynchronous 10 Hz perceptio
 ``stages`` (:class:`Stage`) replaces the two with any sequence of timings, rates, budgets and
 switch rules: the sync baseline alone, one stage of ideal timing, or three stages. Every
 ``checkpoint_every`` updates an atomic checkpoint holds the model, optimiser, value normaliser,
-curriculum stage, step counters and RNG states; ``resume`` continues from it exactly.
+curriculum stage, step counters, RNG states and the simulator's state (the episodes in flight);
+``resume`` continues from it exactly, as if the run had not stopped. Under torchrun each rank
+trains on its own envs with gradients averaged over ranks (:mod:`asyncnav.learning.distributed`).
 """
 
 from __future__ import annotations
