@@ -139,6 +139,9 @@ impl NavBatch {
         schedule.read(r)?;
         let images = r.f32s(env.images.len(), "frames")?;
         let t = r.f64()?;
+        if !(t.is_finite() && t >= 0.0) {
+            return invalid(format!("the snapshot's clock of env {i} is {t} s"));
+        }
         episode
             .world
             .set_time(t)
