@@ -70,14 +70,16 @@ def average_gradients(parameters: list[torch.nn.Parameter]) -> None:
     process. A parameter without a gradient on this rank counts as a zero gradient."""
     if not active():
         return
-    grads = [p.grad if p.grad is not None else torch.zeros_like(p) for p in parameters]
-    flat = torch.cat([g.reshape(-1) for g in grads])
+    for p in parameters:
+        if p.grad is None:
+            p.grad = torch.zeros_like(p)
+    flat = torch.cat([p.grad.reshape(-1) for p in parameters])
     dist.all_reduce(flat)
     flat /= dist.get_world_size()
     offset = 0
-    for p, g in zip(parameters, grads, strict=True):
-        n = g.numel()
-        p.grad = flat[offset : offset + n].view_as(p).clone()
+    for p in parameters:
+        n = p.numel()
+        p.grad.copy_(flat[offset : offset + n].view_as(p))
         offset += n
 
 

@@ -199,29 +199,41 @@ class Minibatch:
         return cls(torch.arange(len(frame_index)), frames, frame_of_sample)
 
 
+class FrameGroups:
+    """The samples of a rollout grouped by the frame they saw, sorted once for every epoch's
+    :meth:`minibatches`. frame_index (M,) is each sample's frame."""
+
+    def __init__(self, frame_index: torch.Tensor):
+        self.frames, frame_of_sample, self.counts = torch.unique(
+            frame_index, return_inverse=True, return_counts=True
+        )
+        self.by_frame = torch.argsort(frame_of_sample, stable=True)
+        self.starts = torch.cumsum(self.counts, 0) - self.counts
+
+    def minibatches(self, count: int, generator: torch.Generator | None = None) -> list[Minibatch]:
+        """One epoch's minibatches: the frames in a random order cut into ``count`` groups
+        (fewer where there are fewer frames), each minibatch every sample that saw a frame of
+        its group."""
+        order = torch.randperm(len(self.frames), generator=generator)
+        minibatches = []
+        for group in torch.tensor_split(order, min(count, len(self.frames))):
+            sizes = self.counts[group]
+            offsets = torch.cumsum(sizes, 0) - sizes
+            local = torch.repeat_interleave(torch.arange(len(group)), sizes)
+            within = torch.arange(len(local)) - offsets[local]
+            samples = self.by_frame[self.starts[group][local] + within]
+            minibatches.append(Minibatch(samples, self.frames[group], local))
+        return minibatches
+
+
 def frame_minibatches(
     frame_index: torch.Tensor, count: int, generator: torch.Generator | None = None
 ) -> list[Minibatch]:
-    """One epoch's minibatches, drawn by perception frame: the frames in a random order cut
-    into ``count`` groups (fewer where there are fewer frames), each minibatch every sample
-    that saw a frame of its group. Each frame is in one minibatch, so the CNN runs once per
-    frame per epoch, not once per sample; with ideal timing (a frame per sample) this is a
-    plain shuffle. frame_index (M,) is each sample's frame."""
-    used, frame_of_sample, counts = torch.unique(
-        frame_index, return_inverse=True, return_counts=True
-    )
-    by_frame = torch.argsort(frame_of_sample, stable=True)
-    starts = torch.cumsum(counts, 0) - counts
-    order = torch.randperm(len(used), generator=generator)
-    minibatches = []
-    for group in torch.tensor_split(order, min(count, len(used))):
-        sizes = counts[group]
-        offsets = torch.cumsum(sizes, 0) - sizes
-        local = torch.repeat_interleave(torch.arange(len(group)), sizes)
-        within = torch.arange(len(local)) - offsets[local]
-        samples = by_frame[starts[group][local] + within]
-        minibatches.append(Minibatch(samples, used[group], local))
-    return minibatches
+    """One epoch's minibatches, drawn by perception frame (:class:`FrameGroups`). Each frame
+    is in one minibatch, so the CNN runs once per frame per epoch, not once per sample; with
+    ideal timing (a frame per sample) this is a plain shuffle. frame_index (M,) is each
+    sample's frame."""
+    return FrameGroups(frame_index).minibatches(count, generator)
 
 
 class PPOLearner:
@@ -309,8 +321,9 @@ class PPOLearner:
         steps = skipped = 0
         parameters = list(self.policy.parameters())
         critic = {id(p) for p in self.policy.critic.parameters()}
+        groups = FrameGroups(batch.frame_index.cpu())  # sorted once, shuffled each epoch
         for _ in range(cfg.epochs):
-            minibatches = frame_minibatches(batch.frame_index.cpu(), count, generator)
+            minibatches = groups.minibatches(count, generator)
             # Every rank must take the same number of steps: the gradient is averaged in each.
             for minibatch in minibatches[: distributed.smallest(len(minibatches), device)]:
                 out = self.losses(batch, minibatch.to(device))

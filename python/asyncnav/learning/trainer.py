@@ -233,14 +233,6 @@ def share_of_cores(ranks: distributed.Ranks) -> int:
     return max(1, cores // max(local, 1))
 
 
-def move_optimizer_state(optimizer: torch.optim.Optimizer, device: torch.device) -> None:
-    """Move an optimiser's moment tensors (read from a checkpoint on the CPU) to ``device``."""
-    for state in optimizer.state.values():
-        for key, value in state.items():
-            if torch.is_tensor(value) and key != "step":
-                state[key] = value.to(device)
-
-
 class Trainer:
     """Runs the curriculum (:meth:`TrainConfig.curriculum`); :meth:`run` trains until the
     last stage's budget is spent."""
@@ -261,12 +253,13 @@ class Trainer:
         if config.sim_threads or self.ranks.parallel:
             asyncnav.set_num_threads(config.sim_threads or share_of_cores(self.ranks))
         torch.manual_seed(config.seed)
+        # On its device from the start: the optimiser, a restored state and the anchor follow it.
         self.policy = TEMPolicy(
             use_tem=config.use_tem,
             hidden_dims=tuple(config.hidden_dims),
             cnn_channels=tuple(config.cnn_channels),
             feature_frame=config.feature_frame,
-        )
+        ).to(self.device)
         # Each rank samples its own actions: the global stream drives the Beta's sampling.
         torch.manual_seed(self.rank_seed + 1)
         ppo = PPOConfig(**config.ppo)
@@ -282,11 +275,7 @@ class Trainer:
         saved = self._restore(self.checkpoint_path) if resume else None
         if not resume and config.init_policy:
             self._initialise_from(config.init_policy)
-        if self.learner.anchor is not None:
-            self.learner.anchor.to(self.device)
-        self.policy.to(self.device)
         distributed.broadcast_parameters(self.policy)
-        move_optimizer_state(self.learner.optimizer, self.device)
         self.collector = self._collector()
         if saved is not None:
             # The episodes the saving run was flying go on: a resumed run is the unbroken one.

@@ -30,7 +30,7 @@ def encode_new_frames(
     idx = np.flatnonzero(fresh)
     if len(idx):
         rows = torch.from_numpy(idx).to(z.device)
-        z[rows] = policy.encode(to_device(np.ascontiguousarray(images[idx]), z.device))
+        z[rows] = policy.encode(to_device(images[idx], z.device))
     return idx
 
 
