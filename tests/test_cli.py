@@ -202,6 +202,19 @@ def test_eval_with_the_shield_reports_what_evaluate_gives(capsys):
     assert_counts_add_up(result)
 
 
+def test_eval_with_a_fixed_aoi_flies_the_policy_fed_that_age(capsys):
+    args = ["--policy", "pretrained", "--fixed-aoi", "0.05", "--trials", "2", "--seed", "777"]
+    code, result = eval_output(capsys, args)
+    assert code == 0 and result.pop("fixed_aoi_s") == 0.05
+    pilot = LearnedPilot(load_policy("pretrained"), fixed_aoi=0.05)
+    assert result == evaluate(pilot, trials=2, seed=777)
+
+
+def test_eval_refuses_a_fixed_aoi_for_a_scripted_pilot(capsys):
+    assert main(["eval", "--policy", "gap", "--fixed-aoi", "0", "--trials", "1"]) != 0
+    assert "no TEM" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_eval_with_the_shield_reports_how_often_it_stepped_in(tmp_path, capsys):
     out = tmp_path / "shielded.json"

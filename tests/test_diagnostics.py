@@ -203,3 +203,89 @@ def test_a_learned_student_is_flown_at_its_mode():
 def test_bad_arguments_are_refused_by_name(bad):
     with pytest.raises(ValueError, match="must be >= "):
         disagreement(ForestPlanner(), ForestPlanner(), **bad)
+
+
+def _tem_policy(sin_t_weight_scale: float) -> TEMPolicy:
+    """A seeded TEM policy whose first layer reads the TEM's sin t (the fourth input from the
+    end, the one channel that moves over a few frames' ages) ``sin_t_weight_scale`` times as
+    strongly: 30 makes it lean on it."""
+    torch.manual_seed(0)
+    policy = TEMPolicy(hidden_dims=(32,))
+    with torch.no_grad():
+        policy.trunk[0].weight[:, -4] *= sin_t_weight_scale
+    return policy
+
+
+def _blind_tem_policy() -> TEMPolicy:
+    """A TEM policy whose first layer does not read its four TEM inputs at all."""
+    policy = _tem_policy(1.0)
+    with torch.no_grad():
+        policy.trunk[0].weight[:, -4:] = 0.0
+    return policy
+
+
+SMALL_FLIGHT = {"num_envs": 4, "steps": 40, "probe_ages": (0.0, 0.1)}
+
+
+@pytest.mark.parametrize(
+    "policy", [TEMPolicy(use_tem=False, hidden_dims=(32,)), _blind_tem_policy()]
+)
+def test_a_policy_blind_to_the_age_does_not_move_when_the_age_is_replaced(policy):
+    from asyncnav.evaluation.tem_use import aoi_sensitivity
+
+    result = aoi_sensitivity(policy, **SMALL_FLIGHT)
+    assert result["steps"] == 4 * 40
+    for age in ("0.0", "0.1"):
+        assert result[age] == [0.0, 0.0, 0.0]
+    assert all(s > 0 for s in result["action_std"][:2])
+
+
+def test_a_policy_leaning_on_its_tem_moves_and_the_code_span_is_the_formulas():
+    from asyncnav.evaluation.tem_use import aoi_sensitivity
+
+    result = aoi_sensitivity(_tem_policy(30.0), **SMALL_FLIGHT)
+    low, _, high = result["aoi_s"]
+    assert 0.0 <= low < high <= 0.2  # async 10 Hz: ages within about two frames
+    assert all(change > 1e-2 for change in result["0.1"])
+    # Channel 0 is sin t, monotone over these ages; channel 2 is sin(t / 100).
+    t_low, t_high = round(low / 0.01) * 0.01, round(high / 0.01) * 0.01
+    assert result["tem_code_span"][0] == pytest.approx(math.sin(t_high) - math.sin(t_low), 1e-5)
+    assert result["tem_code_span"][2] == pytest.approx(
+        math.sin(t_high / 100) - math.sin(t_low / 100), rel=1e-3, abs=1e-6
+    )
+
+
+def test_a_fixed_aoi_pilot_acts_as_the_policy_fed_that_age():
+    from asyncnav.pilots import LearnedPilot
+
+    policy = _tem_policy(30.0)
+    env = ForestNavVectorEnv(num_envs=3, seed=5)
+    try:
+        obs, _ = env.reset(seed=5)
+        for _ in range(7):  # past the first frame, so the true ages are not all 0
+            obs, *_ = env.step(np.zeros((3, 3), np.float32))
+        got = LearnedPilot(policy, fixed_aoi=0.25).act(obs, env)
+        with torch.no_grad():
+            z = policy.encode(torch.from_numpy(obs["image"]))
+            state = torch.from_numpy(obs["state"])
+            want = policy.mode_action(z, state, torch.full((3,), 0.25))
+            true_age = policy.mode_action(z, state, torch.from_numpy(obs["aoi"][:, 0]))
+        np.testing.assert_allclose(got, want.numpy(), rtol=0, atol=1e-6)
+        assert np.abs(got - true_age.numpy()).max() > 1e-2
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("age", [-0.01, math.nan, math.inf])
+def test_a_fixed_aoi_must_be_a_finite_age(age):
+    from asyncnav.pilots import LearnedPilot
+
+    with pytest.raises(ValueError, match="fixed_aoi"):
+        LearnedPilot(_tem_policy(1.0), fixed_aoi=age)
+
+
+def test_a_scripted_pilot_takes_no_fixed_aoi():
+    from asyncnav.pilots import make_pilot
+
+    with pytest.raises(ValueError, match="no TEM"):
+        make_pilot("gap", fixed_aoi=0.0)

@@ -171,6 +171,13 @@ def _add_eval(commands) -> None:
     )
     p.add_argument("--seed", type=int, default=12345, help="evaluation worlds (not training's)")
     p.add_argument("--json", help="also write the result to this file (checked before flying)")
+    p.add_argument(
+        "--fixed-aoi",
+        type=float,
+        metavar="SECONDS",
+        help="feed a learned policy's TEM this age instead of the frame's: measures what the "
+        "trained policy reads from its TEM (a diagnostic, not the paper's system)",
+    )
     _add_shield_flag(p)
     _add_scale_flags(p)
 
@@ -613,7 +620,7 @@ def _eval(args: argparse.Namespace) -> int:
         raise ValueError(f"--trials must be >= 1, got {args.trials}")
     _writable_file(args.json, "--json")
     scale = _scale(args, args.trials)
-    pilot = make_pilot(args.policy, shield=args.shield)
+    pilot = make_pilot(args.policy, shield=args.shield, fixed_aoi=args.fixed_aoi)
     _warn_outside_training(args.policy, args.density, args.speed)
     with thread_counts(torch_threads=1):
         result = evaluate(
@@ -630,6 +637,8 @@ def _eval(args: argparse.Namespace) -> int:
     # What flew: the result names its sensor (the env's defaults for what the flags leave).
     result["sensor"] = {k: NAV_DEFAULTS[k] for k in ("range_noise_std", "dropout", "lidar_offset")}
     result["sensor"]["lidar"] = args.lidar
+    if args.fixed_aoi is not None:
+        result["fixed_aoi_s"] = args.fixed_aoi
     print(json.dumps(result, indent=2))
     if args.json:
         from asyncnav.experiments.cells import write_json

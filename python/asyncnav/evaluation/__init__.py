@@ -5,6 +5,8 @@
   (:class:`TrialResults`), on local processes or a Ray cluster (:mod:`.parallel`);
 - :func:`disagreement` (:mod:`.diagnostics`): a student's action gaps to a teacher on the
   student's own flights;
+- :func:`aoi_sensitivity` (:mod:`.tem_use`): how much a policy's actions move when its TEM
+  is fed another age than the frame's;
 - :func:`fly` and :func:`flights_picture` (:mod:`.flights`): single episodes and their
   pictures.
 
@@ -17,8 +19,19 @@ from asyncnav.evaluation.evaluate import evaluate, evaluate_trials, make_eval_en
 from asyncnav.evaluation.flights import flights_picture, fly
 from asyncnav.evaluation.trials import TrialResults
 
+
+def __getattr__(name: str):
+    # The TEM diagnostic imports torch: only when asked for.
+    if name == "aoi_sensitivity":
+        from asyncnav.evaluation.tem_use import aoi_sensitivity
+
+        return aoi_sensitivity
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = [
     "TrialResults",
+    "aoi_sensitivity",
     "disagreement",
     "evaluate",
     "evaluate_trials",

@@ -54,20 +54,30 @@ def scripted_pilot(
     return cls(), description
 
 
-def make_pilot(source: str, shield: bool = False, *, deterministic: bool = True) -> Pilot:
+def make_pilot(
+    source: str,
+    shield: bool = False,
+    *,
+    deterministic: bool = True,
+    fixed_aoi: float | None = None,
+) -> Pilot:
     """A pilot from a scripted pilot's name ("gap" | "planner" | "kinodynamic" | "mapping",
     :data:`SCRIPTED`),
     or from a policy source ("pretrained", a policy file or a training checkpoint) as a
-    :class:`LearnedPilot` (its Beta's mode unless not ``deterministic``); with ``shield`` its
-    actions pass through a default :class:`~asyncnav.safety.SafetyShield`."""
+    :class:`LearnedPilot` (its Beta's mode unless not ``deterministic``; its TEM fed
+    ``fixed_aoi`` seconds when given); with ``shield`` its actions pass through a default
+    :class:`~asyncnav.safety.SafetyShield`. ValueError for ``fixed_aoi`` with a scripted
+    pilot, which has no TEM."""
     scripted = scripted_pilot(source)
     if scripted is not None:
+        if fixed_aoi is not None:
+            raise ValueError(f"fixed_aoi applies to a learned policy; {source!r} has no TEM")
         pilot: Pilot = scripted[0]
     else:
         from asyncnav.models.io import load_policy
         from asyncnav.pilots.learned import LearnedPilot
 
-        pilot = LearnedPilot(load_policy(source), deterministic=deterministic)
+        pilot = LearnedPilot(load_policy(source), deterministic=deterministic, fixed_aoi=fixed_aoi)
     return ShieldedPilot(pilot) if shield else pilot
 
 

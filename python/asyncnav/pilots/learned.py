@@ -68,15 +68,26 @@ class LearnedPilot:
     The feature cache is per env of the env flown; a new env, a new number of envs or
     :meth:`reset` starts it afresh (every env re-encoded, the policy put in eval mode). With
     ``every_step`` the CNN runs on every env at every call (no cache), as a student trained on
-    single observations is queried.
+    single observations is queried. With ``fixed_aoi`` (seconds) the TEM is fed that age
+    instead of the frame's: a diagnostic of how much the trained policy reads its TEM.
     """
 
-    def __init__(self, policy: TEMPolicy, *, deterministic: bool = True, every_step: bool = False):
+    def __init__(
+        self,
+        policy: TEMPolicy,
+        *,
+        deterministic: bool = True,
+        every_step: bool = False,
+        fixed_aoi: float | None = None,
+    ):
         if not isinstance(policy, TEMPolicy):
             raise TypeError(f"LearnedPilot needs a TEMPolicy, got {type(policy).__name__}")
+        if fixed_aoi is not None and not (np.isfinite(fixed_aoi) and fixed_aoi >= 0):
+            raise ValueError(f"fixed_aoi must be a finite age >= 0 seconds, got {fixed_aoi}")
         self.policy = policy
         self.deterministic = bool(deterministic)
         self.every_step = bool(every_step)
+        self.fixed_aoi = None if fixed_aoi is None else float(fixed_aoi)
         self._z: torch.Tensor | None = None
         self._env: weakref.ref | None = None
 
@@ -97,4 +108,6 @@ class LearnedPilot:
             fresh = np.ones(n, dtype=bool)
         else:
             fresh = frame_is_new(env, n)
+        if self.fixed_aoi is not None:
+            obs = {**obs, "aoi": np.full_like(obs["aoi"], self.fixed_aoi)}
         return policy_action(self.policy, self._z, fresh, obs, self.deterministic)
