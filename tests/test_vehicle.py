@@ -101,7 +101,7 @@ FIG4_MODEL_TIMING = {
     "proposed": ("async", True),
     "ideal": ("ideal", True),
     "no-tem": ("async", False),
-    "sync": ("sync", True),
+    "sync": ("sync", False),  # a conventional synchronous model: no TEM
 }
 
 
