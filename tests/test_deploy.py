@@ -49,6 +49,18 @@ def no_tem_file(tmp_path_factory):
     return save_policy(policy, path, trained_env_steps=1000, env=env)
 
 
+@pytest.fixture(scope="module")
+def fast_tem_file(tmp_path_factory):
+    """A TEM policy whose code turns ten times faster than the paper's, its TEM read strongly
+    (so a runtime that fed it the paper's code would act differently)."""
+    torch.manual_seed(2)
+    policy = TEMPolicy(hidden_dims=(64, 64), feature_frame="heading_offset", tem_frequency=10.0)
+    with torch.no_grad():
+        policy.trunk[0].weight[:, -4:] *= 20.0
+    path = tmp_path_factory.mktemp("fast_tem") / "p.pt"
+    return save_policy(policy, path, trained_env_steps=1000)
+
+
 def _torch_outputs(policy, obs):
     image, state = torch.from_numpy(obs["image"]), torch.from_numpy(obs["state"])
     aoi = torch.from_numpy(obs["aoi"][:, 0])
@@ -59,16 +71,20 @@ def _torch_outputs(policy, obs):
 
 
 @pytest.mark.parametrize("batch", [1, 64])
-@pytest.mark.parametrize("source", ["proposed", "no-tem-file"])
-def test_onnx_graphs_match_torch(flown, exported, no_tem_file, tmp_path, source, batch):
+@pytest.mark.parametrize("source", ["proposed", "no-tem-file", "fast-tem-file"])
+def test_onnx_graphs_match_torch(
+    flown, exported, no_tem_file, fast_tem_file, tmp_path, source, batch
+):
     obs = {k: v[:batch] for k, v in flown[0].items()}
     folder = exported
-    if source == "no-tem-file":
-        folder = tmp_path / "no_tem"
-        export_onnx(no_tem_file, folder)
-    policy = load_policy("proposed" if source == "proposed" else no_tem_file)
+    files = {"no-tem-file": no_tem_file, "fast-tem-file": fast_tem_file}
+    if source in files:
+        folder = tmp_path / source
+        export_onnx(files[source], folder)
+    policy = load_policy(files.get(source, source))
     onnx = OnnxPolicy(folder)
     assert onnx.use_tem == policy.use_tem
+    assert onnx.tem_frequency == policy.tem_frequency
     z, action, alpha, beta = _torch_outputs(policy, obs)
     z_onnx = onnx.encode(obs["image"])
     action_onnx, alpha_onnx, beta_onnx = onnx.control(z, obs["state"], obs["aoi"][:, 0])
@@ -87,6 +103,7 @@ def test_export_metadata_describes_the_policy(exported, no_tem_file, tmp_path):
     assert meta["state_layout"]["desired_speed"] == [16, 17]
     assert meta["action"]["scale_m_s"] == list(V_MAX)
     assert meta["tem"]["used"] is True and meta["tem"]["resolution_s"] == 0.01
+    assert meta["tem"]["frequency_rad_s"] == 1.0  # the paper's code
     assert list(meta["graphs"]["control"]["inputs"]) == ["z", "state", "tem"]
     assert meta["provenance"]["trained_env_steps"] > 0
     export_onnx(no_tem_file, tmp_path)

@@ -167,6 +167,24 @@ def test_old_policy_files_keep_body_frame_features(tmp_path):
         load_weights_into(TEMPolicy(), path)
 
 
+def test_a_policy_file_keeps_its_tem_frequency_and_old_files_have_the_papers(tmp_path):
+    from asyncnav.models.io import load_policy, load_weights_into, save_policy
+
+    torch.manual_seed(0)
+    fast = TEMPolicy(hidden_dims=(32,), tem_frequency=10.0)
+    loaded = load_policy(save_policy(fast, tmp_path / "fast.pt", trained_env_steps=1))
+    assert loaded.tem_frequency == 10.0
+    image, state, aoi = inputs()
+    with torch.no_grad():
+        z = fast.encode(image)
+        np.testing.assert_array_equal(
+            loaded.mode_action(z, state, aoi).numpy(), fast.mode_action(z, state, aoi).numpy()
+        )
+    assert load_policy("proposed").tem_frequency == 1.0  # its file names no frequency
+    with pytest.raises(ValueError, match="tem_frequency=10.0"):
+        load_weights_into(TEMPolicy(hidden_dims=(32,)), tmp_path / "fast.pt")
+
+
 def test_wrong_shapes_raise():
     policy = TEMPolicy()
     image, state, aoi = inputs()

@@ -10,9 +10,9 @@ import asyncnav
 from asyncnav.models import temporal_encoding_torch
 
 
-def formula(aoi: float) -> list[float]:
+def formula(aoi: float, frequency: float = 1.0) -> list[float]:
     j = round(aoi / 0.01)  # Python's round is half-to-even, like numpy's and torch's
-    t = 0.01 * j
+    t = frequency * 0.01 * j
     return [math.sin(t), math.cos(t), math.sin(t / 100), math.cos(t / 100)]
 
 
@@ -47,3 +47,29 @@ def test_shapes_and_torch_parity():
 def test_bad_ages_raise(bad):
     with pytest.raises(ValueError, match="aoi must be finite and >= 0"):
         asyncnav.temporal_encoding(bad)
+
+
+@pytest.mark.parametrize("frequency", [0.5, 10.0, 31.4])
+@pytest.mark.parametrize("aoi", [0.0, 0.03, 0.1, 0.125, 1.0])
+def test_a_faster_code_turns_the_phase_by_the_frequency(aoi, frequency):
+    want = formula(aoi, frequency)
+    np.testing.assert_allclose(asyncnav.temporal_encoding(aoi, frequency), want, atol=1e-6)
+    got = temporal_encoding_torch(torch.tensor([aoi], dtype=torch.float32), frequency)[0]
+    np.testing.assert_allclose(got.numpy(), want, atol=2e-6)
+
+
+def test_ten_times_faster_spreads_ten_hz_ages_over_the_code():
+    # Over 10 Hz ages (0-0.13 s) the paper's sin t moves 0.13; at 10 rad/s it spans 0.96.
+    ages = np.arange(0.0, 0.135, 0.01)
+    assert np.ptp(asyncnav.temporal_encoding(ages)[:, 0]) < 0.14
+    assert np.ptp(asyncnav.temporal_encoding(ages, 10.0)[:, 0]) > 0.95
+
+
+@pytest.mark.parametrize("frequency", [0.0, -1.0, math.nan, math.inf])
+def test_a_frequency_must_be_finite_and_positive(frequency):
+    with pytest.raises(ValueError, match="frequency"):
+        asyncnav.temporal_encoding(0.1, frequency)
+    from asyncnav.models import TEMPolicy
+
+    with pytest.raises(ValueError, match="frequency"):
+        TEMPolicy(tem_frequency=frequency)

@@ -167,8 +167,9 @@ def export_onnx(source: str | Path, out: str | Path, *, opset: int | None = None
         "tem": {
             "used": policy.use_tem,
             "resolution_s": AOI_RESOLUTION_S,
-            "code": "[sin t, cos t, sin(t/100), cos(t/100)], t = resolution_s * round(aoi / "
-            "resolution_s)",
+            "frequency_rad_s": policy.tem_frequency,
+            "code": "[sin t, cos t, sin(t/100), cos(t/100)], t = frequency_rad_s * resolution_s "
+            "* round(aoi / resolution_s)",
         },
         "feature_frame": policy.feature_frame,
         "control_hz": float(NAV_DEFAULTS["control_hz"]),

@@ -9,7 +9,7 @@ import numpy as np
 
 from asyncnav.deploy.export import read_metadata
 from asyncnav.deploy.onnx_deps import require_onnx
-from asyncnav.tem import temporal_encoding
+from asyncnav.tem import TEM_FREQUENCY, temporal_encoding
 
 
 class OnnxPolicy:
@@ -41,6 +41,8 @@ class OnnxPolicy:
                 )
             self.graphs[role] = runner
         self.use_tem = bool(self.metadata["tem"]["used"])
+        # Exports that name no frequency used the paper's code.
+        self.tem_frequency = float(self.metadata["tem"].get("frequency_rad_s", TEM_FREQUENCY))
         self.image_shape = tuple(self.metadata["graphs"]["perception"]["inputs"]["image"][1:])
         self.feature_dim = int(self.metadata["graphs"]["perception"]["outputs"]["z"][1])
 
@@ -63,7 +65,7 @@ class OnnxPolicy:
             "state": np.ascontiguousarray(state, dtype=np.float32),
         }
         if self.use_tem:
-            feeds["tem"] = temporal_encoding(np.asarray(aoi).reshape(-1))
+            feeds["tem"] = temporal_encoding(np.asarray(aoi).reshape(-1), self.tem_frequency)
         action, alpha, beta = self.graphs["control"].run(None, feeds)
         return action, alpha, beta
 

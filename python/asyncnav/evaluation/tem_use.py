@@ -87,7 +87,7 @@ def aoi_sensitivity(
             fresh = frame_is_new(env, num_envs)
     finally:
         env.close()
-    code = temporal_encoding(true_aoi)
+    code = temporal_encoding(true_aoi, policy.tem_frequency)
     result: dict[str, Any] = {
         "steps": int(true_aoi.size),
         "aoi_s": [float(np.min(true_aoi)), float(np.median(true_aoi)), float(np.max(true_aoi))],

@@ -16,6 +16,7 @@ from __future__ import annotations
 import copy
 import importlib.util
 import json
+import math
 import os
 import time
 from collections import deque
@@ -113,6 +114,8 @@ class TrainConfig:
     #: default; ("ideal", "ideal") trains its Ideal Case, ("sync", "sync") its Baseline.
     stage_timings: tuple[str, str] = STAGES
     use_tem: bool = True
+    #: The TEM code's phase rate, rad/s (asyncnav.tem; the paper's 1).
+    tem_frequency: float = 1.0
     hidden_dims: tuple[int, ...] = (256, 256)
     cnn_channels: tuple[int, int, int] = CNN_CHANNELS
     #: Frame of the goal offset and velocity the network sees (models.policy.FEATURE_FRAMES).
@@ -182,6 +185,8 @@ class TrainConfig:
             "perception_hz > 0": self.perception_hz > 0,
             "torch_threads >= 1": self.torch_threads is None or self.torch_threads >= 1,
             "sim_threads >= 1": self.sim_threads is None or self.sim_threads >= 1,
+            "tem_frequency finite and > 0": math.isfinite(self.tem_frequency)
+            and self.tem_frequency > 0,
             "device cpu, cuda[:K] or auto": self.device in ("cpu", "auto")
             or self.device.split(":")[0] == "cuda",
             "checkpoint_every >= 1": self.checkpoint_every >= 1,
@@ -256,6 +261,7 @@ class Trainer:
         # On its device from the start: the optimiser, a restored state and the anchor follow it.
         self.policy = TEMPolicy(
             use_tem=config.use_tem,
+            tem_frequency=config.tem_frequency,
             hidden_dims=tuple(config.hidden_dims),
             cnn_channels=tuple(config.cnn_channels),
             feature_frame=config.feature_frame,

@@ -24,6 +24,7 @@ from asyncnav.errors import CheckpointError, OutsideTrainingWarning, PolicyFileE
 from asyncnav.models.policy import CNN_CHANNELS, TEMPolicy
 from asyncnav.recipes import FIG4_MODELS
 from asyncnav.spec import NAV_DEFAULTS, TRAINING_SENSOR
+from asyncnav.tem import TEM_FREQUENCY
 from asyncnav.vehicle import vehicle_record
 
 PRETRAINED = "pretrained"
@@ -97,6 +98,7 @@ def save_policy(
         {
             "model": policy.state_dict(),
             "use_tem": policy.use_tem,
+            "tem_frequency": policy.tem_frequency,
             "hidden_dims": hidden,
             "cnn_channels": list(policy.cnn.channels),
             "feature_frame": policy.feature_frame,
@@ -117,6 +119,7 @@ def export_policy(checkpoint: str | Path, out: str | Path) -> Path:
         {
             "model": state["model"],
             "use_tem": cfg["use_tem"],
+            "tem_frequency": cfg.get("tem_frequency", TEM_FREQUENCY),
             "hidden_dims": list(cfg["hidden_dims"]),
             "cnn_channels": list(cfg.get("cnn_channels", CNN_CHANNELS)),
             "feature_frame": cfg.get("feature_frame", "body"),
@@ -233,10 +236,11 @@ def load_policy(source: str | Path = PRETRAINED) -> TEMPolicy:
     path, state = _read(source)
     arch = state["config"] if "config" in state else state  # a training checkpoint or a policy
     try:
-        # A file that names no CNN widths or feature frame holds the default widths and
-        # body-frame features.
+        # A file that names no CNN widths, feature frame or TEM frequency holds the default
+        # widths, body-frame features and the paper's TEM.
         policy = TEMPolicy(
             use_tem=bool(arch["use_tem"]),
+            tem_frequency=float(arch.get("tem_frequency", TEM_FREQUENCY)),
             hidden_dims=tuple(arch["hidden_dims"]),
             cnn_channels=tuple(arch.get("cnn_channels", CNN_CHANNELS)),
             feature_frame=arch.get("feature_frame", "body"),
@@ -256,7 +260,7 @@ def load_weights_into(policy: TEMPolicy, source: str | Path) -> None:
     ValueError, naming what differs, unless both read their inputs the same way and have the
     same layers."""
     other = load_policy(source)
-    for name in ("use_tem", "feature_frame"):
+    for name in ("use_tem", "feature_frame", "tem_frequency"):
         if getattr(other, name) != getattr(policy, name):
             raise ValueError(
                 f"init_policy {source} has {name}={getattr(other, name)!r}, the run "

@@ -13,7 +13,7 @@ from torch.distributions import Beta
 
 from asyncnav.geometry import heading_matrix_torch, quaternion_matrix_torch
 from asyncnav.spec import DEFAULT_GRID, IMAGE_SHAPE, STATE, STATE_DIM
-from asyncnav.tem import AOI_RESOLUTION_S, TEM_DIM
+from asyncnav.tem import AOI_RESOLUTION_S, TEM_DIM, TEM_FREQUENCY, check_frequency
 
 #: Channel widths of the CNN's three convolutions (the small, PPO-friendly default).
 CNN_CHANNELS = (8, 16, 32)
@@ -56,9 +56,12 @@ class ELU(nn.Module):
         return _exp_elu(x)
 
 
-def temporal_encoding_torch(aoi: torch.Tensor) -> torch.Tensor:
-    """:func:`asyncnav.temporal_encoding` in torch: aoi (..., ) seconds -> (..., 4)."""
+def temporal_encoding_torch(aoi: torch.Tensor, frequency: float = TEM_FREQUENCY) -> torch.Tensor:
+    """:func:`asyncnav.temporal_encoding` in torch: aoi (..., ) seconds -> (..., 4), at phase
+    rate ``frequency`` rad/s (the paper's 1)."""
     t = torch.round(aoi / AOI_RESOLUTION_S) * AOI_RESOLUTION_S
+    if frequency != TEM_FREQUENCY:
+        t = frequency * t
     return torch.stack([torch.sin(t), torch.cos(t), torch.sin(t / 100), torch.cos(t / 100)], -1)
 
 
@@ -244,6 +247,7 @@ class TEMPolicy(nn.Module):
     a_prev (3), v_des (1)] = 17, the env's layout (:data:`asyncnav.spec.STATE`; see
     :func:`state_features`); aoi: (B,) or
     (B, 1) seconds. ``use_tem=False`` is the paper's ablation: the AoI is not an input at all.
+    ``tem_frequency`` (rad/s) is the TEM code's phase rate (:mod:`asyncnav.tem`; the paper's 1).
     """
 
     def __init__(
@@ -257,8 +261,10 @@ class TEMPolicy(nn.Module):
         r_max: float = DEFAULT_GRID.r_max,
         cnn_channels: tuple[int, int, int] = CNN_CHANNELS,
         feature_frame: str = "heading",
+        tem_frequency: float = TEM_FREQUENCY,
     ):
         super().__init__()
+        self.tem_frequency = check_frequency(tem_frequency)
         if feature_frame not in FEATURE_FRAMES:
             raise ValueError(
                 f"feature_frame must be one of {FEATURE_FRAMES}, got {feature_frame!r}"
@@ -285,7 +291,8 @@ class TEMPolicy(nn.Module):
             raise ValueError(f"state must be (B, {self.state_dim}), got {tuple(state.shape)}")
         parts = [z, state_features(state, self.feature_frame)]
         if self.use_tem:
-            parts.append(temporal_encoding_torch(aoi.reshape(-1)).to(z.dtype))
+            code = temporal_encoding_torch(aoi.reshape(-1), self.tem_frequency)
+            parts.append(code.to(z.dtype))
         return self.trunk(torch.cat(parts, dim=-1))
 
     def forward(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -59,6 +60,8 @@ class ImitationConfig:
     #: A policy file whose weights start the student (for example an ideal-timing student).
     init_policy: str | None = None
     use_tem: bool = True
+    #: The TEM code's phase rate, rad/s (asyncnav.tem; the paper's 1).
+    tem_frequency: float = 1.0
     hidden_dims: tuple[int, ...] = (256, 256)
     cnn_channels: tuple[int, int, int] = CNN_CHANNELS
     #: Frame of the goal offset and velocity the network sees (models.policy.FEATURE_FRAMES).
@@ -97,6 +100,8 @@ class ImitationConfig:
             "batch_size >= 1": self.batch_size >= 1,
             "learning_rate > 0": self.learning_rate > 0,
             "mode_loss_weight >= 0": self.mode_loss_weight >= 0,
+            "tem_frequency finite and > 0": math.isfinite(self.tem_frequency)
+            and self.tem_frequency > 0,
             "action_noise >= 0": self.action_noise >= 0,
             "0 <= noise_correlation < 1": 0 <= self.noise_correlation < 1,
             "noise_reference_speed None or > 0": (

@@ -88,6 +88,7 @@ def make_student(config: ImitationConfig) -> TEMPolicy:
     """The untrained student of ``config`` (or the weights of ``config.init_policy``)."""
     policy = TEMPolicy(
         use_tem=config.use_tem,
+        tem_frequency=config.tem_frequency,
         hidden_dims=tuple(config.hidden_dims),
         cnn_channels=tuple(config.cnn_channels),
         feature_frame=config.feature_frame,
