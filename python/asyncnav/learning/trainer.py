@@ -36,6 +36,7 @@ from asyncnav.learning.ppo import PPOConfig, PPOLearner
 from asyncnav.learning.rollout import EpisodeLog, RolloutCollector
 from asyncnav.models.policy import CNN_CHANNELS, TEMPolicy
 from asyncnav.spec import NAV_DEFAULTS, REWARD_TERM_NAMES
+from asyncnav.tem import TEM_FREQUENCY
 
 #: The paper's curriculum: stage I synchronous with ideal perception, stage II asynchronous.
 STAGES = ("ideal", "async")
@@ -115,7 +116,7 @@ class TrainConfig:
     stage_timings: tuple[str, str] = STAGES
     use_tem: bool = True
     #: The TEM code's phase rate, rad/s (asyncnav.tem; the paper's 1).
-    tem_frequency: float = 1.0
+    tem_frequency: float = TEM_FREQUENCY
     hidden_dims: tuple[int, ...] = (256, 256)
     cnn_channels: tuple[int, int, int] = CNN_CHANNELS
     #: Frame of the goal offset and velocity the network sees (models.policy.FEATURE_FRAMES).

@@ -60,7 +60,7 @@ def temporal_encoding_torch(aoi: torch.Tensor, frequency: float = TEM_FREQUENCY)
     """:func:`asyncnav.temporal_encoding` in torch: aoi (..., ) seconds -> (..., 4), at phase
     rate ``frequency`` rad/s (the paper's 1)."""
     t = torch.round(aoi / AOI_RESOLUTION_S) * AOI_RESOLUTION_S
-    if frequency != TEM_FREQUENCY:
+    if frequency != TEM_FREQUENCY:  # the paper's code is left unscaled, bit for bit as before
         t = frequency * t
     return torch.stack([torch.sin(t), torch.cos(t), torch.sin(t / 100), torch.cos(t / 100)], -1)
 

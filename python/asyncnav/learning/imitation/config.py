@@ -8,6 +8,7 @@ from typing import Any
 
 from asyncnav.learning.config_files import config_from_dict
 from asyncnav.models.policy import CNN_CHANNELS
+from asyncnav.tem import TEM_FREQUENCY
 
 
 @dataclass
@@ -61,7 +62,7 @@ class ImitationConfig:
     init_policy: str | None = None
     use_tem: bool = True
     #: The TEM code's phase rate, rad/s (asyncnav.tem; the paper's 1).
-    tem_frequency: float = 1.0
+    tem_frequency: float = TEM_FREQUENCY
     hidden_dims: tuple[int, ...] = (256, 256)
     cnn_channels: tuple[int, int, int] = CNN_CHANNELS
     #: Frame of the goal offset and velocity the network sees (models.policy.FEATURE_FRAMES).
