@@ -695,3 +695,14 @@ def test_a_sync_run_counts_its_budget_in_control_ticks():
         assert env.step_dt == pytest.approx(ticks * env.batch.control_dt)
         assert control_ticks_per_step({"timing": timing}) == ticks
     assert control_ticks_per_step({"timing": "sync", "perception_hz": 20.0}) == 5
+
+
+def test_the_student_has_the_tem_frequency_its_config_names(tmp_path):
+    from asyncnav.learning.imitation.fit import make_student
+
+    assert make_student(ImitationConfig(hidden_dims=(16,), tem_frequency=10.0)).tem_frequency == 10
+    paper = save_policy(TEMPolicy(hidden_dims=(16,)), tmp_path / "p.pt", trained_env_steps=1)
+    with pytest.raises(ValueError, match="tem_frequency"):
+        make_student(ImitationConfig(hidden_dims=(16,), tem_frequency=10.0, init_policy=str(paper)))
+    with pytest.raises(ValueError, match="tem_frequency"):
+        ImitationConfig(tem_frequency=-1.0).validate()

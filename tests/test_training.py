@@ -482,6 +482,19 @@ def test_a_stage_without_the_tem_shows_the_network_a_fresh_frames_code(tmp_path)
         tiny_config(tmp_path / "b", use_tem=False, stages=[{**stages[1], "use_tem": True}])
 
 
+def test_a_run_trains_and_saves_the_tem_frequency_its_config_names(tmp_path):
+    from asyncnav.models.io import export_policy, load_policy
+
+    trainer = Trainer(tiny_config(tmp_path, tem_frequency=10.0), log=False)
+    assert trainer.policy.tem_frequency == 10.0
+    trainer.run(progress=False, max_updates=1)
+    checkpoint = tmp_path / "run" / "checkpoint.pt"
+    assert load_policy(checkpoint).tem_frequency == 10.0
+    assert load_policy(export_policy(checkpoint, tmp_path / "p.pt")).tem_frequency == 10.0
+    with pytest.raises(ValueError, match="tem_frequency"):
+        tiny_config(tmp_path / "b", tem_frequency=0.0)
+
+
 def test_the_learner_device_resolves_and_refuses_a_missing_gpu(tmp_path, monkeypatch):
     from asyncnav.learning.trainer import resolve_device
 
