@@ -133,6 +133,12 @@ def test_loading_refuses_a_changed_graph_or_metadata(exported, tmp_path):
     (copy / "policy.json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match="another pillar grid"):
         OnnxPolicy(copy)
+    meta["pillar_grid"]["n_theta"] = 60
+    for bad in (0.0, "fast", None):
+        meta["tem"]["frequency_rad_s"] = bad
+        (copy / "policy.json").write_text(json.dumps(meta))
+        with pytest.raises(ValueError, match="TEM frequency"):
+            OnnxPolicy(copy)
     (copy / "policy.json").unlink()
     with pytest.raises(FileNotFoundError, match="interrupted export"):
         OnnxPolicy(copy)

@@ -23,7 +23,10 @@ TEM_FREQUENCY = 1.0
 
 def check_frequency(frequency: float) -> float:
     """``frequency`` as a float; ValueError unless it is finite and > 0 (rad/s)."""
-    w = float(frequency)
+    try:
+        w = float(frequency)
+    except (TypeError, ValueError):
+        w = float("nan")
     if not (np.isfinite(w) and w > 0):
         raise ValueError(f"the TEM frequency must be finite and > 0 rad/s, got {frequency}")
     return w

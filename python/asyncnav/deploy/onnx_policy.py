@@ -9,7 +9,7 @@ import numpy as np
 
 from asyncnav.deploy.export import read_metadata
 from asyncnav.deploy.onnx_deps import require_onnx
-from asyncnav.tem import TEM_FREQUENCY, temporal_encoding
+from asyncnav.tem import TEM_FREQUENCY, check_frequency, temporal_encoding
 
 
 class OnnxPolicy:
@@ -42,7 +42,9 @@ class OnnxPolicy:
             self.graphs[role] = runner
         self.use_tem = bool(self.metadata["tem"]["used"])
         # Exports that name no frequency used the paper's code.
-        self.tem_frequency = float(self.metadata["tem"].get("frequency_rad_s", TEM_FREQUENCY))
+        self.tem_frequency = check_frequency(
+            self.metadata["tem"].get("frequency_rad_s", TEM_FREQUENCY)
+        )
         self.image_shape = tuple(self.metadata["graphs"]["perception"]["inputs"]["image"][1:])
         self.feature_dim = int(self.metadata["graphs"]["perception"]["outputs"]["z"][1])
 
