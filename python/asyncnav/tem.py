@@ -21,15 +21,20 @@ TEM_DIM = 4
 TEM_FREQUENCY = 1.0
 
 
-def check_frequency(frequency: float) -> float:
-    """``frequency`` as a float; ValueError unless it is finite and > 0 (rad/s)."""
+def is_frequency(frequency: object) -> bool:
+    """Whether ``frequency`` is a usable TEM phase rate: a finite number > 0 (rad/s)."""
     try:
-        w = float(frequency)
+        w = float(frequency)  # type: ignore[arg-type]
     except (TypeError, ValueError):
-        w = float("nan")
-    if not (np.isfinite(w) and w > 0):
+        return False
+    return bool(np.isfinite(w) and w > 0)
+
+
+def check_frequency(frequency: float) -> float:
+    """``frequency`` as a float; ValueError unless it :func:`is_frequency`."""
+    if not is_frequency(frequency):
         raise ValueError(f"the TEM frequency must be finite and > 0 rad/s, got {frequency}")
-    return w
+    return float(frequency)
 
 
 def temporal_encoding(

@@ -68,7 +68,7 @@ def aoi_sensitivity(
     policy.eval()
     z = torch.zeros(num_envs, policy.cnn.feature_dim)
     flown = np.zeros((steps, num_envs, policy.actor.action_dim))
-    changes = {a: np.zeros_like(flown) for a in ages}
+    change_sums = {a: np.zeros(policy.actor.action_dim) for a in ages}
     true_aoi = np.zeros((steps, num_envs))
     try:
         obs, _ = env.reset(seed=seed)
@@ -82,7 +82,7 @@ def aoi_sensitivity(
             true_aoi[step] = obs["aoi"][:, 0]
             for age in ages:
                 probe = policy.mode_action(z, state, torch.full_like(aoi, age))
-                changes[age][step] = np.abs(probe.numpy() - flown[step])
+                change_sums[age] += np.abs(probe.numpy() - flown[step]).sum(axis=0)
             obs, *_ = env.step(action.numpy())
             fresh = frame_is_new(env, num_envs)
     finally:
@@ -95,5 +95,5 @@ def aoi_sensitivity(
         "action_std": flown.reshape(-1, policy.actor.action_dim).std(axis=0).tolist(),
     }
     for age in ages:
-        result[str(age)] = changes[age].reshape(-1, policy.actor.action_dim).mean(axis=0).tolist()
+        result[str(age)] = (change_sums[age] / true_aoi.size).tolist()
     return result

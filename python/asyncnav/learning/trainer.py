@@ -16,7 +16,6 @@ from __future__ import annotations
 import copy
 import importlib.util
 import json
-import math
 import os
 import time
 from collections import deque
@@ -36,7 +35,7 @@ from asyncnav.learning.ppo import PPOConfig, PPOLearner
 from asyncnav.learning.rollout import EpisodeLog, RolloutCollector
 from asyncnav.models.policy import CNN_CHANNELS, TEMPolicy
 from asyncnav.spec import NAV_DEFAULTS, REWARD_TERM_NAMES
-from asyncnav.tem import TEM_FREQUENCY
+from asyncnav.tem import TEM_FREQUENCY, is_frequency
 
 #: The paper's curriculum: stage I synchronous with ideal perception, stage II asynchronous.
 STAGES = ("ideal", "async")
@@ -186,8 +185,7 @@ class TrainConfig:
             "perception_hz > 0": self.perception_hz > 0,
             "torch_threads >= 1": self.torch_threads is None or self.torch_threads >= 1,
             "sim_threads >= 1": self.sim_threads is None or self.sim_threads >= 1,
-            "tem_frequency finite and > 0": math.isfinite(self.tem_frequency)
-            and self.tem_frequency > 0,
+            "tem_frequency finite and > 0": is_frequency(self.tem_frequency),
             "device cpu, cuda[:K] or auto": self.device in ("cpu", "auto")
             or self.device.split(":")[0] == "cuda",
             "checkpoint_every >= 1": self.checkpoint_every >= 1,

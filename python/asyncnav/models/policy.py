@@ -59,9 +59,7 @@ class ELU(nn.Module):
 def temporal_encoding_torch(aoi: torch.Tensor, frequency: float = TEM_FREQUENCY) -> torch.Tensor:
     """:func:`asyncnav.temporal_encoding` in torch: aoi (..., ) seconds -> (..., 4), at phase
     rate ``frequency`` rad/s (the paper's 1)."""
-    t = torch.round(aoi / AOI_RESOLUTION_S) * AOI_RESOLUTION_S
-    if frequency != TEM_FREQUENCY:  # the paper's code is left unscaled, bit for bit as before
-        t = frequency * t
+    t = frequency * (torch.round(aoi / AOI_RESOLUTION_S) * AOI_RESOLUTION_S)
     return torch.stack([torch.sin(t), torch.cos(t), torch.sin(t / 100), torch.cos(t / 100)], -1)
 
 

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 from asyncnav.learning.config_files import config_from_dict
 from asyncnav.models.policy import CNN_CHANNELS
-from asyncnav.tem import TEM_FREQUENCY
+from asyncnav.tem import TEM_FREQUENCY, is_frequency
 
 
 @dataclass
@@ -101,8 +100,7 @@ class ImitationConfig:
             "batch_size >= 1": self.batch_size >= 1,
             "learning_rate > 0": self.learning_rate > 0,
             "mode_loss_weight >= 0": self.mode_loss_weight >= 0,
-            "tem_frequency finite and > 0": math.isfinite(self.tem_frequency)
-            and self.tem_frequency > 0,
+            "tem_frequency finite and > 0": is_frequency(self.tem_frequency),
             "action_noise >= 0": self.action_noise >= 0,
             "0 <= noise_correlation < 1": 0 <= self.noise_correlation < 1,
             "noise_reference_speed None or > 0": (
