@@ -1,18 +1,23 @@
 """The student-against-teacher disagreement on the student's own flights, against pilots whose
-gap to the planner is known exactly and against a recomputation from the recorded actions."""
+gap to the planner is known exactly and against a recomputation from the recorded actions;
+the clearance test's rejections of a pilot's commands, against the numpy shield."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 import torch
+from shield_reference import shield_filter
 
 from asyncnav.envs.nav import ForestNavVectorEnv
+from asyncnav.evaluation import shield_rejections
 from asyncnav.evaluation.diagnostics import disagreement
 from asyncnav.models import TEMPolicy
 from asyncnav.pilots import ForestPlanner
+from asyncnav.safety import SafetyShield
 
 CONTROL_DT = 0.01  # s: ForestNav's 100 Hz control
 THRESHOLD, BEFORE_COLLISION_S = 0.3, 0.5  # disagreement's defaults
@@ -289,3 +294,34 @@ def test_a_scripted_pilot_takes_no_fixed_aoi():
 
     with pytest.raises(ValueError, match="no TEM"):
         make_pilot("gap", fixed_aoi=0.0)
+
+
+def test_shield_rejections_match_the_numpy_shield_on_the_flown_commands():
+    """Every tested command of a fast, jittery pilot, recorded and tested again by the numpy
+    shield at each horizon: the same shares; a longer path never rejects fewer."""
+    horizons = (0.2, 0.4, 0.8)
+    pilot = _Recorder(_Jittery(seed=5, forward=0.5, noise=0.3))
+    result = shield_rejections(
+        pilot, horizons=horizons, num_envs=4, steps=80, density=0.3, speed=4.0, seed=11
+    )
+    assert result["steps"] == 320
+    env = ForestNavVectorEnv(4, seed=11, density=0.3, v_des=(4.0, 4.0))
+    width = float(env.batch.flight_half_width)
+    env.close()
+    want = {}
+    for h in horizons:
+        shield = dataclasses.replace(SafetyShield(), radius=0.4, horizon=h, half_width=width)
+        rejected = [
+            shield_filter(shield, a, o["image"], o["state"], o["aoi"])[1]
+            for o, a in zip(pilot.obs, pilot.actions, strict=True)
+        ]
+        want[h] = float(np.mean(rejected))
+    assert result["rejected_fraction"] == pytest.approx(want, abs=1e-12)
+    shares = [want[h] for h in horizons]
+    assert shares == sorted(shares) and 0 < shares[0] < shares[-1] < 1
+
+
+def test_shield_rejections_refuses_bad_horizons_and_radii():
+    for kwargs in ({"horizons": ()}, {"horizons": (0.0,)}, {"radius": -0.1}):
+        with pytest.raises(ValueError, match="horizons > 0 s and a radius > 0 m"):
+            shield_rejections(ForestPlanner(), num_envs=1, steps=1, **kwargs)

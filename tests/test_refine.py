@@ -12,6 +12,7 @@ from test_safety import observation, put_return
 
 from asyncnav.learning.refine import (
     RefineConfig,
+    barrier_shield,
     clearance_penalty,
     collect_states,
     fine_tune,
@@ -21,6 +22,7 @@ from asyncnav.learning.refine import (
 )
 from asyncnav.models.io import load_policy
 from asyncnav.safety import SafetyShield
+from asyncnav.spec import V_MAX
 
 # Two async-only rounds, then one with ideal flights too, each fitted on its own and the
 # previous round's states: every path of the loop runs.
@@ -78,6 +80,31 @@ def test_a_backward_command_and_a_path_behind_the_vehicle_are_penalised_in_an_em
     # relu(-a_x)^2 plus the rear wall: the path ends about 0.6 m behind the start.
     assert backward.item() > 0.2**2
     assert clearance_penalty(shield, torch.tensor([[0.2, 0.0, 0.0]]), image, state, aoi).item() == 0
+
+
+def test_the_barrier_checks_the_configs_horizon_of_path():
+    """At 4 m/s toward a return 2.6 m dead ahead: 0.8 s of path reach it, 0.4 s stop 1 m short."""
+    image, state, aoi = (torch.from_numpy(x) for x in observation(1, speed=4.0))
+    put_return(image.numpy(), 0.0, 2.6)
+    forward = torch.tensor([[4.0 / V_MAX[0], 0.0, 0.0]])
+    long, short = RefineConfig(), RefineConfig(barrier_horizon=0.4)
+    assert barrier_shield(long).horizon == SafetyShield().horizon == 0.8
+    assert barrier_shield(short).horizon == 0.4
+    assert barrier_shield(short).radius == short.barrier_radius
+    reach = path_clearance(
+        barrier_shield(long, SafetyShield(half_width=None)), forward, image, state, aoi
+    )
+    stop = path_clearance(
+        barrier_shield(short, SafetyShield(half_width=None)), forward, image, state, aoi
+    )
+    assert reach.item() < 0.1 and stop.item() == pytest.approx(2.6 - 0.4 * 4.0, abs=0.05)
+    penalty = [
+        clearance_penalty(
+            barrier_shield(c, SafetyShield(half_width=None)), forward, image, state, aoi
+        )
+        for c in (long, short)
+    ]
+    assert penalty[0].item() > 0.1 and penalty[1].item() == 0.0
 
 
 def test_fine_tune_lowers_the_penalty_on_scenes_with_a_return_ahead():
@@ -185,6 +212,8 @@ def test_refine_config_refuses_bad_values():
         RefineConfig(ideal_rounds=-1)
     with pytest.raises(ValueError, match="goal_zone"):
         RefineConfig(goal_zone=0.0)
+    with pytest.raises(ValueError, match="barrier_horizon"):
+        RefineConfig(barrier_horizon=0.0)
     assert RefineConfig(rounds=1, num_envs=2, steps=10).env_steps() == 2 * 2 * 10  # one ideal
     assert TINY.env_steps() == 4 * 2 * 60
     with pytest.raises(ValueError, match="pool_rounds"):

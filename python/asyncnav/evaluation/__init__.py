@@ -5,6 +5,8 @@
   (:class:`TrialResults`), on local processes or a Ray cluster (:mod:`.parallel`);
 - :func:`disagreement` (:mod:`.diagnostics`): a student's action gaps to a teacher on the
   student's own flights;
+- :func:`shield_rejections` (:mod:`.clearance`): how often a clearance test (the shield's,
+  the refinement barrier's) rejects a pilot's own commands;
 - :func:`aoi_sensitivity` (:mod:`.tem_use`): how much a policy's actions move when its TEM
   is fed another age than the frame's;
 - :func:`fly` and :func:`flights_picture` (:mod:`.flights`): single episodes and their
@@ -14,6 +16,7 @@ Each takes a :class:`~asyncnav.pilots.Pilot` (or a TEMPolicy or a scripted pilot
 :func:`~asyncnav.pilots.as_pilot`).
 """
 
+from asyncnav.evaluation.clearance import shield_rejections
 from asyncnav.evaluation.diagnostics import disagreement
 from asyncnav.evaluation.evaluate import evaluate, evaluate_trials, make_eval_env
 from asyncnav.evaluation.flights import flights_picture, fly
@@ -38,4 +41,5 @@ __all__ = [
     "flights_picture",
     "fly",
     "make_eval_env",
+    "shield_rejections",
 ]

@@ -183,6 +183,11 @@ class RefineConfig:
     batch_size: int = 256
     barrier_weight: float = 300.0
     barrier_radius: float = 0.4
+    #: Seconds of the constant-command path the barrier checks (None: the shield's 0.8 s).
+    #: The policy acts again every 10 ms, so a long path forbids what the vehicle can fly: at
+    #: 4 m/s the oracle's own commands break a 0.8 s barrier on 23-26 % of its steps (0.4 s:
+    #: 0.8-1.4 %; 2.5 m/s: 0.7 % at 0.8 s), and a student held to it learns to slow.
+    barrier_horizon: float | None = None
     #: Share of each batch drawn from states where the anchor's own mode breaks the barrier.
     unsafe_fraction: float = 0.3
     #: Within goal_zone m of the goal the student's mode pays goal_weight * relu(goal_speed -
@@ -210,10 +215,13 @@ class RefineConfig:
             bad.append("goal_weight, goal_zone, goal_speed")
         if self.timing not in ("async", "ideal", "sync"):
             bad.append("timing (async, ideal or sync)")
+        if self.barrier_horizon is not None and not self.barrier_horizon > 0:
+            bad.append("barrier_horizon")
         if bad or not 0.0 <= self.unsafe_fraction < 1.0 or self.learning_rate <= 0:
             raise ValueError(
                 f"RefineConfig: {', '.join(bad) or 'values'} out of range (counts >= 1, "
                 "ideal_rounds >= 0, 0 <= unsafe_fraction < 1, learning_rate > 0, "
+                "barrier_horizon > 0 or None, "
                 f"goal_weight >= 0, goal_zone > 0, goal_speed >= 0); got {self}"
             )
 
@@ -274,7 +282,7 @@ def anchor_targets(
 ) -> AnchorTargets:
     """The anchor's targets on ``data`` (image, state, aoi arrays). The anchor never changes,
     so :func:`refine` computes them once per round's states rather than once per fine-tune."""
-    barrier = _barrier(shield, config)
+    barrier = barrier_shield(config, shield)
     alpha, beta, unsafe = [], [], []
     with torch.no_grad():
         for i in range(0, len(data["aoi"]), 4096):
@@ -289,8 +297,13 @@ def anchor_targets(
     return AnchorTargets(torch.cat(alpha), torch.cat(beta), torch.cat(unsafe).numpy())
 
 
-def _barrier(shield: SafetyShield | None, config: RefineConfig) -> SafetyShield:
-    return dataclasses.replace(shield or SafetyShield(), radius=config.barrier_radius)
+def barrier_shield(config: RefineConfig, shield: SafetyShield | None = None) -> SafetyShield:
+    """The shield (``shield``, None: the default one) whose test the barrier smooths, at
+    ``config``'s radius and horizon."""
+    barrier = dataclasses.replace(shield or SafetyShield(), radius=config.barrier_radius)
+    if config.barrier_horizon is not None:
+        barrier = dataclasses.replace(barrier, horizon=config.barrier_horizon)
+    return barrier
 
 
 def fine_tune(
@@ -309,7 +322,7 @@ def fine_tune(
     goal_penalty(policy's mode); AdamW with the learning rate decayed to zero on a cosine.
     Non-finite losses are skipped. Returns the mean KL and penalties of every 500 steps.
     ``targets``: the anchor's on ``data``, when already computed (:func:`anchor_targets`)."""
-    barrier = _barrier(shield, config)
+    barrier = barrier_shield(config, shield)
     if targets is None:
         targets = anchor_targets(anchor, data, config, shield)
     alpha, beta, unsafe = targets
