@@ -4,6 +4,8 @@ and Ray tasks that give the in-process result, and failures that reach the calle
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -53,6 +55,30 @@ def test_trial_records_are_the_envs_own_episode_summaries():
     rates = [summary[f"{n}_rate"] for n in ("success", "collision", "limit", "timeout")]
     assert sum(rates) == pytest.approx(1.0)
     assert summary["success_rate"] == np.mean(results.outcome == Outcome.GOAL)
+    reached = [first[k][1] for k in range(12) if first[k][0] == Outcome.GOAL]
+    if reached:
+        assert summary["success_speed"] == pytest.approx(np.mean(reached), rel=1e-6)
+    else:
+        assert summary["success_speed"] is None
+
+
+def test_the_successes_speed_averages_only_the_trials_that_reached_the_goal():
+    def results(outcomes, speeds):
+        n = len(outcomes)
+        return TrialResults(
+            trial=np.arange(n),
+            outcome=np.array([int(o) for o in outcomes]),
+            mean_speed=np.array(speeds, float),
+            **{k: np.zeros(n) for k in ("mean_aoi", "path_length", "duration")},
+        )
+
+    mixed = results(
+        [Outcome.GOAL, Outcome.TIMEOUT, Outcome.GOAL, Outcome.COLLISION], [2, 0.5, 3, 1]
+    )
+    assert mixed.success_speed == 2.5 and mixed.summary()["success_speed"] == 2.5
+    assert mixed.summary()["mean_speed"] == pytest.approx(1.625)
+    none = results([Outcome.TIMEOUT, Outcome.COLLISION], [0.5, 1.0])
+    assert math.isnan(none.success_speed) and none.summary()["success_speed"] is None
 
 
 def test_the_trials_are_dealt_evenly_and_every_trial_is_flown_once():

@@ -119,6 +119,10 @@ def test_table1_cells_match_evaluate_and_are_reused_only_for_the_same_run(tmp_pa
         got = by[(label, hz)]
         assert got["success"] == pytest.approx(expected["success_rate"]), (label, hz)
         assert got["mean_speed"] == pytest.approx(expected["mean_speed"]), (label, hz)
+        if expected["success_speed"] is None:
+            assert math.isnan(got["success_speed"]), (label, hz)
+        else:
+            assert got["success_speed"] == pytest.approx(expected["success_speed"]), (label, hz)
         assert got["success_low"] <= got["success"] <= got["success_high"]
         assert got["seed"] == 3 and got["lidar"] == "grid" and got["trials"] == 6
     loss = {t["model"]: t for t in data["performance_loss"]}

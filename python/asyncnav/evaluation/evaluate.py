@@ -127,7 +127,7 @@ def evaluate(
     ray_address: str | None = None,
     progress: bool | None = False,
     **env_kwargs: Any,
-) -> dict[str, float | int]:
+) -> dict[str, float | int | None]:
     """Fly ``trials`` episodes with ``policy``: a :class:`~asyncnav.pilots.Pilot`, or anything
     :func:`~asyncnav.pilots.as_pilot` adapts (a TEMPolicy flies its Beta's mode unless not
     ``deterministic``; a scripted pilot with ``act_in``). ``deterministic`` applies only to a
@@ -135,7 +135,8 @@ def evaluate(
     was built.
 
     Returns success_rate, collision_rate, timeout_rate (limit violations count as neither and
-    are reported as limit_rate), mean_speed (m/s, over all episodes), mean_aoi (s) and trials.
+    are reported as limit_rate), mean_speed (m/s, over all episodes), success_speed (m/s, over
+    the successful ones; None when none succeeded), mean_aoi (s) and trials.
     With a ``shield`` (or a :class:`~asyncnav.pilots.ShieldedPilot` as ``policy``) every action
     passes through the shield first, and shield_rate is the fraction of the scored control
     steps whose action it changed; a ShieldedPilot together with a ``shield`` is a ValueError

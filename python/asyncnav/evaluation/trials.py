@@ -10,6 +10,7 @@ others until the last trials are under way.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -52,16 +53,27 @@ class TrialResults:
         """The fraction of trials that ended with ``outcome``."""
         return self.count(outcome) / max(self.trials, 1)
 
-    def summary(self, shielded: bool = False) -> dict[str, float | int]:
+    @property
+    def success_speed(self) -> float:
+        """Mean speed (m/s) of the trials that reached the goal; nan when none did. Beside
+        ``mean_speed`` over all trials, it is the speed the successes were bought at: slow,
+        stalled flights end as timeouts and pull the mean over all trials down."""
+        reached = self.outcome == int(Outcome.GOAL)
+        return float(np.mean(self.mean_speed[reached])) if reached.any() else math.nan
+
+    def summary(self, shielded: bool = False) -> dict[str, float | int | None]:
         """success_rate, collision_rate, limit_rate, timeout_rate, mean_speed (m/s, over all
-        trials), mean_aoi (s), trials; with ``shielded``, shield_rate (the fraction of scored
-        control steps whose action the shield changed)."""
-        result: dict[str, float | int] = {
+        trials), success_speed (m/s, over the successful trials; None when none succeeded),
+        mean_aoi (s), trials; with ``shielded``, shield_rate (the fraction of scored control
+        steps whose action the shield changed)."""
+        success_speed = self.success_speed
+        result: dict[str, float | int | None] = {
             "success_rate": self.rate(Outcome.GOAL),
             "collision_rate": self.rate(Outcome.COLLISION),
             "limit_rate": self.rate(Outcome.LIMIT),
             "timeout_rate": self.rate(Outcome.TIMEOUT),
             "mean_speed": float(np.mean(self.mean_speed)),
+            "success_speed": None if math.isnan(success_speed) else success_speed,
             "mean_aoi": float(np.mean(self.mean_aoi)),
             "trials": self.trials,
         }

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import io
 import itertools
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -48,6 +49,7 @@ COLUMNS = (
     "mean_speed",
     "mean_speed_low",
     "mean_speed_high",
+    "success_speed",
     "mean_aoi",
     "seed",
     "lidar",
@@ -66,7 +68,8 @@ _OUTCOMES = (
 
 def row(record: dict) -> dict:
     """One results.csv row of a cell's record: rates with their Wilson intervals, the mean
-    speed (m/s) with its t interval, the mean AoI (s) and the provenance."""
+    speed (m/s) with its t interval, the successful trials' mean speed (m/s; nan when none),
+    the mean AoI (s) and the provenance."""
     p = record["provenance"]
     r = results_of(record)
     out = {
@@ -88,6 +91,7 @@ def row(record: dict) -> dict:
         "mean_speed": float(np.mean(r.mean_speed)),
         "mean_speed_low": low,
         "mean_speed_high": high,
+        "success_speed": r.success_speed,
         "mean_aoi": float(np.mean(r.mean_aoi)),
         "seed": p["seed"],
         "lidar": p["lidar"],
@@ -138,8 +142,9 @@ def significance(records: Sequence[dict], x: str | None) -> list[dict]:
 
 
 def performance_loss(rows: Sequence[dict]) -> list[dict]:
-    """Table I's rows: per model, success and mean speed at 100 Hz and at 10 Hz perception,
-    and the performance loss (100 Hz success - 10 Hz success, percentage points)."""
+    """Table I's rows: per model, success, mean speed and the successes' mean speed (nan where
+    a row has none) at 100 Hz and at 10 Hz perception, and the performance loss (100 Hz
+    success - 10 Hz success, percentage points)."""
     by_model: dict[str, dict[float, dict]] = {}
     for r in rows:
         by_model.setdefault(r["model"], {})[float(r["perception_hz"])] = r
@@ -159,6 +164,8 @@ def performance_loss(rows: Sequence[dict]) -> list[dict]:
                 "loss_points": 100 * (high["success"] - low["success"]),
                 "speed_high": high["mean_speed"],
                 "speed_low": low["mean_speed"],
+                "success_speed_high": high.get("success_speed", math.nan),
+                "success_speed_low": low.get("success_speed", math.nan),
                 "trials": low["trials"],
             }
         )
@@ -167,6 +174,10 @@ def performance_loss(rows: Sequence[dict]) -> list[dict]:
 
 def _pct(v: float) -> str:
     return f"{100 * v:.1f} %"
+
+
+def _speed(v: float) -> str:
+    return "-" if math.isnan(v) else f"{v:.2f}"
 
 
 def _ci(low: float, high: float) -> str:
@@ -187,22 +198,23 @@ def markdown(experiment: Experiment, rows: Sequence[dict], notes: Sequence[str])
     if experiment.x is None:
         lines += [
             "| model | success 100 Hz | success 10 Hz | performance loss | speed 100 Hz m/s "
-            "| speed 10 Hz m/s |",
-            "|---|---|---|---|---|---|",
+            "| speed 10 Hz m/s | successes' speed 100 / 10 Hz m/s |",
+            "|---|---|---|---|---|---|---|",
         ]
         for t in performance_loss(rows):
             name = oracle_marked(t["model"], t["oracle"], "*(oracle)*")
             lines.append(
                 f"| {name} | {_pct(t['success_high'])} {_ci(*t['success_high_ci'])} "
                 f"| {_pct(t['success_low'])} {_ci(*t['success_low_ci'])} "
-                f"| {t['loss_points']:.1f} pts | {t['speed_high']:.2f} | {t['speed_low']:.2f} |"
+                f"| {t['loss_points']:.1f} pts | {t['speed_high']:.2f} | {t['speed_low']:.2f} "
+                f"| {_speed(t['success_speed_high'])} / {_speed(t['success_speed_low'])} |"
             )
     else:
         unit = "m/s" if experiment.x == "speed" else "/m^2"
         lines += [
             f"| model | {experiment.x} {unit} | perception | success | collision | limit "
-            "| timeout | mean speed m/s | mean AoI ms |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "| timeout | mean speed m/s | successes' speed m/s | mean AoI ms |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for r in sorted(rows, key=lambda r: (r["model"], r[experiment.x])):
             name = oracle_marked(r["model"], r["oracle"], "*(oracle)*")
@@ -210,7 +222,8 @@ def markdown(experiment: Experiment, rows: Sequence[dict], notes: Sequence[str])
                 f"| {name} | {r[experiment.x]:g} | {r['perception_hz']:g} Hz {r['timing']} "
                 f"| {_pct(r['success'])} {_ci(r['success_low'], r['success_high'])} "
                 f"| {_pct(r['collision'])} | {_pct(r['limit'])} | {_pct(r['timeout'])} "
-                f"| {r['mean_speed']:.2f} | {1000 * r['mean_aoi']:.0f} |"
+                f"| {r['mean_speed']:.2f} | {_speed(r['success_speed'])} "
+                f"| {1000 * r['mean_aoi']:.0f} |"
             )
     if notes:
         lines.append("")
