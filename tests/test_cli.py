@@ -367,7 +367,7 @@ def test_recipe_runs_imitation_then_refinement_and_resumes_after_the_first(
     """`asyncnav recipe NAME` chains the two stages of a model's recipe; a run stopped after
     the imitation picks up at the refinement."""
     from asyncnav import recipes
-    from asyncnav.models.io import policy_provenance
+    from asyncnav.models.io import policy_provenance, policy_wall_time
 
     imitation = {
         "seed": 1,
@@ -400,6 +400,13 @@ def test_recipe_runs_imitation_then_refinement_and_resumes_after_the_first(
     steps, recipe = policy_provenance(out)
     assert "kinodynamic teacher" in recipe and "then refined" in recipe
     assert steps == policy_provenance(work / "imitated.pt")[0] + 2 * 20
+    # The wall time of each stage's sittings is kept in its work dir; the model's adds both.
+    ledger = {
+        s: json.loads((work / s / "wall_time.json").read_text())["seconds"]
+        for s in ("imitate", "refine")
+    }
+    assert policy_wall_time(work / "imitated.pt") == pytest.approx(ledger["imitate"], abs=0.5)
+    assert policy_wall_time(out) == pytest.approx(ledger["imitate"] + ledger["refine"], abs=0.5)
     # Stopped after the imitation: the refinement alone runs again, on the same student.
     out.unlink()
     imitated_before = (work / "imitated.pt").read_bytes()

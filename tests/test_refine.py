@@ -216,6 +216,9 @@ def test_refine_config_refuses_bad_values():
         RefineConfig(barrier_horizon=0.0)
     assert RefineConfig(rounds=1, num_envs=2, steps=10).env_steps() == 2 * 2 * 10  # one ideal
     assert TINY.env_steps() == 4 * 2 * 60
+    # A sync step is a decision of ten control ticks at 10 Hz; the ideal flights are ticks.
+    sync = RefineConfig(rounds=2, num_envs=2, steps=10, timing="sync", ideal_rounds=1)
+    assert sync.env_steps() == (2 * 10 + 1) * 2 * 10
     with pytest.raises(ValueError, match="pool_rounds"):
         RefineConfig(pool_rounds=0)
     with pytest.raises(ValueError, match="unknown refine config keys"):

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -456,6 +455,7 @@ def _imitate(args: argparse.Namespace) -> int:
 
     from asyncnav.learning.config_files import training_env
     from asyncnav.learning.imitation import ImitationConfig, imitate
+    from asyncnav.learning.work_dir import SittingClock
     from asyncnav.models.io import save_policy
 
     overrides = {
@@ -466,10 +466,8 @@ def _imitate(args: argparse.Namespace) -> int:
     }
     path = args.config or (args.recipe and str(recipe_path(args.recipe)))
     cfg = _config(ImitationConfig, path, overrides)
-    t0 = time.perf_counter()
-    policy, history = imitate(
-        cfg, log=lambda line: print(line, flush=True), work_dir=args.work_dir, ray_address=args.ray
-    )
+    clock = SittingClock(args.work_dir)
+    policy, history = imitate(cfg, log=_saving(clock), work_dir=args.work_dir, ray_address=args.ray)
     out = save_policy(
         policy,
         args.out,
@@ -477,8 +475,9 @@ def _imitate(args: argparse.Namespace) -> int:
         recipe=f"{cfg.method()} of the {cfg.teacher} teacher: "
         f"{json.dumps(dataclasses.asdict(cfg))}",
         env={**training_env(cfg.env), "timing": cfg.timing},
-        wall_time_s=time.perf_counter() - t0,
+        wall_time_s=clock.total(),
     )
+    clock.save()
     Path(out).with_suffix(".history.json").write_text(json.dumps(history, indent=1))
     print(f"policy: {out}")
     return 0
@@ -490,6 +489,7 @@ def _refine(args: argparse.Namespace) -> int:
 
     from asyncnav.learning.config_files import training_env
     from asyncnav.learning.refine import RefineConfig, refine
+    from asyncnav.learning.work_dir import SittingClock
     from asyncnav.models.io import load_policy, policy_provenance, policy_wall_time, save_policy
 
     overrides = {
@@ -501,13 +501,8 @@ def _refine(args: argparse.Namespace) -> int:
     }
     cfg = _config(RefineConfig, args.config, overrides)
     trained_steps, recipe = policy_provenance(args.policy)
-    started = time.perf_counter()
-    policy = refine(
-        load_policy(args.policy),
-        cfg,
-        log=lambda line: print(line, flush=True),
-        work_dir=args.work_dir,
-    )
+    clock = SittingClock(args.work_dir)
+    policy = refine(load_policy(args.policy), cfg, log=_saving(clock), work_dir=args.work_dir)
     settings = json.dumps(dataclasses.asdict(cfg))
     refined = f"refined on its own flights through a clearance barrier: {settings}"
     out = save_policy(
@@ -516,10 +511,23 @@ def _refine(args: argparse.Namespace) -> int:
         trained_env_steps=trained_steps + cfg.env_steps(),
         recipe=f"{recipe} | then {refined}" if recipe else refined,
         env={**training_env(cfg.env), "timing": cfg.timing, "v_des": cfg.v_des},
-        wall_time_s=_after(policy_wall_time(args.policy), time.perf_counter() - started),
+        wall_time_s=_after(policy_wall_time(args.policy), clock.total()),
     )
+    clock.save()
     print(f"policy: {out}")
     return 0
+
+
+def _saving(clock):
+    """A log callback that prints each line and records the run's wall time so far in its
+    work dir (:class:`~asyncnav.learning.work_dir.SittingClock`): a stopped sitting's time
+    counts up to its last line."""
+
+    def log(line: str) -> None:
+        print(line, flush=True)
+        clock.save()
+
+    return log
 
 
 def _after(earlier_s: float | None, this_s: float) -> float | None:

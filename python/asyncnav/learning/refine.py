@@ -41,7 +41,7 @@ import torch
 from torch.distributions import Beta, kl_divergence
 
 from asyncnav.checkpoint import load_checkpoint, save_checkpoint
-from asyncnav.envs.nav import ForestNavVectorEnv
+from asyncnav.envs.nav import ForestNavVectorEnv, control_ticks_per_step
 from asyncnav.files import write_atomically
 from asyncnav.geometry import quaternion_yaw_torch
 from asyncnav.learning.config_files import config_from_dict, training_env
@@ -197,8 +197,11 @@ class RefineConfig:
     goal_speed: float = 1.0
 
     def env_steps(self) -> int:
-        """Env steps the refinement flies, over all rounds and timings."""
-        return (self.rounds + min(self.ideal_rounds, self.rounds)) * self.num_envs * self.steps
+        """Env steps the refinement flies, over all rounds and timings, in control ticks (a sync
+        step is a decision of a perception period's ticks), as imitation counts them."""
+        ticks = control_ticks_per_step({**(self.env or {}), "timing": self.timing})
+        ideal = min(self.ideal_rounds, self.rounds)
+        return (self.rounds * ticks + ideal) * self.num_envs * self.steps
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RefineConfig:
