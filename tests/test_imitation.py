@@ -321,11 +321,8 @@ def test_the_four_models_refinements_differ_only_in_timing_and_fly_the_same_tick
     assert dataclasses.replace(sync, timing="async", steps=proposed.steps, ideal_rounds=4) == (
         proposed
     )
-
-    def control_ticks(c):  # a sync decision spans ten control ticks
-        return c.env_steps() * (10 if c.timing == "sync" else 1)
-
-    assert control_ticks(sync) == control_ticks(proposed)
+    # env_steps counts control ticks: a sync decision spans ten, so both fly the same budget.
+    assert sync.env_steps() == proposed.env_steps() == 8 * 256 * 4000 + 4 * 256 * 4000
 
 
 def test_a_privileged_teacher_sees_every_frame_while_the_async_student_flies():
