@@ -93,7 +93,7 @@ def _fly_to_a_late_frame(aoi: float, steps: int = 10):
     measured ``aoi`` s earlier. Returns the planner and the poses (position, yaw) per step."""
     start, goal = np.array([0.0, 0.0, 1.5]), np.array([20.0, 0.0, 1.5])
     env = _Env(_Batch(start, goal))
-    planner = MappingPlanner()
+    planner = MappingPlanner(fuse_interval_s=0.0)  # frames 0.04 s apart are fused
     poses = [(np.array([0.1 * k, 0.02 * k, 1.5]), 0.05 * k) for k in range(steps + 1)]
     empty = np.full(DEFAULT_GRID.shape, DEFAULT_GRID.r_max, np.float32)
     for k, (position, yaw) in enumerate(poses):
@@ -160,6 +160,27 @@ def test_rays_clear_the_cells_they_cross():
         planner.act(obs, env)
         left.append(len(_occupied_cells(planner)))
     assert left[0] > 0 and left[-1] == 0
+
+
+@pytest.mark.parametrize(("interval", "fused"), [(0.0, 4), (0.02, 2), (0.05, 1)])
+def test_frames_within_the_fusion_interval_are_not_fused(interval, fused):
+    # A hovering vehicle sees the same return in a new frame every 0.01 s step; each fused
+    # frame adds the hit's log-odds to its cell: four frames, or those 0.02 / 0.05 s apart.
+    start, goal = np.array([0.0, 0.0, 1.5]), np.array([20.0, 0.0, 1.5])
+    env = _Env(_Batch(start, goal))
+    planner = MappingPlanner(fuse_interval_s=interval)
+    image = np.full(DEFAULT_GRID.shape, DEFAULT_GRID.r_max, np.float32)
+    image[10, 30] = 4.0
+    obs = {
+        "image": image[None, None],
+        "state": _state(start, 0.0, goal)[None],
+        "aoi": np.zeros((1, 1), np.float32),
+    }
+    for _ in range(4):
+        planner.act(obs, env)
+    origin, _ = planner.occupancy(0)
+    (cell,) = _cells(np.array([_pixel_point(10, 30, 4.0, start, 0.0)]), origin, 0.1)
+    assert planner._maps[0].log_odds[cell] == pytest.approx(fused * planner.hit)
 
 
 def test_map_clearance_is_the_distance_to_the_nearest_occupied_centre():

@@ -28,9 +28,15 @@ world.
   Dijkstra over the whole grid (about 22 000 cells, ``asyncnav._core.grid_cost_to_go``) takes
   under 2 ms. Unknown space is free, as those planners assume; cells never seen cost nothing
   extra.
-- **Replanning** at each new frame, at most every ``replan_s`` (0.1 s: the 10 Hz of async
-  perception; with 100 Hz perception every frame is fused and the plan renewed at 10 Hz, since
-  one replan costs about as much as ten control steps of the simulator for 64 envs).
+- **Rates.** A frame is fused when it was measured at least ``fuse_interval_s`` (0.1 s) after
+  the last fused one, and the plan is renewed at each fusion, at most every ``replan_s``
+  (0.1 s). At the 10 Hz of async perception every frame is fused. With 100 Hz perception one
+  frame in ten is: the log-odds steps are per frame, so at 100 Hz the misses clear a cell
+  that a prism's edge hit in earlier frames ten times sooner, and the map loses the edges
+  (every frame fused: 85.5 % against 92.2 % on 256 selection worlds at Table I's setting;
+  91.4 % at 10 Hz).
+  The replanning cap also bounds the cost: one replan costs about as much as ten control
+  steps of the simulator for 64 envs.
 - **Tracking** at the control rate along the plan (:meth:`GridPathPlanner._act_one`): the
   heading-frame velocity command towards the path look_ahead_s ahead at the state's v_des,
   slower at low clearance, divided by v_max.
@@ -99,6 +105,7 @@ class _EnvMap:
     t: float = 0.0  # time of the latest observation since the episode's first, s
     plan: _Plan | None = None
     planned_at: float = -np.inf
+    fused_measured: float = -np.inf  # measurement time of the last fused frame, s
     stale: bool = True  # a frame was fused since the plan was made
 
 
@@ -123,6 +130,10 @@ class MappingPlanner(GridPathPlanner):
     hit: float = 0.85
     miss: float = -0.4
     log_odds_bounds: tuple[float, float] = (-2.0, 3.5)
+    #: Shortest time (s) between the measurements of two fused frames of an env; a frame
+    #: measured sooner after the last fused one is not fused (0 fuses every frame). The
+    #: log-odds steps are per frame, tuned at 10 Hz (module docstring: Rates).
+    fuse_interval_s: float = 0.1
     #: Seconds of pose history kept per env (frames older than this use its oldest pose).
     history_s: float = 0.5
     #: Shortest time between two replans of an env, s.
@@ -164,8 +175,14 @@ class MappingPlanner(GridPathPlanner):
             q = state[n, STATE.quaternion].copy()
             position = goal - quaternion_matrix(q) @ state[n, STATE.goal_offset]
             m.poses.append((m.t, position, q))
-            if new[n]:
-                self._fuse(m, images[n, 0], m.t - aoi[n])
+            measured = m.t - aoi[n]
+            # The tolerance absorbs the float32 AoI's rounding of a period's multiple.
+            if new[n] and measured - m.fused_measured >= self.fuse_interval_s - 1e-6:
+                self._fuse(m, images[n, 0], measured)
+                # The interval runs from the first sensor frame: an episode's first image (its
+                # reset observation, AoI 0 by convention) is not on the sensor's clock.
+                if m.t > 0.0:
+                    m.fused_measured = measured
             if m.plan is None or (m.stale and m.t - m.planned_at >= self.replan_s - 1e-9):
                 m.plan = self._replan(m, position)
                 m.planned_at, m.stale = m.t, False
