@@ -162,10 +162,12 @@ def test_rays_clear_the_cells_they_cross():
     assert left[0] > 0 and left[-1] == 0
 
 
-@pytest.mark.parametrize(("interval", "fused"), [(0.0, 4), (0.02, 2), (0.05, 1)])
+@pytest.mark.parametrize(("interval", "fused"), [(0.0, 4), (0.02, 3), (0.05, 2)])
 def test_frames_within_the_fusion_interval_are_not_fused(interval, fused):
-    # A hovering vehicle sees the same return in a new frame every 0.01 s step; each fused
-    # frame adds the hit's log-odds to its cell: four frames, or those 0.02 / 0.05 s apart.
+    # A hovering vehicle sees the same return in a new frame every 0.01 s step, t = 0 .. 0.03
+    # s; each fused frame adds the hit's log-odds to its cell. Fused: the episode's first image
+    # (t = 0, not on the sensor's clock), the first sensor frame (0.01 s) and those measured
+    # at least the interval after the last fused one: all four; 0, 0.01, 0.03; 0, 0.01.
     start, goal = np.array([0.0, 0.0, 1.5]), np.array([20.0, 0.0, 1.5])
     env = _Env(_Batch(start, goal))
     planner = MappingPlanner(fuse_interval_s=interval)
@@ -284,6 +286,26 @@ def test_episodes_that_share_their_start_and_goal_each_get_a_new_map():
     assert len(set(episodes)) >= 2
     for k in range(1, len(maps)):
         assert (maps[k] is maps[k - 1]) == (episodes[k] == episodes[k - 1]), k
+
+
+@pytest.mark.parametrize("timing", ["async", "ideal"])
+def test_it_fuses_every_10_hz_frame_and_one_100_hz_frame_in_ten(timing):
+    # Frames of a 10 Hz sensor come 0.1 s apart whatever their latency: all are fused. Of
+    # 100 Hz frames over 1.5 s, each env fuses its first image (t = 0), the first sensor frame
+    # (0.01 s) and those 0.1 s apart after it (0.11 .. 1.41 s): 16.
+    hz = 10.0 if timing == "async" else 100.0
+    env = ForestNavVectorEnv(2, seed=5, timing=timing, perception_hz=hz, v_des=2.0)
+    obs, _ = env.reset(seed=5)
+    planner, seen = MappingPlanner(), _wrapped(env)
+    fused, fuse = [], planner._fuse
+    planner._fuse = lambda *args: (fused.append(args[-1]), fuse(*args))
+    new_frames = 0
+    for _ in range(150):
+        new_frames += int(np.sum(env.new_frame))
+        obs, _, terminated, truncated, _ = env.step(planner.act(obs, seen))
+        assert not np.any(terminated | truncated)  # one episode each: the counts below hold
+    env.close()
+    assert len(fused) == (new_frames if timing == "async" else 2 * 16)
 
 
 def test_its_clock_runs_at_the_envs_step_in_sync_timing():
