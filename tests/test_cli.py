@@ -210,6 +210,19 @@ def test_eval_with_a_fixed_aoi_flies_the_policy_fed_that_age(capsys):
     assert result == evaluate(pilot, trials=2, seed=777)
 
 
+def test_eval_with_the_mean_action_flies_the_betas_mean(capsys):
+    args = ["--policy", "pretrained", "--action", "mean", "--trials", "2", "--seed", "777"]
+    code, result = eval_output(capsys, args)
+    assert code == 0 and result.pop("action") == "mean"
+    pilot = LearnedPilot(load_policy("pretrained"), point_action="mean")
+    assert result == evaluate(pilot, trials=2, seed=777)
+
+
+def test_eval_refuses_a_mean_action_for_a_scripted_pilot(capsys):
+    assert main(["eval", "--policy", "gap", "--action", "mean", "--trials", "1"]) != 0
+    assert "no Beta" in capsys.readouterr().err
+
+
 def test_eval_refuses_a_fixed_aoi_for_a_scripted_pilot(capsys):
     assert main(["eval", "--policy", "gap", "--fixed-aoi", "0", "--trials", "1"]) != 0
     assert "no TEM" in capsys.readouterr().err

@@ -68,6 +68,27 @@ def test_deterministic_action_is_the_mode():
     torch.testing.assert_close(action, mode, atol=2e-3, rtol=0)
 
 
+def test_the_point_actions_are_the_betas_mode_and_mean():
+    policy = TEMPolicy()
+    image, state, aoi = inputs(16)
+    z = policy.encode(image)
+    with torch.no_grad():
+        dist, _ = policy(z, state, aoi)
+    # The mean by quadrature of the density, the mode as act(deterministic=True) gives it.
+    grid = torch.linspace(1e-5, 1 - 1e-5, 20001, dtype=torch.float64)
+    a = dist.concentration1.double()
+    b = dist.concentration0.double()
+    density = torch.distributions.Beta(a, b).log_prob(grid[:, None, None]).exp()
+    mean = torch.trapezoid(grid[:, None, None] * density, grid, dim=0)
+    got = policy.point_action(z, state, aoi, "mean")
+    torch.testing.assert_close(got.double(), 2 * mean - 1, atol=1e-4, rtol=0)
+    mode = policy.act(z, state, aoi, deterministic=True)[0]
+    torch.testing.assert_close(policy.point_action(z, state, aoi, "mode"), mode)
+    torch.testing.assert_close(policy.mode_action(z, state, aoi), mode)
+    with pytest.raises(ValueError, match="mode"):
+        policy.point_action(z, state, aoi, "median")
+
+
 def test_the_tem_changes_the_output_and_the_ablation_ignores_aoi():
     torch.manual_seed(0)
     with_tem, without = TEMPolicy(use_tem=True), TEMPolicy(use_tem=False)

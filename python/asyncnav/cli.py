@@ -177,6 +177,13 @@ def _add_eval(commands) -> None:
         help="feed a learned policy's TEM this age instead of the frame's: measures what the "
         "trained policy reads from its TEM (a diagnostic, not the paper's system)",
     )
+    p.add_argument(
+        "--action",
+        choices=("mode", "mean"),
+        default="mode",
+        help="the point action a learned policy flies: its Beta's mode (the default, what "
+        "imitation fits) or mean (nearer what a PPO policy's samples were trained to do)",
+    )
     _add_shield_flag(p)
     _add_scale_flags(p)
 
@@ -628,7 +635,9 @@ def _eval(args: argparse.Namespace) -> int:
         raise ValueError(f"--trials must be >= 1, got {args.trials}")
     _writable_file(args.json, "--json")
     scale = _scale(args, args.trials)
-    pilot = make_pilot(args.policy, shield=args.shield, fixed_aoi=args.fixed_aoi)
+    pilot = make_pilot(
+        args.policy, shield=args.shield, fixed_aoi=args.fixed_aoi, point_action=args.action
+    )
     _warn_outside_training(args.policy, args.density, args.speed)
     with thread_counts(torch_threads=1):
         result = evaluate(
@@ -647,6 +656,8 @@ def _eval(args: argparse.Namespace) -> int:
     result["sensor"]["lidar"] = args.lidar
     if args.fixed_aoi is not None:
         result["fixed_aoi_s"] = args.fixed_aoi
+    if args.action != "mode":
+        result["action"] = args.action
     print(json.dumps(result, indent=2))
     if args.json:
         from asyncnav.experiments.cells import write_json

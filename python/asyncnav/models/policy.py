@@ -111,6 +111,10 @@ class PerceptionCNN(nn.Module):
         return self.head(self.conv(image * self.input_scale))
 
 
+#: The point actions a policy can fly: the Beta's mode or its mean.
+POINT_ACTIONS = ("mode", "mean")
+
+
 class BetaActionHead(nn.Module):
     """Hidden features -> a Beta distribution per action dimension, actions in [-1, 1].
 
@@ -137,6 +141,11 @@ class BetaActionHead(nn.Module):
         """The Beta's mode (alpha - 1) / (alpha + beta - 2) in (0, 1), defined since both
         exceed 1."""
         return (alpha - 1) / (alpha + beta - 2)
+
+    @staticmethod
+    def mean(alpha: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
+        """The Beta's mean alpha / (alpha + beta) in (0, 1)."""
+        return alpha / (alpha + beta)
 
     @staticmethod
     def to_action(unit: torch.Tensor) -> torch.Tensor:
@@ -322,5 +331,18 @@ class TEMPolicy(nn.Module):
         """The deterministic action (B, action_dim) in [-1, 1] (the Beta's mode), the same
         numbers as ``act(..., deterministic=True)[0]`` without the distribution object, the
         log-probability or the critic: the evaluation's and the flight's hot path."""
+        return self.point_action(z, state, aoi, "mode")
+
+    @torch.inference_mode()
+    def point_action(
+        self, z: torch.Tensor, state: torch.Tensor, aoi: torch.Tensor, statistic: str = "mode"
+    ) -> torch.Tensor:
+        """One action (B, action_dim) in [-1, 1] per state, the Beta's ``statistic``: "mode"
+        (what :meth:`mode_action` and the exports fly) or "mean". A policy trained by PPO
+        acts by samples from broad, skewed Betas, whose modes lie far beyond their means; its
+        mean is the point action nearer what it was trained to do."""
+        if statistic not in POINT_ACTIONS:
+            raise ValueError(f"statistic must be one of {POINT_ACTIONS}, got {statistic!r}")
         alpha, beta = self.actor.concentrations(self.hidden(z, state, aoi))
-        return BetaActionHead.to_action(BetaActionHead.mode(alpha, beta))
+        unit = (BetaActionHead.mode if statistic == "mode" else BetaActionHead.mean)(alpha, beta)
+        return BetaActionHead.to_action(unit)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from asyncnav.models.policy import TEMPolicy
+from asyncnav.models.policy import POINT_ACTIONS, TEMPolicy
 from asyncnav.pilots.base import frame_is_new
 
 
@@ -50,20 +50,23 @@ def policy_action(
     fresh: np.ndarray,
     obs: Mapping[str, np.ndarray],
     deterministic: bool = True,
+    point_action: str = "mode",
 ) -> np.ndarray:
     """The policy's actions (N, 3) float32 on a vector env's ``obs``, re-encoding the feature
     z (N, F) in place only for the envs whose frame is ``fresh`` (N,) bool (the others reuse
-    their stale feature). ``deterministic`` takes the Beta's mode, else a sample."""
+    their stale feature). ``deterministic`` takes the Beta's ``point_action`` ("mode" or
+    "mean"), else a sample."""
     encode_new_frames(policy, z, fresh, obs["image"])
     state, aoi = torch.from_numpy(obs["state"]), torch.from_numpy(obs["aoi"][:, 0])
     if deterministic:
-        return policy.mode_action(z, state, aoi).numpy()
+        return policy.point_action(z, state, aoi, point_action).numpy()
     return policy.act(z, state, aoi, deterministic=False)[0].numpy()
 
 
 class LearnedPilot:
-    """A TEMPolicy flying a ForestNavVectorEnv: the Beta's mode (``deterministic``, the
-    default) or a sample from it (torch's global RNG).
+    """A TEMPolicy flying a ForestNavVectorEnv: the Beta's ``point_action`` ("mode", the
+    default, or "mean") when ``deterministic`` (the default), else a sample from it (torch's
+    global RNG).
 
     The feature cache is per env of the env flown; a new env, a new number of envs or
     :meth:`reset` starts it afresh (every env re-encoded, the policy put in eval mode). With
@@ -79,13 +82,17 @@ class LearnedPilot:
         deterministic: bool = True,
         every_step: bool = False,
         fixed_aoi: float | None = None,
+        point_action: str = "mode",
     ):
         if not isinstance(policy, TEMPolicy):
             raise TypeError(f"LearnedPilot needs a TEMPolicy, got {type(policy).__name__}")
         if fixed_aoi is not None and not (np.isfinite(fixed_aoi) and fixed_aoi >= 0):
             raise ValueError(f"fixed_aoi must be a finite age >= 0 seconds, got {fixed_aoi}")
+        if point_action not in POINT_ACTIONS:
+            raise ValueError(f"point_action must be one of {POINT_ACTIONS}, got {point_action!r}")
         self.policy = policy
         self.deterministic = bool(deterministic)
+        self.point_action = point_action
         self.every_step = bool(every_step)
         self.fixed_aoi = None if fixed_aoi is None else float(fixed_aoi)
         self._z: torch.Tensor | None = None
@@ -110,4 +117,6 @@ class LearnedPilot:
             fresh = frame_is_new(env, n)
         if self.fixed_aoi is not None:
             obs = {**obs, "aoi": np.full_like(obs["aoi"], self.fixed_aoi)}
-        return policy_action(self.policy, self._z, fresh, obs, self.deterministic)
+        return policy_action(
+            self.policy, self._z, fresh, obs, self.deterministic, self.point_action
+        )
