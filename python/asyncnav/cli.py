@@ -158,6 +158,8 @@ def _add_fly(commands) -> None:
 
 
 def _add_eval(commands) -> None:
+    from asyncnav.spec import POINT_ACTIONS
+
     p = _command(commands, "eval", "success/collision/limit/timeout rates of a policy")
     p.add_argument("--policy", default="pretrained", help=f"who flies: {_POLICY_SOURCES}")
     p.add_argument("--trials", type=int, default=100, help="episodes (worlds) flown")
@@ -179,7 +181,7 @@ def _add_eval(commands) -> None:
     )
     p.add_argument(
         "--action",
-        choices=("mode", "mean"),
+        choices=POINT_ACTIONS,
         default="mode",
         help="the point action a learned policy flies: its Beta's mode (the default, what "
         "imitation fits) or mean (nearer what a PPO policy's samples were trained to do)",

@@ -121,6 +121,8 @@ IMAGE_SHAPE: tuple[int, int, int] = (1, DEFAULT_GRID.n_phi, DEFAULT_GRID.n_theta
 
 #: Every ``NavBatch`` keyword's default (read-only).
 NAV_DEFAULTS: Mapping[str, object] = MappingProxyType(dict(_core.nav_defaults()))
+#: The point actions a learned policy can fly, one per state: its Beta's mode or its mean.
+POINT_ACTIONS = ("mode", "mean")
 #: Action scale: heading-frame velocity command (m/s) per unit action, (x, y, z).
 V_MAX: tuple[float, float, float] = tuple(float(v) for v in NAV_DEFAULTS["v_max"])
 ACTION_SCALE = V_MAX

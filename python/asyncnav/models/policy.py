@@ -12,7 +12,7 @@ from torch import nn
 from torch.distributions import Beta
 
 from asyncnav.geometry import heading_matrix_torch, quaternion_matrix_torch
-from asyncnav.spec import DEFAULT_GRID, IMAGE_SHAPE, STATE, STATE_DIM
+from asyncnav.spec import DEFAULT_GRID, IMAGE_SHAPE, POINT_ACTIONS, STATE, STATE_DIM
 from asyncnav.tem import AOI_RESOLUTION_S, TEM_DIM, TEM_FREQUENCY, check_frequency
 
 #: Channel widths of the CNN's three convolutions (the small, PPO-friendly default).
@@ -109,10 +109,6 @@ class PerceptionCNN(nn.Module):
                 f"got {tuple(image.shape)}"
             )
         return self.head(self.conv(image * self.input_scale))
-
-
-#: The point actions a policy can fly: the Beta's mode or its mean.
-POINT_ACTIONS = ("mode", "mean")
 
 
 class BetaActionHead(nn.Module):
@@ -344,5 +340,5 @@ class TEMPolicy(nn.Module):
         if statistic not in POINT_ACTIONS:
             raise ValueError(f"statistic must be one of {POINT_ACTIONS}, got {statistic!r}")
         alpha, beta = self.actor.concentrations(self.hidden(z, state, aoi))
-        unit = (BetaActionHead.mode if statistic == "mode" else BetaActionHead.mean)(alpha, beta)
+        unit = getattr(BetaActionHead, statistic)(alpha, beta)
         return BetaActionHead.to_action(unit)

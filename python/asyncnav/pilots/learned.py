@@ -15,8 +15,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from asyncnav.models.policy import POINT_ACTIONS, TEMPolicy
+from asyncnav.models.policy import TEMPolicy
 from asyncnav.pilots.base import frame_is_new
+from asyncnav.spec import POINT_ACTIONS
 
 
 @torch.no_grad()
