@@ -203,11 +203,11 @@ impl Lidar {
         limit: f32,
         out: &mut [f32],
     ) {
-        let index = world.sector_index(sp.origin, limit);
+        let caster = world.frame_caster(sp.origin, limit);
         let noise = self.config.noise;
         let (lo, hi) = (self.config.min_range, self.config.max_range);
         for (k, (d, r)) in dirs.iter().zip(out.iter_mut()).enumerate() {
-            let mut range = index.cast(apply(&sp.rotation, *d), limit);
+            let mut range = caster.cast(apply(&sp.rotation, *d), limit);
             if range.is_finite() {
                 if !noise.is_off() {
                     let id = ids.map_or((first_id + k) as u64, |ids| u64::from(ids[k]));

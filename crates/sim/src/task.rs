@@ -1,10 +1,30 @@
 //! The navigation task of one episode (paper Section V): a prism forest, a start at one end of
 //! the path, the goal at the other, a desired speed and the limits that end the episode.
 
+use std::sync::Arc;
+
 use asyncnav_core::EnvRng;
-use asyncnav_world::{ForestParams, World};
+use asyncnav_world::{Backend, ForestParams, Trunk, World};
 
 use crate::error::{SimError, invalid};
+
+/// A world every episode flies instead of a drawn forest, from `start` to `goal` (world
+/// frame, m). The route runs along +x like the forest's: the area's limits are the task's,
+/// measured from `start` and `goal` (see [`Episode::out_of_limits`]).
+#[derive(Debug, Clone)]
+pub struct GivenWorld {
+    pub world: Arc<World>,
+    pub start: [f32; 3],
+    pub goal: [f32; 3],
+}
+
+impl PartialEq for GivenWorld {
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.world, &other.world)
+            && self.start == other.start
+            && self.goal == other.goal
+    }
+}
 
 /// What every episode of a batch draws from. Lengths in m, speeds in m/s, times in s.
 #[derive(Debug, Clone, PartialEq)]
@@ -53,6 +73,10 @@ pub struct TaskConfig {
     /// Time limit = factor x path_length / v_des + slack (truncation, not failure).
     pub time_limit_factor: f32,
     pub time_limit_slack: f32,
+    /// What the forest's trunks are.
+    pub trunk: Trunk,
+    /// A world flown in every episode instead of a forest (None: draw forests).
+    pub world: Option<GivenWorld>,
 }
 
 impl Default for TaskConfig {
@@ -74,6 +98,8 @@ impl Default for TaskConfig {
             ceiling: 4.0,
             time_limit_factor: 2.0,
             time_limit_slack: 2.0,
+            trunk: Trunk::Prism,
+            world: None,
         }
     }
 }
@@ -155,10 +181,58 @@ impl TaskConfig {
         if !finite.iter().all(|v| v.is_finite()) {
             return invalid("task: every value must be finite".into());
         }
-        match rules.iter().find(|(_, ok)| !ok) {
-            Some((rule, _)) => invalid(format!("task: {rule} is violated")),
+        if let Some((rule, _)) = rules.iter().find(|(_, ok)| !ok) {
+            return invalid(format!("task: {rule} is violated"));
+        }
+        match &self.world {
+            Some(given) => self.validate_route(given),
             None => Ok(()),
         }
+    }
+
+    /// A given world's start and goal: finite, the goal ahead along +x, the start inside the
+    /// goal's band, both above the vehicle's radius and below the ceiling, and neither within
+    /// the vehicle's radius of an obstacle.
+    fn validate_route(&self, given: &GivenWorld) -> Result<(), SimError> {
+        let (s, g) = (given.start, given.goal);
+        if !s.iter().chain(&g).all(|v| v.is_finite()) {
+            return invalid(format!(
+                "world: start and goal must be finite, got {s:?} and {g:?}"
+            ));
+        }
+        let rules = [
+            ("goal.x > start.x (the route runs along +x)", g[0] > s[0]),
+            (
+                "|start.y - goal.y| < flight_half_width",
+                (s[1] - g[1]).abs() < self.flight_half_width,
+            ),
+            (
+                "vehicle_radius < start.z, goal.z < ceiling",
+                [s[2], g[2]]
+                    .iter()
+                    .all(|z| *z > self.vehicle_radius && *z < self.ceiling),
+            ),
+        ];
+        if let Some((rule, _)) = rules.iter().find(|(_, ok)| !ok) {
+            return invalid(format!(
+                "world: {rule} is violated (start {s:?}, goal {g:?})"
+            ));
+        }
+        let mut clearance = [0.0f32; 2];
+        given
+            .world
+            .distance(&[s, g], Backend::Kernel, &mut clearance)
+            .map_err(|e| SimError::component("world", e))?;
+        for (name, p, c) in [("start", s, clearance[0]), ("goal", g, clearance[1])] {
+            if c <= self.vehicle_radius {
+                return invalid(format!(
+                    "world: the {name} {p:?} lies {c} m from an obstacle, within the vehicle \
+                     radius {} m",
+                    self.vehicle_radius
+                ));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -169,7 +243,7 @@ pub struct Episode {
     pub start: [f32; 3],
     pub goal: [f32; 3],
     pub v_des: f32,
-    /// Prisms per m^2 of this episode's forest.
+    /// Prisms per m^2 of this episode's forest (0 for a given world).
     pub density: f32,
     /// Seconds.
     pub time_limit: f64,
@@ -177,8 +251,20 @@ pub struct Episode {
 
 impl Episode {
     /// Draw an episode from `rng`: the forest's own seed comes from the stream, so the same
-    /// (seed, env, episode number) always gives the same world.
+    /// (seed, env, episode number) always gives the same world. A given world is flown from
+    /// its start to its goal; only the desired speed is drawn.
     pub fn draw(cfg: &TaskConfig, rng: &mut EnvRng) -> Result<Self, SimError> {
+        if let Some(given) = &cfg.world {
+            let v_des = rng.uniform(f64::from(cfg.v_des.0), f64::from(cfg.v_des.1)) as f32;
+            return Ok(Self {
+                world: (*given.world).clone(),
+                start: given.start,
+                goal: given.goal,
+                v_des,
+                density: 0.0,
+                time_limit: Self::time_limit(cfg, given.goal[0] - given.start[0], v_des),
+            });
+        }
         let lateral =
             |rng: &mut EnvRng| rng.uniform(-f64::from(cfg.lateral), f64::from(cfg.lateral)) as f32;
         let start = [0.0, lateral(rng), cfg.flight_height];
@@ -201,26 +287,32 @@ impl Episode {
                 [goal[0], goal[1], cfg.clear_radius],
             ],
             seed: rng.next_u64(),
+            trunk: cfg.trunk,
         };
         let world = World::forest(&params).map_err(|e| SimError::component("forest", e))?;
-        let path = f64::from(cfg.path_length);
-        let time_limit = f64::from(cfg.time_limit_factor) * path / f64::from(v_des)
-            + f64::from(cfg.time_limit_slack);
         Ok(Self {
             world,
             start,
             goal,
             v_des,
             density,
-            time_limit,
+            time_limit: Self::time_limit(cfg, cfg.path_length, v_des),
         })
     }
 
-    /// Whether `p` is outside the flight area or above the ceiling.
+    /// factor x path / v_des + slack, seconds, for a route of `path` m along x.
+    fn time_limit(cfg: &TaskConfig, path: f32, v_des: f32) -> f64 {
+        f64::from(cfg.time_limit_factor) * f64::from(path) / f64::from(v_des)
+            + f64::from(cfg.time_limit_slack)
+    }
+
+    /// Whether `p` is outside the flight area or above the ceiling: more than `area_margin`
+    /// before the start or beyond the goal along x, more than `flight_half_width` across from
+    /// the goal.
     pub fn out_of_limits(&self, cfg: &TaskConfig, p: [f32; 3]) -> bool {
         let m = cfg.area_margin;
-        p[0] < -m
-            || p[0] > cfg.path_length + m
+        p[0] < self.start[0] - m
+            || p[0] > self.goal[0] + m
             || (p[1] - self.goal[1]).abs() > cfg.flight_half_width
             || p[2] > cfg.ceiling
     }

@@ -6,6 +6,16 @@ pub enum WorldError {
     /// A box whose centre, sides or yaw are not finite, or whose sides are not > 0.
     #[error("box {index} is invalid: {reason}")]
     BadBox { index: usize, reason: String },
+    /// A shape whose centre, rotation or sizes are out of their domain.
+    #[error("shape {index} ({kind}) is invalid: {reason}")]
+    BadShape {
+        index: usize,
+        kind: &'static str,
+        reason: String,
+    },
+    /// A mesh with non-finite vertices, no triangle or an index out of range.
+    #[error("mesh {index} is invalid: {reason}")]
+    BadMesh { index: usize, reason: String },
     /// A forest parameter out of its domain.
     #[error("invalid forest parameter: {0}")]
     BadForest(String),

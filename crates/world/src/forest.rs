@@ -6,9 +6,59 @@ use rand_pcg::Pcg64Mcg;
 
 use crate::error::WorldError;
 use crate::prism::{Prism, PrismKernel};
+use crate::shapes::{Shape, ShapeKind};
 
 /// Attempts per prism before the generator gives up on a crowded keep-clear layout.
 const ATTEMPTS_PER_PRISM: usize = 1000;
+
+/// What a forest's trunks are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Trunk {
+    /// Upright rectangular prisms (the paper's forest), cast by the prism kernels.
+    #[default]
+    Prism,
+    /// Upright cylinders, each inscribed in the footprint of the prism drawn for it (its
+    /// diameter is the prism's shorter side), cast through parry3d.
+    Cylinder,
+}
+
+impl Trunk {
+    /// Every kind, with the name [`Trunk::name`] gives it.
+    pub const ALL: [Trunk; 2] = [Trunk::Prism, Trunk::Cylinder];
+
+    /// "prism" or "cylinder".
+    pub const fn name(self) -> &'static str {
+        match self {
+            Trunk::Prism => "prism",
+            Trunk::Cylinder => "cylinder",
+        }
+    }
+
+    /// The kind called `name`; an unknown name is an error listing the known ones.
+    pub fn from_name(name: &str) -> Result<Self, WorldError> {
+        Self::ALL
+            .into_iter()
+            .find(|t| t.name() == name)
+            .ok_or_else(|| {
+                WorldError::BadForest(format!(
+                    "trunk must be one of {:?}, got {name:?}",
+                    Self::ALL.map(Self::name)
+                ))
+            })
+    }
+
+    /// The upright cylinder inscribed in `p`'s footprint, as tall as `p`: inside it, so every
+    /// rule the generator keeps for the prism (keep-clear discs) holds for the cylinder.
+    pub fn cylinder_in(p: &Prism) -> Shape {
+        Shape::upright(
+            ShapeKind::Cylinder {
+                radius: 0.5 * p.size[0].min(p.size[1]),
+                height: p.size[2],
+            },
+            p.center,
+        )
+    }
+}
 
 /// Parameters of [`forest`]; lengths in metres, density in prisms per square metre.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,6 +77,8 @@ pub struct ForestParams {
     pub keep_clear: Vec<[f32; 3]>,
     /// Seed of the generator: the same parameters and seed give the same forest.
     pub seed: u64,
+    /// What the trunks are; the same seed places them where it places the prisms.
+    pub trunk: Trunk,
 }
 
 impl Default for ForestParams {
@@ -40,6 +92,7 @@ impl Default for ForestParams {
             height: (3.0, 6.0),
             keep_clear: Vec::new(),
             seed: 0,
+            trunk: Trunk::Prism,
         }
     }
 }

@@ -1,5 +1,6 @@
 //! Obstacle worlds for asyncnav: upright rectangular prisms with a yaw (the paper's forest),
-//! prisms moving at constant velocity on the world's clock, and the ground plane z = 0.
+//! shapes of any kind and triangle meshes, prisms moving at constant velocity on the world's
+//! clock, and the ground plane z = 0.
 //!
 //! # Representation and kernels
 //!
@@ -24,8 +25,12 @@
 //! the per-scan index casts 31-36 M rays/s including its build (about 10 us per frame; 4.7x-5.4x
 //! Embree), the grid walk 16-19 M rays/s from arbitrary origins. Figures and their spread in
 //! BENCHMARKS.md; `cargo bench -p asyncnav-world` and `cargo run --release -p asyncnav-world
-//! --example profile` reproduce the Rust side. A world of other shapes would go through parry3d
-//! only.
+//! --example profile` reproduce the Rust side.
+//!
+//! Every other obstacle (cuboids at any orientation, cylinders, balls, capsules, triangle
+//! meshes) is a [`Shape`] or a [`Mesh`] of the world's [`ShapeScene`], answered by parry3d's
+//! BVHs. The choice is automatic: every query asks the prism kernels, then the shapes where the
+//! world has any, so a prism-only world pays one branch per ray for them.
 //!
 //! Moving obstacles are few: the per-scan index includes them at the world's current time; the
 //! grid walk and the parry path test them one by one after the static prisms.
@@ -41,13 +46,15 @@ mod grid;
 mod parry_backend;
 mod prism;
 mod sector;
+mod shapes;
 mod world;
 
 #[cfg(test)]
 mod tests;
 
 pub use error::WorldError;
-pub use forest::{ForestParams, forest};
+pub use forest::{ForestParams, Trunk, forest};
 pub use prism::Prism;
 pub use sector::SectorIndex;
-pub use world::{Backend, MovingObstacle, Origins, World};
+pub use shapes::{IDENTITY, Mesh, Shape, ShapeKind, ShapeScene};
+pub use world::{Backend, FrameCaster, MovingObstacle, Origins, World};

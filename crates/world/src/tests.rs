@@ -5,6 +5,7 @@ use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
 mod properties;
+mod shapes;
 
 /// Float64 slab test of a ray against every box, plus the ground; no acceleration at all.
 fn brute_ray(prisms: &[Prism], o: [f32; 3], d: [f32; 3], max_range: f64) -> f64 {

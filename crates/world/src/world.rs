@@ -1,13 +1,17 @@
-//! The world: static prisms, moving prisms on a clock, the ground z = 0, and its queries.
+//! The world: static prisms, shapes and meshes, moving prisms on a clock, the ground z = 0,
+//! and its queries.
+
+use std::sync::Arc;
 
 use asyncnav_core::chunked;
 
 use crate::error::WorldError;
-use crate::forest::{ForestParams, forest};
+use crate::forest::{ForestParams, Trunk, forest};
 use crate::grid::{BLOCK, UniformGrid};
 use crate::parry_backend::{self, ParryPrisms};
 use crate::prism::{Prism, PrismGeometry, PrismKernel};
 use crate::sector::SectorIndex;
+use crate::shapes::{Mesh, Shape, ShapeScene};
 
 /// Rays per parallel task: large enough that a task costs far more than its scheduling.
 const RAYS_PER_TASK: usize = 1024;
@@ -48,11 +52,14 @@ pub enum Origins<'a> {
     PerRay(&'a [[f32; 3]]),
 }
 
-/// Static prisms held in the ray kernels' grid, moving prisms, the ground. A
-/// [`Backend::Parry`] query builds its own parry3d compound of the static prisms.
+/// Static prisms held in the ray kernels' grid, shapes and meshes in parry3d's BVHs, moving
+/// prisms, the ground. A [`Backend::Parry`] query builds its own parry3d compound of the
+/// static prisms. Cloning shares the shapes' BVHs.
 #[derive(Debug, Clone)]
 pub struct World {
     statics: Vec<Prism>,
+    /// Every obstacle that is not an upright prism; empty for the forests.
+    shapes: Arc<ShapeScene>,
     /// The static prisms with their trigonometry done, for the per-scan index.
     static_geometry: Vec<PrismGeometry>,
     moving: Vec<MovingObstacle>,
@@ -154,19 +161,50 @@ fn normalize_block(dirs: &[[f32; 3]], unit: &mut [[f32; 3]]) -> bool {
     valid
 }
 
-/// Rays of a chunk from the index's origin, normalised a block at a time.
+/// Rays of a chunk from the caster's origin, normalised a block at a time.
 #[inline(always)]
-fn cast_index_chunk(out: &mut [f32], dirs: &[[f32; 3]], ix: &SectorIndex, max_range: f32) -> bool {
+fn cast_index_chunk(
+    out: &mut [f32],
+    dirs: &[[f32; 3]],
+    caster: &FrameCaster<'_>,
+    max_range: f32,
+) -> bool {
     let mut valid = true;
     let mut unit = [[0.0f32; 3]; BLOCK];
     for (out, ds) in out.chunks_mut(BLOCK).zip(dirs.chunks(BLOCK)) {
         let unit = &mut unit[..out.len()];
         valid &= normalize_block(ds, unit);
         for (r, d) in out.iter_mut().zip(unit.iter()) {
-            *r = ix.cast(*d, max_range);
+            *r = caster.cast(*d, max_range);
         }
     }
     valid
+}
+
+/// The caster of the rays of one LiDAR frame: the per-scan index of the prisms from one
+/// origin, and the world's shapes where it has any. A prism-only world casts through the
+/// index alone.
+#[derive(Debug)]
+pub struct FrameCaster<'w> {
+    index: SectorIndex,
+    origin: [f32; 3],
+    shapes: Option<&'w ShapeScene>,
+}
+
+impl FrameCaster<'_> {
+    /// Range of the unit ray `d` from the origin: the first surface below `max_range` (no
+    /// farther than the range the caster was built for), ground included, else +inf.
+    #[inline(always)]
+    pub fn cast(&self, d: [f32; 3], max_range: f32) -> f32 {
+        let r = self.index.cast(d, max_range);
+        match self.shapes {
+            None => r,
+            Some(s) => {
+                let t = s.cast(self.origin, d, r.min(max_range));
+                if t < max_range { t } else { f32::INFINITY }
+            }
+        }
+    }
 }
 
 fn check_range(max_range: f32) -> Result<(), WorldError> {
@@ -181,6 +219,16 @@ fn check_range(max_range: f32) -> Result<(), WorldError> {
 impl World {
     /// A world of static prisms (each validated, errors name the row) and the ground.
     pub fn from_prisms(prisms: Vec<Prism>) -> Result<Self, WorldError> {
+        Self::new(prisms, Vec::new(), Vec::new())
+    }
+
+    /// A world of static prisms, shapes and meshes (each validated, errors name the first bad
+    /// one) and the ground. The prisms go to the ray kernels, the rest to parry3d's BVHs.
+    pub fn new(
+        prisms: Vec<Prism>,
+        shapes: Vec<Shape>,
+        meshes: Vec<Mesh>,
+    ) -> Result<Self, WorldError> {
         for (k, p) in prisms.iter().enumerate() {
             p.validate(k)?;
         }
@@ -188,6 +236,7 @@ impl World {
             grid: UniformGrid::new(&prisms),
             static_geometry: prisms.iter().map(PrismGeometry::from).collect(),
             statics: prisms,
+            shapes: Arc::new(ShapeScene::new(shapes, meshes)?),
             moving: Vec::new(),
             time: 0.0,
         })
@@ -205,9 +254,18 @@ impl World {
         }
     }
 
-    /// The forest of `params` (see [`crate::forest()`]).
+    /// The forest of `params` (see [`crate::forest()`]): prisms, or cylinders inscribed in
+    /// their footprints when `params.trunk` says so.
     pub fn forest(params: &ForestParams) -> Result<Self, WorldError> {
-        Self::from_prisms(forest(params)?)
+        let prisms = forest(params)?;
+        match params.trunk {
+            Trunk::Prism => Self::from_prisms(prisms),
+            Trunk::Cylinder => Self::new(
+                Vec::new(),
+                prisms.iter().map(Trunk::cylinder_in).collect(),
+                Vec::new(),
+            ),
+        }
     }
 
     /// Add a prism that is `prism` at the current world time and moves at `velocity` (m/s).
@@ -261,6 +319,11 @@ impl World {
         &self.statics
     }
 
+    /// The shapes and meshes (everything that is neither an upright prism nor moving).
+    pub fn shape_scene(&self) -> &ShapeScene {
+        &self.shapes
+    }
+
     /// The moving obstacles (their pose at time 0 and velocity).
     pub fn moving_obstacles(&self) -> &[MovingObstacle] {
         &self.moving
@@ -287,7 +350,17 @@ impl World {
         )
     }
 
-    /// Ranges of unit rays from the index's origin: the kernel under the LiDAR. Serial, no
+    /// The caster of a frame from `origin` at the current time (see [`FrameCaster`]): the
+    /// per-scan index, and the shapes where the world has any.
+    pub fn frame_caster(&self, origin: [f32; 3], max_range: f32) -> FrameCaster<'_> {
+        FrameCaster {
+            index: self.sector_index(origin, max_range),
+            origin,
+            shapes: (!self.shapes.is_empty()).then_some(&*self.shapes),
+        }
+    }
+
+    /// Ranges of unit rays from the index's origin: the prism kernel alone. Serial, no
     /// checks: `dirs` must be unit and finite. `out[k]` is the distance to the first hit
     /// below `max_range`, ground included, else +inf.
     pub fn cast_unit_from_index(
@@ -301,10 +374,11 @@ impl World {
         }
     }
 
-    /// One ray through parry3d's BVH (`parry`, this world's compound) and the moving prisms
-    /// (`backend="parry"`).
+    /// One ray through parry3d's BVHs (`parry`, this world's compound of prisms, and the
+    /// shapes) and the moving prisms (`backend="parry"`).
     #[inline(always)]
     fn cast_parry(
+        &self,
         parry: &ParryPrisms,
         movp: &[Prism],
         o: [f32; 3],
@@ -312,6 +386,7 @@ impl World {
         max_range: f32,
     ) -> f32 {
         let mut best = parry.cast(o, d, ground_hit(o, d).min(max_range));
+        best = self.shapes.cast(o, d, best);
         for m in movp {
             best = parry_backend::cast_one(m, o, d, best);
         }
@@ -360,7 +435,7 @@ impl World {
             self.grid
                 .cast_block(os, &unit[..n], &inv[..n], &mut best[..n]);
             for k in 0..n {
-                let mut b = best[k];
+                let mut b = self.shapes.cast(os[k], unit[k], best[k]);
                 for m in moving {
                     b = b.min(m.hit(os[k], unit[k]));
                 }
@@ -410,7 +485,7 @@ impl World {
         let movp: Vec<Prism> = self.moving.iter().map(|m| m.at(self.time)).collect();
         let parry = &self.parry_for(backend);
         let index = match (origins, backend) {
-            (Origins::Shared(o), Backend::Kernel) => Some(self.sector_index(o, max_range)),
+            (Origins::Shared(o), Backend::Kernel) => Some(self.frame_caster(o, max_range)),
             _ => None,
         };
         // Directions and per-ray origins are checked inside the parallel loop (a separate
@@ -425,7 +500,7 @@ impl World {
                 match (&index, origins, backend) {
                     (Some(ix), _, _) => cast_index_chunk(out, dirs, ix, max_range),
                     (None, Origins::Shared(o), _) => cast_chunk(out, dirs, |_, d| {
-                        Self::cast_parry(parry, &movp, o, d, max_range)
+                        self.cast_parry(parry, &movp, o, d, max_range)
                     }),
                     (None, Origins::PerRay(os), backend) => {
                         let os = &os[first..first + dirs.len()];
@@ -436,7 +511,7 @@ impl World {
                                     self.cast_grid_chunk(out, os, dirs, &movk, max_range)
                                 }
                                 Backend::Parry => cast_chunk(out, dirs, |k, d| {
-                                    Self::cast_parry(parry, &movp, os[k], d, max_range)
+                                    self.cast_parry(parry, &movp, os[k], d, max_range)
                                 }),
                             }
                     }
@@ -457,7 +532,7 @@ impl World {
     }
 
     /// Distance from each point to the nearest surface, the ground z = 0 included; 0 inside a
-    /// prism or below the ground.
+    /// prism or primitive shape or below the ground (a mesh is a surface: no inside).
     pub fn distance(
         &self,
         points: &[[f32; 3]],
@@ -479,7 +554,7 @@ impl World {
         let parry = &self.parry_for(backend);
         chunked(out, RAYS_PER_TASK, points, RAYS_PER_TASK, |_, out, pts| {
             for (r, p) in out.iter_mut().zip(pts) {
-                let mut best = p[2].max(0.0);
+                let mut best = self.shapes.distance(*p, p[2].max(0.0));
                 match backend {
                     Backend::Kernel => {
                         best = self.grid.distance(*p, best);

@@ -15,6 +15,7 @@ pub fn reference_forest() -> World {
         height: (10.0, 10.0),
         keep_clear: vec![[SENSOR[0], SENSOR[1], 0.5]],
         seed: 0,
+        ..ForestParams::default()
     })
     .expect("forest")
 }
