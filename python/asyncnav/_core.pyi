@@ -1,6 +1,7 @@
 """Type stubs of the Rust extension ``asyncnav._core``."""
 
-from collections.abc import Sequence
+import os
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -85,14 +86,48 @@ class RayPillarizer:
 _F32 = npt.NDArray[np.float32]
 _ArrayLike = npt.ArrayLike
 
-class World:
-    """Upright boxes (cx, cy, cz, sx, sy, sz, yaw), moving boxes and the ground z = 0 (SI units,
-    world frame x forward, y left, z up). Returned arrays are float32."""
+_ShapeTuple = tuple[str, Sequence[float], Sequence[float], Sequence[float]]
 
-    def __init__(self, boxes: _ArrayLike | None = None) -> None: ...
+class World:
+    """Upright boxes (cx, cy, cz, sx, sy, sz, yaw), shapes (solid), triangle meshes (surfaces),
+    moving boxes and the ground z = 0 (SI units, world frame x forward, y left, z up).
+    Returned arrays are float32."""
+
+    def __init__(
+        self,
+        boxes: _ArrayLike | None = None,
+        *,
+        shapes: Sequence[_ShapeTuple] | None = None,
+        meshes: Sequence[tuple[_ArrayLike, _ArrayLike]] | None = None,
+    ) -> None:
+        """shapes: (kind, centre (3,), rotation (w, x, y, z), dims), kind "box" (full sides),
+        "cylinder" / "capsule" (radius, height), "sphere" (radius,); meshes: (vertices (V, 3),
+        triangles (T, 3) int)."""
     @staticmethod
     def from_boxes(boxes: _ArrayLike) -> World:
         """Static boxes (M, 7): centre (m), full sides (m), yaw (rad)."""
+    @staticmethod
+    def from_shapes(
+        shapes: Sequence[Mapping[str, object]], *, boxes: _ArrayLike | None = None
+    ) -> World:
+        """Shape dicts (asyncnav.worlds) beside static boxes (M, 7)."""
+    @staticmethod
+    def from_mesh(
+        path: str | os.PathLike[str],
+        *,
+        scale: float | Sequence[float] = 1.0,
+        translation: Sequence[float] = (0.0, 0.0, 0.0),
+        rotation: Sequence[float] = (1.0, 0.0, 0.0, 0.0),
+    ) -> World:
+        """The mesh of an OBJ / PLY / STL file, scaled, turned, moved; and the ground."""
+    @property
+    def shapes(self) -> list[tuple[str, list[float], list[float], list[float]]]:
+        """The shapes as (kind, centre, rotation, dims) tuples."""
+    @property
+    def meshes(self) -> list[tuple[_F32, npt.NDArray[np.uint32]]]:
+        """(vertices (V, 3), triangles (T, 3)) of every mesh."""
+    @property
+    def num_triangles(self) -> int: ...
     @staticmethod
     def forest(
         *,
@@ -103,11 +138,12 @@ class World:
         height: tuple[float, float] | None = None,
         keep_clear: Sequence[tuple[float, float, float]] | None = None,
         seed: int | None = None,
+        trunk: str | None = None,
     ) -> World:
         """round(density * length * width) prisms over x in [0, length], y in [-width/2,
         width/2], none touching a keep-clear disc (x, y, radius); same seed, same forest.
         Defaults (None): 20 x 10 m, 0.2 prisms/m^2, sides 0.4..0.6 m, heights 3..6 m, no
-        keep-clear disc, seed 0."""
+        keep-clear disc, seed 0, trunk "prism" ("cylinder": inscribed cylinders)."""
     @property
     def boxes(self) -> _F32:
         """(M, 7): static boxes, then moving boxes at the current time."""
@@ -134,9 +170,9 @@ class World:
     ) -> _F32:
         """(R,) distance (m) to the first surface within max_range, inf where none; origins
         (R, 3) or (3,), directions (R, 3) (normalised inside); backend "kernel" or "parry"."""
-    def distance(self, points: _ArrayLike, *, backend: str = "kernel") -> _F32:
-        """(P,) distance (m) from each point (P, 3) to the nearest surface, ground included;
-        0 inside."""
+    def distance(self, points: _ArrayLike, *, backend: str = "kernel", ground: bool = True) -> _F32:
+        """(P,) distance (m) from each point (P, 3) to the nearest surface, ground included
+        unless ground=False; 0 inside a solid."""
     def collides(self, points: _ArrayLike, radius: float) -> npt.NDArray[np.bool_]:
         """(P,) whether a sphere of `radius` m at each point touches a surface."""
     def __len__(self) -> int: ...
@@ -407,6 +443,10 @@ class NavBatch:
         trial_streams: tuple[int, int] | None = None,
         vehicle: QuadrotorParams | dict[str, Any] | None = None,
         lidar_offset: tuple[float, float, float] | None = None,
+        trunk: str | None = None,
+        world: World | None = None,
+        start: tuple[float, float, float] | None = None,
+        goal: tuple[float, float, float] | None = None,
     ) -> None: ...
     @property
     def vehicle(self) -> QuadrotorParams:
@@ -436,6 +476,7 @@ class NavBatch:
     def transition(self) -> tuple[_F32, npt.NDArray[np.bool_], npt.NDArray[np.bool_]]: ...
     def info(self) -> dict[str, np.ndarray]: ...
     def boxes(self, env: int) -> _F32: ...
+    def world(self, env: int) -> World: ...
     def start_goal(
         self, env: int
     ) -> tuple[tuple[float, float, float], tuple[float, float, float]]: ...

@@ -93,6 +93,30 @@ def _add_env_flags(p: argparse.ArgumentParser, timings: Sequence[str]) -> None:
         "--density", type=float, default=_nav_default("density"), help="obstacles per m^2"
     )
     _add_lidar_flag(p)
+    p.add_argument(
+        "--trunk",
+        choices=["prism", "cylinder"],
+        default=_nav_default("trunk"),
+        help="the forest's trunks: upright prisms (the paper's) or cylinders inscribed in them",
+    )
+    p.add_argument(
+        "--world",
+        metavar="FILE",
+        help="fly this world file (TOML or JSON: start, goal, obstacles; see "
+        "asyncnav.worlds) in every episode instead of drawn forests (--density and --trunk "
+        "are then unused)",
+    )
+
+
+def _world_flags(args: argparse.Namespace) -> dict:
+    """The env keywords of --trunk and --world; the world file is read here first, so that
+    a bad one is reported before any pilot is loaded."""
+    if args.world is None:
+        return {"trunk": args.trunk}
+    from asyncnav.worlds import load_world
+
+    load_world(args.world)
+    return {"world": str(Path(args.world).resolve())}
 
 
 def _add_lidar_flag(p: argparse.ArgumentParser) -> None:
@@ -386,6 +410,7 @@ def _fly(args: argparse.Namespace) -> int:
     from asyncnav.threads import thread_counts
 
     _writable_folder(args.out, "--out")
+    world = _world_flags(args)
     pilot = make_pilot(args.pilot, shield=args.shield)
     _warn_outside_training(args.pilot, args.density, args.speed)
     name = pilot_description(args.pilot, shield=args.shield)
@@ -399,6 +424,7 @@ def _fly(args: argparse.Namespace) -> int:
             v_des=args.speed,
             density=args.density,
             lidar=args.lidar,
+            **world,
         )
     result.pop("frame")
     print(
@@ -637,6 +663,7 @@ def _eval(args: argparse.Namespace) -> int:
         raise ValueError(f"--trials must be >= 1, got {args.trials}")
     _writable_file(args.json, "--json")
     scale = _scale(args, args.trials)
+    world = _world_flags(args)
     pilot = make_pilot(
         args.policy, shield=args.shield, fixed_aoi=args.fixed_aoi, point_action=args.action
     )
@@ -651,6 +678,7 @@ def _eval(args: argparse.Namespace) -> int:
             perception_hz=args.perception_hz,
             seed=args.seed,
             lidar=args.lidar,
+            **world,
             **scale,
         )
     # What flew: the result names its sensor (the env's defaults for what the flags leave).
@@ -660,6 +688,7 @@ def _eval(args: argparse.Namespace) -> int:
         result["fixed_aoi_s"] = args.fixed_aoi
     if args.action != "mode":
         result["action"] = args.action
+    result.update({k: v for k, v in world.items() if v != NAV_DEFAULTS.get(k)})
     print(json.dumps(result, indent=2))
     if args.json:
         from asyncnav.experiments.cells import write_json

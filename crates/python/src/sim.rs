@@ -2,11 +2,14 @@
 //!
 //! Used by `asyncnav.envs` (the gymnasium environments); not meant to be called directly.
 
+use std::sync::Arc;
+
 use asyncnav_dynamics::Randomization;
 use asyncnav_sim::{
-    EpisodeStreams, LatencyDistribution, NavBatch as CoreBatch, NavConfig, Outcome,
+    EpisodeStreams, GivenWorld, LatencyDistribution, NavBatch as CoreBatch, NavConfig, Outcome,
     REWARD_TERM_NAMES, REWARD_TERMS, STATE_DIM, STATE_LAYOUT, SensorKind, SimError, Timing,
 };
+use asyncnav_world::Trunk;
 use numpy::ndarray::{Array1, Array2, Array4};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray4, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
@@ -15,6 +18,7 @@ use pyo3::types::{PyBytes, PyDict, PyTuple};
 
 use crate::convert::{as_f32_rows, decimal};
 use crate::dynamics::PyQuadrotorParams;
+use crate::world::{PyWorld, world_err};
 
 /// (image, state, aoi) arrays of an observation.
 type Observation<'py> = (
@@ -104,7 +108,8 @@ impl PyNavBatch {
         range_noise_std = None, dropout = None, physics_dt = None, v_max = None,
         goal_radius = None, vehicle_radius = None, lateral = None, flight_half_width = None,
         reward_weights = None, terminal_rewards = None, randomize_vehicle = None,
-        trial_streams = None, vehicle = None, lidar_offset = None,
+        trial_streams = None, vehicle = None, lidar_offset = None, trunk = None,
+        world = None, start = None, goal = None,
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -137,6 +142,10 @@ impl PyNavBatch {
         trial_streams: Option<(u64, u64)>,
         vehicle: Option<Bound<'_, PyAny>>,
         lidar_offset: Option<[f32; 3]>,
+        trunk: Option<&str>,
+        world: Option<PyRef<'_, PyWorld>>,
+        start: Option<[f32; 3]>,
+        goal: Option<[f32; 3]>,
         py: Python<'_>,
     ) -> PyResult<Self> {
         let mut cfg = NavConfig {
@@ -177,6 +186,22 @@ impl PyNavBatch {
         set(&mut t.goal_radius, goal_radius);
         set(&mut t.lateral, lateral);
         set(&mut t.flight_half_width, flight_half_width);
+        if let Some(name) = trunk {
+            t.trunk = Trunk::from_name(name).map_err(world_err)?;
+        }
+        t.world = match (world, start, goal) {
+            (Some(w), Some(start), Some(goal)) => Some(GivenWorld {
+                world: Arc::new(w.inner.clone()),
+                start,
+                goal,
+            }),
+            (None, None, None) => None,
+            _ => {
+                return Err(PyValueError::new_err(
+                    "world, start and goal go together: give all three or none",
+                ));
+            }
+        };
         if let Some(r) = vehicle_radius {
             t.set_vehicle_radius(r);
         }
@@ -353,6 +378,17 @@ impl PyNavBatch {
         Ok(d)
     }
 
+    /// A copy of env `env`'s current world (its shapes' BVHs shared, not copied).
+    fn world(&self, env: usize) -> PyResult<PyWorld> {
+        let w = self.inner.world(env).ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "env must be < {}, got {env}",
+                self.inner.num_envs()
+            ))
+        })?;
+        Ok(PyWorld { inner: w.clone() })
+    }
+
     /// Prisms of env `env`'s current world, (M, 7) = (cx, cy, cz, sx, sy, sz, yaw).
     fn boxes<'py>(&self, py: Python<'py>, env: usize) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let rows = self.inner.boxes(env).ok_or_else(|| {
@@ -423,6 +459,11 @@ fn nav_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let [goal, collision, limit] = decimals([r.goal, r.collision, r.limit]);
     d.set_item("terminal_rewards", (goal, collision, limit))?;
     d.set_item("randomize_vehicle", c.vehicle.randomization.is_enabled())?;
+    d.set_item("trunk", t.trunk.name())?;
+    // A given world and its route: none by default (each episode draws a forest).
+    for key in ["world", "start", "goal"] {
+        d.set_item(key, py.None())?;
+    }
     d.set_item(
         "vehicle",
         PyQuadrotorParams::from_core(&c.vehicle).to_dict(py)?,

@@ -1,6 +1,9 @@
 //! Binding of `asyncnav.World`: converts and validates, then calls asyncnav-world.
 
-use asyncnav_world::{Backend, ForestParams, Origins, Prism, World as CoreWorld, WorldError};
+use asyncnav_world::{
+    Backend, ForestParams, Mesh, Origins, Prism, Shape, ShapeKind, Trunk, World as CoreWorld,
+    WorldError,
+};
 use numpy::{
     PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods,
 };
@@ -101,12 +104,15 @@ fn pair(v: (f32, f32), what: &str) -> PyResult<(f32, f32)> {
     Ok(v)
 }
 
-/// A world of upright rectangular prisms (boxes with a yaw), moving prisms and the ground
-/// plane z = 0. Units SI, world frame x forward, y left, z up; arrays returned are float32.
+/// A world of upright rectangular prisms (boxes with a yaw), shapes of any kind, triangle
+/// meshes, moving prisms and the ground plane z = 0. Units SI, world frame x forward, y left,
+/// z up; arrays returned are float32.
 ///
 /// Boxes are rows (cx, cy, cz, sx, sy, sz, yaw): centre (m), full side lengths (m), yaw about
-/// +z (rad). Held as parry3d cuboids and in the specialised ray kernels (see the
-/// asyncnav-world crate docs).
+/// +z (rad), held in the specialised ray kernels. Shapes (boxes at any orientation, cylinders,
+/// spheres, capsules) are solid and meshes are surfaces, both answered by parry3d's BVHs (see
+/// the asyncnav-world crate docs); `World.from_shapes`, `World.from_mesh` and
+/// `asyncnav.worlds` build them from dicts, mesh files and world files.
 #[pyclass(name = "World", module = "asyncnav")]
 pub struct PyWorld {
     pub(crate) inner: CoreWorld,
@@ -114,23 +120,85 @@ pub struct PyWorld {
 
 #[pymethods]
 impl PyWorld {
-    /// World(boxes=None): static boxes (M, 7) or none (only the ground).
+    /// World(boxes=None, *, shapes=None, meshes=None): static boxes (M, 7) or none (only the
+    /// ground); shapes, a sequence of (kind, centre (3,), rotation (4,) quaternion (w, x, y,
+    /// z), dims) with kind "box" (dims: full sides (3,)), "cylinder" or "capsule" (radius,
+    /// height; axis along the shape's z, a capsule's height between its caps' centres) or
+    /// "sphere" (radius,); meshes, a sequence of (vertices (V, 3) m, triangles (T, 3) int).
+    /// `asyncnav.worlds.shape_from_dict` turns the dicts of a world file into shape tuples.
     #[new]
-    #[pyo3(signature = (boxes=None))]
-    fn new(boxes: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+    #[pyo3(signature = (boxes=None, *, shapes=None, meshes=None))]
+    fn new(
+        py: Python<'_>,
+        boxes: Option<&Bound<'_, PyAny>>,
+        shapes: Option<Vec<(String, [f32; 3], [f32; 4], Vec<f32>)>>,
+        meshes: Option<Vec<(Bound<'_, PyAny>, Bound<'_, PyAny>)>>,
+    ) -> PyResult<Self> {
         let prisms = match boxes {
             None => Vec::new(),
             Some(b) => boxes_of(b)?,
         };
-        Ok(Self {
-            inner: CoreWorld::from_prisms(prisms).map_err(world_err)?,
-        })
+        let shapes = shapes
+            .unwrap_or_default()
+            .into_iter()
+            .enumerate()
+            .map(|(k, (kind, center, rotation, dims))| {
+                Ok(Shape {
+                    kind: shape_kind(k, &kind, &dims)?,
+                    center,
+                    rotation,
+                })
+            })
+            .collect::<PyResult<Vec<_>>>()?;
+        let meshes = meshes
+            .unwrap_or_default()
+            .iter()
+            .enumerate()
+            .map(|(k, (v, t))| mesh_of(k, v, t))
+            .collect::<PyResult<Vec<_>>>()?;
+        let inner = py
+            .detach(|| CoreWorld::new(prisms, shapes, meshes))
+            .map_err(world_err)?;
+        Ok(Self { inner })
+    }
+
+    /// World.from_shapes(shapes, *, boxes=None): a world of shapes given as dicts (see
+    /// `asyncnav.worlds.shape_from_dict`: {"type": "cylinder", "center": [x, y, z],
+    /// "radius": r, "height": h}, ...) beside static boxes (M, 7). Upright boxes and meshes
+    /// among the dicts go to the prism kernels and the mesh BVH.
+    #[staticmethod]
+    #[pyo3(signature = (shapes, *, boxes=None))]
+    fn from_shapes(
+        py: Python<'_>,
+        shapes: &Bound<'_, PyAny>,
+        boxes: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Py<PyAny>> {
+        let worlds = py.import("asyncnav.worlds")?;
+        Ok(worlds
+            .call_method1("world_from_shapes", (shapes, boxes))?
+            .unbind())
+    }
+
+    /// World.from_mesh(path, *, scale=1.0, translation=(0, 0, 0), rotation=(1, 0, 0, 0)): a
+    /// world of the triangle mesh in an OBJ, PLY, STL (or any format trimesh reads) file,
+    /// scaled, then turned by the quaternion (w, x, y, z), then moved, and the ground.
+    #[staticmethod]
+    #[pyo3(signature = (path, **transform))]
+    fn from_mesh(
+        py: Python<'_>,
+        path: &Bound<'_, PyAny>,
+        transform: Option<&Bound<'_, pyo3::types::PyDict>>,
+    ) -> PyResult<Py<PyAny>> {
+        let worlds = py.import("asyncnav.worlds")?;
+        Ok(worlds
+            .call_method("world_from_mesh", (path,), transform)?
+            .unbind())
     }
 
     /// World.from_boxes(boxes): static boxes (M, 7) = (cx, cy, cz, sx, sy, sz, yaw).
     #[staticmethod]
-    fn from_boxes(boxes: &Bound<'_, PyAny>) -> PyResult<Self> {
-        Self::new(Some(boxes))
+    fn from_boxes(py: Python<'_>, boxes: &Bound<'_, PyAny>) -> PyResult<Self> {
+        Self::new(py, Some(boxes), None, None)
     }
 
     /// World.forest(*, length=20.0, width=10.0, density=0.2, side=(0.4, 0.6),
@@ -138,10 +206,12 @@ impl PyWorld {
     /// standing on the ground with centres over x in [0, length], y in [-width/2, width/2],
     /// horizontal sides uniform in `side`, heights uniform in `height` (m), yaw uniform; no
     /// footprint touches a keep-clear disc (x, y, radius). The same seed gives the same forest.
+    /// trunk="cylinder" stands an upright cylinder inscribed in each prism's footprint instead
+    /// (diameter: the shorter side), cast through parry3d.
     /// A keyword left out or None takes the world crate's default (the values shown).
     #[staticmethod]
     #[pyo3(signature = (*, length=None, width=None, density=None, side=None, height=None,
-        keep_clear=None, seed=None))]
+        keep_clear=None, seed=None, trunk=None))]
     #[allow(clippy::too_many_arguments)]
     fn forest(
         py: Python<'_>,
@@ -152,6 +222,7 @@ impl PyWorld {
         height: Option<(f32, f32)>,
         keep_clear: Option<Vec<(f32, f32, f32)>>,
         seed: Option<i128>,
+        trunk: Option<&str>,
     ) -> PyResult<Self> {
         let d = ForestParams::default();
         let params = ForestParams {
@@ -165,6 +236,9 @@ impl PyWorld {
                 None => d.keep_clear,
             },
             seed: seed.map_or(Ok(d.seed), seed_of)?,
+            trunk: trunk
+                .map_or(Ok(d.trunk), Trunk::from_name)
+                .map_err(world_err)?,
         };
         let inner = py
             .detach(|| CoreWorld::forest(&params))
@@ -179,6 +253,44 @@ impl PyWorld {
         let all = self.inner.prisms();
         let flat: Vec<f32> = all.iter().flat_map(|p| p.to_row()).collect();
         PyArray1::from_vec(py, flat).reshape([all.len(), 7])
+    }
+
+    /// The shapes, as the tuples `World(shapes=...)` takes: (kind, centre, rotation, dims).
+    #[getter]
+    fn shapes(&self) -> Vec<(&'static str, [f32; 3], [f32; 4], Vec<f32>)> {
+        self.inner
+            .shape_scene()
+            .shapes()
+            .iter()
+            .map(|s| (s.kind.name(), s.center, s.rotation, dims_of(&s.kind)))
+            .collect()
+    }
+
+    /// The meshes: (vertices (V, 3) float32, triangles (T, 3) uint32) pairs.
+    #[getter]
+    fn meshes<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<Vec<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<u32>>)>> {
+        self.inner
+            .shape_scene()
+            .meshes()
+            .iter()
+            .map(|m| {
+                let v: Vec<f32> = m.vertices.iter().flatten().copied().collect();
+                let t: Vec<u32> = m.triangles.iter().flatten().copied().collect();
+                Ok((
+                    PyArray1::from_vec(py, v).reshape([m.vertices.len(), 3])?,
+                    PyArray1::from_vec(py, t).reshape([m.triangles.len(), 3])?,
+                ))
+            })
+            .collect()
+    }
+
+    /// Number of triangles over all meshes.
+    #[getter]
+    fn num_triangles(&self) -> usize {
+        self.inner.shape_scene().num_triangles()
     }
 
     /// Number of static boxes (the first rows of `boxes`).
@@ -275,21 +387,23 @@ impl PyWorld {
         Ok(PyArray1::from_vec(py, out))
     }
 
-    /// distance(points, *, backend="kernel") -> (P,) float32: distance (m) from each point
-    /// (P, 3) or (3,) to the nearest surface, the ground z = 0 included; 0 inside a box or
-    /// below the ground.
-    #[pyo3(signature = (points, *, backend="kernel"))]
+    /// distance(points, *, backend="kernel", ground=True) -> (P,) float32: distance (m) from
+    /// each point (P, 3) or (3,) to the nearest surface, the ground z = 0 included unless
+    /// ground=False (then +inf where there is no obstacle); 0 inside a box or primitive shape
+    /// or below the ground (a mesh is a surface: no inside).
+    #[pyo3(signature = (points, *, backend="kernel", ground=true))]
     fn distance<'py>(
         &self,
         py: Python<'py>,
         points: &Bound<'py, PyAny>,
         backend: &str,
+        ground: bool,
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
         let backend = backend_of(backend)?;
         let points = rows_view::<3>(points, "points", true)?;
         let p = points.get()?;
         let mut out = vec![0.0f32; p.len()];
-        py.detach(|| self.inner.distance(p, backend, &mut out))
+        py.detach(|| self.inner.distance_to(p, backend, ground, &mut out))
             .map_err(world_err)?;
         Ok(PyArray1::from_vec(py, out))
     }
@@ -310,18 +424,115 @@ impl PyWorld {
         Ok(PyArray1::from_vec(py, out))
     }
 
+    /// Boxes, moving boxes, shapes and meshes.
     fn __len__(&self) -> usize {
-        self.inner.static_prisms().len() + self.inner.moving_obstacles().len()
+        let scene = self.inner.shape_scene();
+        self.inner.static_prisms().len()
+            + self.inner.moving_obstacles().len()
+            + scene.shapes().len()
+            + scene.meshes().len()
     }
 
     fn __repr__(&self) -> String {
+        let scene = self.inner.shape_scene();
         format!(
-            "World({} static boxes, {} moving, t={} s)",
+            "World({} static boxes, {} moving, {} shapes, {} meshes of {} triangles, t={} s)",
             self.inner.static_prisms().len(),
             self.inner.moving_obstacles().len(),
+            scene.shapes().len(),
+            scene.meshes().len(),
+            scene.num_triangles(),
             self.inner.time()
         )
     }
+}
+
+/// The kind called `kind` with its `dims` (see `World(shapes=...)`); `index` names the shape.
+fn shape_kind(index: usize, kind: &str, dims: &[f32]) -> PyResult<ShapeKind> {
+    let want = |n: usize, what: &str| -> PyResult<()> {
+        if dims.len() == n {
+            Ok(())
+        } else {
+            Err(PyValueError::new_err(format!(
+                "shape {index} ({kind}): dims must be {what}, got {dims:?}"
+            )))
+        }
+    };
+    match kind {
+        "box" => {
+            want(3, "the full sides (sx, sy, sz)")?;
+            Ok(ShapeKind::Cuboid {
+                size: [dims[0], dims[1], dims[2]],
+            })
+        }
+        "cylinder" | "capsule" => {
+            want(2, "(radius, height)")?;
+            let (radius, height) = (dims[0], dims[1]);
+            Ok(if kind == "cylinder" {
+                ShapeKind::Cylinder { radius, height }
+            } else {
+                ShapeKind::Capsule { radius, height }
+            })
+        }
+        "sphere" => {
+            want(1, "(radius,)")?;
+            Ok(ShapeKind::Ball { radius: dims[0] })
+        }
+        _ => Err(PyValueError::new_err(format!(
+            "shape {index}: kind must be 'box', 'cylinder', 'sphere' or 'capsule', got {kind:?}"
+        ))),
+    }
+}
+
+/// The dims of a kind, as `shape_kind` reads them.
+fn dims_of(kind: &ShapeKind) -> Vec<f32> {
+    match *kind {
+        ShapeKind::Cuboid { size } => size.to_vec(),
+        ShapeKind::Cylinder { radius, height } | ShapeKind::Capsule { radius, height } => {
+            vec![radius, height]
+        }
+        ShapeKind::Ball { radius } => vec![radius],
+    }
+}
+
+/// Mesh `index` from its vertices (V, 3) and triangles (T, 3) of non-negative integers.
+fn mesh_of(
+    index: usize,
+    vertices: &Bound<'_, PyAny>,
+    triangles: &Bound<'_, PyAny>,
+) -> PyResult<Mesh> {
+    let what = format!("meshes[{index}] vertices");
+    let (vertices, _) = rows::<3>(vertices, &what, false)?;
+    let np = triangles.py().import("numpy")?;
+    let t = np.call_method1("asarray", (triangles,))?;
+    let kind: String = t.getattr("dtype")?.getattr("kind")?.extract()?;
+    let shape: Vec<usize> = t.getattr("shape")?.extract()?;
+    if !matches!(kind.as_str(), "i" | "u") || shape.len() != 2 || shape[1] != 3 {
+        return Err(PyValueError::new_err(format!(
+            "meshes[{index}] triangles must be (T, 3) integers, got shape {shape:?} of kind {kind:?}"
+        )));
+    }
+    let flat: Vec<i64> = t
+        .call_method1("astype", ("int64",))?
+        .call_method0("ravel")?
+        .extract()?;
+    let triangles = flat
+        .chunks(3)
+        .enumerate()
+        .map(|(k, c)| {
+            let idx = [c[0], c[1], c[2]].map(u32::try_from);
+            match idx {
+                [Ok(a), Ok(b), Ok(c)] => Ok([a, b, c]),
+                _ => Err(PyValueError::new_err(format!(
+                    "meshes[{index}] triangles[{k}] = {c:?}: indices must lie in [0, 2**32)"
+                ))),
+            }
+        })
+        .collect::<PyResult<Vec<_>>>()?;
+    Ok(Mesh {
+        vertices,
+        triangles,
+    })
 }
 
 fn boxes_of(obj: &Bound<'_, PyAny>) -> PyResult<Vec<Prism>> {

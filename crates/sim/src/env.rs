@@ -14,7 +14,7 @@ mod snapshot;
 use asyncnav_core::{EnvRng, geometry};
 use asyncnav_dynamics::{QuadrotorBatch, StateField};
 use asyncnav_lidar::{Lidar, Pose};
-use asyncnav_world::{Backend, Origins};
+use asyncnav_world::{Backend, Origins, World};
 use rayon::prelude::*;
 
 use crate::config::EpisodeStreams;
@@ -277,6 +277,11 @@ impl NavBatch {
                 .map(|p| p.to_row())
                 .collect()
         })
+    }
+
+    /// Env `env`'s current world.
+    pub fn world(&self, env: usize) -> Option<&World> {
+        self.envs.get(env).map(|e| &e.episode.world)
     }
 
     /// Start and goal of env `env`'s current episode.

@@ -539,6 +539,18 @@ impl World {
         backend: Backend,
         out: &mut [f32],
     ) -> Result<(), WorldError> {
+        self.distance_to(points, backend, true, out)
+    }
+
+    /// [`Self::distance`], the ground counted only if `ground` (else +inf where nothing else
+    /// is): a planner in the plane of its route asks for the obstacles alone.
+    pub fn distance_to(
+        &self,
+        points: &[[f32; 3]],
+        backend: Backend,
+        ground: bool,
+        out: &mut [f32],
+    ) -> Result<(), WorldError> {
         if out.len() != points.len() {
             return Err(WorldError::LengthMismatch {
                 what: "the output",
@@ -554,7 +566,8 @@ impl World {
         let parry = &self.parry_for(backend);
         chunked(out, RAYS_PER_TASK, points, RAYS_PER_TASK, |_, out, pts| {
             for (r, p) in out.iter_mut().zip(pts) {
-                let mut best = self.shapes.distance(*p, p[2].max(0.0));
+                let floor = if ground { p[2].max(0.0) } else { f32::INFINITY };
+                let mut best = self.shapes.distance(*p, floor);
                 match backend {
                     Backend::Kernel => {
                         best = self.grid.distance(*p, best);

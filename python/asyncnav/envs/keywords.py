@@ -66,12 +66,21 @@ KEYWORDS: Mapping[str, Keyword] = MappingProxyType(
         "randomize_vehicle": Keyword("vehicle randomization"),
         "trial_streams": Keyword("episode streams of numbered trials (first, stride)"),
         "vehicle": Keyword("vehicle dynamics and controller limits"),
+        "trunk": Keyword("shape of the forest's trunks"),
+        "world": Keyword("world flown instead of a forest (a world file or asyncnav.World)"),
+        "start": Keyword("start of the given world's route, x y z", "m"),
+        "goal": Keyword("goal of the given world's route, x y z", "m"),
     }
 )
 
 #: The kind of value of the keywords whose default does not show it (None, or one number
 #: where a range is taken too).
-_KIND = {"trial_streams": (0, 0), "density": (0.0, 0.0)}
+_KIND = {
+    "trial_streams": (0, 0),
+    "density": (0.0, 0.0),
+    "start": (0.0, 0.0, 0.0),
+    "goal": (0.0, 0.0, 0.0),
+}
 
 #: The keywords that take one number or a range (low, high) drawn per episode.
 _RANGES = ("v_des", "density")
@@ -208,6 +217,9 @@ def check_keywords(num_envs: Any, kwargs: Mapping[str, Any]) -> dict[str, Any]:
             v = (float(v), float(v))
         if k == "vehicle":
             out[k] = None if v is None else as_vehicle(v, label(k))
+            continue
+        if k == "world":
+            out[k] = v  # resolved by asyncnav.worlds.world_keywords before this
             continue
         default = _KIND.get(k, NAV_DEFAULTS.get(k))
         if v is not None and default is not None:

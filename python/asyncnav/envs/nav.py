@@ -39,6 +39,7 @@ from asyncnav.spec import (
     STATE_DIM,
     Outcome,
 )
+from asyncnav.worlds import world_keywords
 
 #: {outcome code: name} (:data:`asyncnav.spec.OUTCOME_NAMES`).
 OUTCOMES = OUTCOME_NAMES
@@ -193,7 +194,7 @@ class ForestNavVectorEnv(VectorEnv):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         given = kwargs
-        kwargs = check_keywords(num_envs, given)
+        kwargs = check_keywords(num_envs, world_keywords(given))
         try:
             self._batch = _core.NavBatch(num_envs, **kwargs)
         except ValueError as e:

@@ -2,9 +2,10 @@
 follow, slowing only where the path bends or the way is tight.
 
 The oracle of the evaluation tables and a teacher for imitation. Like
-:class:`~asyncnav.pilots.ForestPlanner` it reads the true world of each env (prisms, start,
-goal) and the vehicle's true position, and its way is the same Dijkstra cost-to-go over the
-forest's clearance grid; unlike it, it plans for the vehicle's response:
+:class:`~asyncnav.pilots.ForestPlanner` it reads the true world of each env (prisms, shapes and
+meshes at the route's height, start, goal) and the vehicle's true position, and its way is the
+same Dijkstra cost-to-go over the world's clearance grid; unlike it, it plans for the vehicle's
+response:
 
 - **Path.** The grid path from the vehicle's cell to the goal (the flight band's edges, a
   vehicle radius inside them, count as walls), resampled every ``spacing`` m and
@@ -35,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from asyncnav.geometry import quaternion_yaw, rotate_vectors
-from asyncnav.pilots.planner import GridPathPlanner, _Plan, grid_clearance
+from asyncnav.pilots.planner import GridPathPlanner, _Plan, world_clearance
 from asyncnav.pilots.trajectory import (
     ClearanceField,
     curvature,
@@ -109,12 +110,11 @@ class KinodynamicPlanner(GridPathPlanner):
         self._pack = None
 
     def _forest_plan(self, batch: Any, env: int) -> _Plan:
-        """The cost-to-go field of env ``env``'s episode over the true forest of ``batch``."""
-        boxes = batch.boxes(env)
+        """The cost-to-go field of env ``env``'s episode over the true world of ``batch``."""
         start, goal = (np.asarray(p, np.float64) for p in batch.start_goal(env))
         origin, shape = self.grid_frame(start, goal)
         reach = max(self.comfort, self.vehicle_radius + self.margin + self.band_margin) + 0.5
-        clearance = grid_clearance(boxes, origin, self.cell, shape, reach)
+        clearance = world_clearance(batch, env, origin, self.cell, shape, reach)
         # The flight band's edges (|y - y_goal| = flight_half_width ends the flight) count
         # as walls a vehicle radius inside them: the path keeps its clearance from them as
         # from a prism's face, and the centre, which the rule is about, has the radius more.

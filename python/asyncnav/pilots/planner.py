@@ -77,6 +77,24 @@ def grid_clearance(
     return best
 
 
+def world_clearance(
+    batch: Any, env: int, origin: np.ndarray, cell: float, shape: tuple[int, int], reach: float
+) -> np.ndarray:
+    """:func:`grid_clearance` of env ``env``'s prisms; where its world also holds shapes or
+    meshes, the lesser of that and the world's distance to its obstacles (the ground left out)
+    at the cells' centres at the route's height: the planners plan in the plane the route
+    flies in."""
+    clearance = grid_clearance(batch.boxes(env), origin, cell, shape, reach)
+    world = batch.world(env)
+    if world.shapes or world.num_triangles:
+        z = float(batch.start_goal(env)[0][2])
+        ii, jj = np.indices(shape)
+        centres = origin + cell * np.stack([jj.ravel(), ii.ravel()], axis=1)
+        points = np.column_stack([centres, np.full(len(centres), z)]).astype(np.float32)
+        np.minimum(clearance, world.distance(points, ground=False).reshape(shape), out=clearance)
+    return clearance
+
+
 @dataclass
 class _Plan:
     origin: np.ndarray  # (2,) world x, y of cell (0, 0)'s centre
