@@ -56,12 +56,14 @@ def test_fly_passes_its_flags_on_and_prints_the_result(tmp_path, capsys, monkeyp
 
     monkeypatch.setattr(flights, "fly", fake_fly)
     argv = ["fly", "--policy", "gap", "--seed", "5", "--timing", "sync", "--speed", "3.5"]
-    argv += ["--lidar", "mid360"]
+    argv += ["--lidar", "mid360", "--trunk", "cylinder"]
     assert main([*argv, "--density", "0.3", "--out", str(tmp_path), "--shield"]) == 0
     ((pilot, kwargs),) = calls
     assert isinstance(pilot, ShieldedPilot) and isinstance(pilot.pilot, GapFollower)
     assert Path(kwargs.pop("out_dir")) == tmp_path
-    assert kwargs == dict(seed=5, timing="sync", v_des=3.5, density=0.3, lidar="mid360")
+    assert kwargs == dict(
+        seed=5, timing="sync", v_des=3.5, density=0.3, lidar="mid360", trunk="cylinder"
+    )
     out = capsys.readouterr().out
     assert "sync perception, 3.5 m/s, scripted gap follower, with the safety shield" in out
     assert "outcome=goal steps=7 return=1.500" in out

@@ -19,6 +19,7 @@ import torch
 from gymnasium.utils.env_checker import check_env
 
 import asyncnav
+from asyncnav import World
 from asyncnav.checkpoint import save_checkpoint
 from asyncnav.cli import main
 from asyncnav.envs.keywords import KEYWORDS, label
@@ -34,11 +35,16 @@ from asyncnav.models.io import (
     training_envelope,
 )
 from asyncnav.models.policy import TEMPolicy
+from asyncnav.worlds import WorldFile
 
 NAN, INF = math.nan, math.inf
 
 # (keyword, bad value, the value as the message shows it, words of the rule, a good value
 # on the other side of that rule).
+#: An empty world with a route along x, and a World with none.
+_OPEN_WORLD = WorldFile(World(), (0.0, 0.0, 1.5), (20.0, 0.0, 1.5))
+_BARE_WORLD = World()
+
 REFUSED = [
     ("seed", -1, "-1", "must be >= 0", 0),
     ("seed", 2.5, "2.5", "must be an integer", 3),
@@ -87,6 +93,11 @@ REFUSED = [
     ("vehicle", {"max_tilt": 3.0}, "3", "max_tilt must be in (0, 1.5) rad", {"max_tilt": 1.0}),
     ("vehicle", {"mass": NAN}, "nan", "mass must be finite", {"mass": 1.0}),
     ("vehicle", 0.5, "0.5", "must be an asyncnav.QuadrotorParams or a mapping", {}),
+    ("trunk", "cone", "'cone'", "must be one of", "cylinder"),
+    ("world", "nowhere.toml", "'nowhere.toml'", "does not exist", _OPEN_WORLD),
+    ("world", _BARE_WORLD, repr(_BARE_WORLD), "must come with start and goal", _OPEN_WORLD),
+    ("start", (0.0, 0.0, 1.5), "(0, 0, 1.5)", "must come with world", None),
+    ("goal", (20.0, 0.0, 1.5), "(20, 0, 1.5)", "must come with world", None),
 ]
 
 

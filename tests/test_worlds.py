@@ -231,10 +231,8 @@ def test_bad_routes_and_files_name_what_was_expected(tmp_path):
         ForestNavVectorEnv(1, world=inside)
     with pytest.raises(ValueError, match=r"goal.x > start.x"):
         ForestNavVectorEnv(1, world=_write_world(tmp_path, "toml"), goal=(-5.0, 0.0, 1.5))
-    with pytest.raises(WorldFileError, match="needs start and goal"):
+    with pytest.raises(ValueError, match="must come with start and goal"):
         ForestNavVectorEnv(1, world=World())
-    with pytest.raises(WorldFileError, match="give world too"):
-        ForestNavVectorEnv(1, start=(0.0, 0.0, 1.5))
     odd = tmp_path / "odd.toml"
     odd.write_text("start = [0, 0, 1.5]\ngoal = [20, 0, 1.5]\nobstacle = []\n")
     with pytest.raises(WorldFileError, match=r"unknown keys \['obstacle'\]"):

@@ -286,30 +286,3 @@ def as_world_file(world: Any) -> WorldFile:
     raise WorldFileError(
         f"world must be a world file's path or an asyncnav.worlds.WorldFile, got {world!r}"
     )
-
-
-def world_keywords(kwargs: Mapping[str, Any]) -> dict[str, Any]:
-    """ForestNav keywords with ``world`` resolved: a world file's path or a WorldFile becomes
-    the ``world``, ``start`` and ``goal`` the simulator takes (a ``start`` or ``goal`` given
-    beside it overrides the file's); an :class:`asyncnav.World` passes with its own start and
-    goal, which it needs."""
-    out = dict(kwargs)
-    world = out.get("world")
-    if world is None:
-        for key in ("start", "goal"):
-            if out.get(key) is not None:
-                raise WorldFileError(f"{key} is the route through a given world: give world too")
-        return out
-    if isinstance(world, World):
-        if out.get("start") is None or out.get("goal") is None:
-            raise WorldFileError(
-                "a World given as world needs start and goal (3 numbers each, m); a world "
-                "file holds its own"
-            )
-        return out
-    wf = as_world_file(world)
-    out["world"] = wf.world
-    for key, value in (("start", wf.start), ("goal", wf.goal)):
-        if out.get(key) is None:
-            out[key] = value
-    return out

@@ -4,7 +4,7 @@ use std::sync::OnceLock;
 
 use asyncnav_core::chunked;
 use asyncnav_pillar::{PillarGrid, RayPillarizer};
-use asyncnav_world::World;
+use asyncnav_world::{FrameCast, FrameCaster, World};
 
 use crate::error::LidarError;
 use crate::noise::{NoiseModel, frame_key};
@@ -80,6 +80,17 @@ pub struct Lidar {
 struct SensorPose {
     origin: [f32; 3],
     rotation: Mat3,
+}
+
+/// The rays one cast call takes: sensor-frame directions with their noise ids (`ids`, or
+/// `first_id` onwards) and the frame's noise `key`, cast from `sp` to `limit` m.
+struct FrameRays<'a> {
+    sp: &'a SensorPose,
+    key: u64,
+    dirs: &'a [[f32; 3]],
+    ids: Option<&'a [u32]>,
+    first_id: usize,
+    limit: f32,
 }
 
 impl Lidar {
@@ -203,15 +214,33 @@ impl Lidar {
         limit: f32,
         out: &mut [f32],
     ) {
-        let caster = world.frame_caster(sp.origin, limit);
+        let rays = FrameRays {
+            sp,
+            key,
+            dirs,
+            ids,
+            first_id,
+            limit,
+        };
+        match world.frame_caster(sp.origin, limit) {
+            FrameCaster::Prisms(c) => self.cast_with(&c, &rays, out),
+            FrameCaster::Shaped(c) => self.cast_with(&c, &rays, out),
+        }
+    }
+
+    /// [`Self::cast`]'s loop on one kind of caster.
+    #[inline(always)]
+    fn cast_with(&self, caster: &impl FrameCast, rays: &FrameRays<'_>, out: &mut [f32]) {
         let noise = self.config.noise;
         let (lo, hi) = (self.config.min_range, self.config.max_range);
-        for (k, (d, r)) in dirs.iter().zip(out.iter_mut()).enumerate() {
-            let mut range = caster.cast(apply(&sp.rotation, *d), limit);
+        for (k, (d, r)) in rays.dirs.iter().zip(out.iter_mut()).enumerate() {
+            let mut range = caster.cast(apply(&rays.sp.rotation, *d), rays.limit);
             if range.is_finite() {
                 if !noise.is_off() {
-                    let id = ids.map_or((first_id + k) as u64, |ids| u64::from(ids[k]));
-                    range = noise.apply(key, id, range);
+                    let id = rays
+                        .ids
+                        .map_or((rays.first_id + k) as u64, |ids| u64::from(ids[k]));
+                    range = noise.apply(rays.key, id, range);
                 }
                 if !(range >= lo && range <= hi) {
                     range = f32::INFINITY;

@@ -10,6 +10,13 @@ use numpy::{
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
+/// A shape as Python passes it: (kind, centre, rotation (w, x, y, z), dims).
+type ShapeTuple = (String, [f32; 3], [f32; 4], Vec<f32>);
+/// A shape as Python reads it back.
+type ShapeRow = (&'static str, [f32; 3], [f32; 4], Vec<f32>);
+/// A mesh as Python reads it back: vertices (V, 3) and triangles (T, 3).
+type MeshArrays<'py> = (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<u32>>);
+
 /// Map a world error to the Python exception: every one is a bad argument.
 pub(crate) fn world_err(e: WorldError) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -131,7 +138,7 @@ impl PyWorld {
     fn new(
         py: Python<'_>,
         boxes: Option<&Bound<'_, PyAny>>,
-        shapes: Option<Vec<(String, [f32; 3], [f32; 4], Vec<f32>)>>,
+        shapes: Option<Vec<ShapeTuple>>,
         meshes: Option<Vec<(Bound<'_, PyAny>, Bound<'_, PyAny>)>>,
     ) -> PyResult<Self> {
         let prisms = match boxes {
@@ -257,7 +264,7 @@ impl PyWorld {
 
     /// The shapes, as the tuples `World(shapes=...)` takes: (kind, centre, rotation, dims).
     #[getter]
-    fn shapes(&self) -> Vec<(&'static str, [f32; 3], [f32; 4], Vec<f32>)> {
+    fn shapes(&self) -> Vec<ShapeRow> {
         self.inner
             .shape_scene()
             .shapes()
@@ -268,10 +275,7 @@ impl PyWorld {
 
     /// The meshes: (vertices (V, 3) float32, triangles (T, 3) uint32) pairs.
     #[getter]
-    fn meshes<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> PyResult<Vec<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<u32>>)>> {
+    fn meshes<'py>(&self, py: Python<'py>) -> PyResult<Vec<MeshArrays<'py>>> {
         self.inner
             .shape_scene()
             .meshes()

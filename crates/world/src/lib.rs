@@ -57,4 +57,4 @@ pub use forest::{ForestParams, Trunk, forest};
 pub use prism::Prism;
 pub use sector::SectorIndex;
 pub use shapes::{IDENTITY, Mesh, Shape, ShapeKind, ShapeScene};
-pub use world::{Backend, FrameCaster, MovingObstacle, Origins, World};
+pub use world::{Backend, FrameCast, FrameCaster, MovingObstacle, Origins, ShapedCaster, World};

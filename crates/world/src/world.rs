@@ -166,7 +166,7 @@ fn normalize_block(dirs: &[[f32; 3]], unit: &mut [[f32; 3]]) -> bool {
 fn cast_index_chunk(
     out: &mut [f32],
     dirs: &[[f32; 3]],
-    caster: &FrameCaster<'_>,
+    caster: &impl FrameCast,
     max_range: f32,
 ) -> bool {
     let mut valid = true;
@@ -181,30 +181,44 @@ fn cast_index_chunk(
     valid
 }
 
-/// The caster of the rays of one LiDAR frame: the per-scan index of the prisms from one
-/// origin, and the world's shapes where it has any. A prism-only world casts through the
-/// index alone.
-#[derive(Debug)]
-pub struct FrameCaster<'w> {
-    index: SectorIndex,
-    origin: [f32; 3],
-    shapes: Option<&'w ShapeScene>,
+/// Casts the unit rays of one LiDAR frame from one origin: the range of `d` to the first
+/// surface below `max_range` (no farther than the range the caster was built for), ground
+/// included, else +inf.
+pub trait FrameCast {
+    fn cast(&self, d: [f32; 3], max_range: f32) -> f32;
 }
 
-impl FrameCaster<'_> {
-    /// Range of the unit ray `d` from the origin: the first surface below `max_range` (no
-    /// farther than the range the caster was built for), ground included, else +inf.
+impl FrameCast for SectorIndex {
     #[inline(always)]
-    pub fn cast(&self, d: [f32; 3], max_range: f32) -> f32 {
-        let r = self.index.cast(d, max_range);
-        match self.shapes {
-            None => r,
-            Some(s) => {
-                let t = s.cast(self.origin, d, r.min(max_range));
-                if t < max_range { t } else { f32::INFINITY }
-            }
-        }
+    fn cast(&self, d: [f32; 3], max_range: f32) -> f32 {
+        SectorIndex::cast(self, d, max_range)
     }
+}
+
+/// The per-scan index of the prisms and the world's shapes, from one origin.
+#[derive(Debug)]
+pub struct ShapedCaster<'w> {
+    index: SectorIndex,
+    origin: [f32; 3],
+    shapes: &'w ShapeScene,
+}
+
+impl FrameCast for ShapedCaster<'_> {
+    #[inline(always)]
+    fn cast(&self, d: [f32; 3], max_range: f32) -> f32 {
+        let r = self.index.cast(d, max_range);
+        let t = self.shapes.cast(self.origin, d, r.min(max_range));
+        if t < max_range { t } else { f32::INFINITY }
+    }
+}
+
+/// The caster of one frame: the per-scan index alone for a prism-only world, with the shapes
+/// otherwise. A caller matches once and runs its loop on the variant's [`FrameCast`], so a
+/// prism-only world's loop holds no test for shapes.
+#[derive(Debug)]
+pub enum FrameCaster<'w> {
+    Prisms(SectorIndex),
+    Shaped(ShapedCaster<'w>),
 }
 
 fn check_range(max_range: f32) -> Result<(), WorldError> {
@@ -353,11 +367,20 @@ impl World {
     /// The caster of a frame from `origin` at the current time (see [`FrameCaster`]): the
     /// per-scan index, and the shapes where the world has any.
     pub fn frame_caster(&self, origin: [f32; 3], max_range: f32) -> FrameCaster<'_> {
-        FrameCaster {
-            index: self.sector_index(origin, max_range),
-            origin,
-            shapes: (!self.shapes.is_empty()).then_some(&*self.shapes),
+        let index = self.sector_index(origin, max_range);
+        match self.shapes_if_any() {
+            None => FrameCaster::Prisms(index),
+            Some(shapes) => FrameCaster::Shaped(ShapedCaster {
+                index,
+                origin,
+                shapes,
+            }),
         }
+    }
+
+    /// The shapes, or None for a world without any: the loops test this once, not per ray.
+    fn shapes_if_any(&self) -> Option<&ShapeScene> {
+        (!self.shapes.is_empty()).then_some(&*self.shapes)
     }
 
     /// Ranges of unit rays from the index's origin: the prism kernel alone. Serial, no
@@ -386,7 +409,9 @@ impl World {
         max_range: f32,
     ) -> f32 {
         let mut best = parry.cast(o, d, ground_hit(o, d).min(max_range));
-        best = self.shapes.cast(o, d, best);
+        if let Some(s) = self.shapes_if_any() {
+            best = s.cast(o, d, best);
+        }
         for m in movp {
             best = parry_backend::cast_one(m, o, d, best);
         }
@@ -409,6 +434,7 @@ impl World {
         max_range: f32,
     ) -> bool {
         let mut valid = true;
+        let shapes = self.shapes_if_any();
         let mut unit = [[0.0f32; 3]; BLOCK];
         let mut inv = [[0.0f32; 3]; BLOCK];
         let mut best = [0.0f32; BLOCK];
@@ -434,8 +460,13 @@ impl World {
             }
             self.grid
                 .cast_block(os, &unit[..n], &inv[..n], &mut best[..n]);
+            if let Some(s) = shapes {
+                for k in 0..n {
+                    best[k] = s.cast(os[k], unit[k], best[k]);
+                }
+            }
             for k in 0..n {
-                let mut b = self.shapes.cast(os[k], unit[k], best[k]);
+                let mut b = best[k];
                 for m in moving {
                     b = b.min(m.hit(os[k], unit[k]));
                 }
@@ -498,7 +529,12 @@ impl World {
             |task, out, dirs| {
                 let first = task * RAYS_PER_TASK;
                 match (&index, origins, backend) {
-                    (Some(ix), _, _) => cast_index_chunk(out, dirs, ix, max_range),
+                    (Some(FrameCaster::Prisms(c)), _, _) => {
+                        cast_index_chunk(out, dirs, c, max_range)
+                    }
+                    (Some(FrameCaster::Shaped(c)), _, _) => {
+                        cast_index_chunk(out, dirs, c, max_range)
+                    }
                     (None, Origins::Shared(o), _) => cast_chunk(out, dirs, |_, d| {
                         self.cast_parry(parry, &movp, o, d, max_range)
                     }),
@@ -564,10 +600,11 @@ impl World {
         let movp: Vec<Prism> = self.moving.iter().map(|m| m.at(self.time)).collect();
         let movk: Vec<PrismKernel> = movp.iter().map(PrismKernel::from).collect();
         let parry = &self.parry_for(backend);
+        let shapes = self.shapes_if_any();
         chunked(out, RAYS_PER_TASK, points, RAYS_PER_TASK, |_, out, pts| {
             for (r, p) in out.iter_mut().zip(pts) {
                 let floor = if ground { p[2].max(0.0) } else { f32::INFINITY };
-                let mut best = self.shapes.distance(*p, floor);
+                let mut best = shapes.map_or(floor, |s| s.distance(*p, floor));
                 match backend {
                     Backend::Kernel => {
                         best = self.grid.distance(*p, best);

@@ -219,12 +219,47 @@ def check_keywords(num_envs: Any, kwargs: Mapping[str, Any]) -> dict[str, Any]:
             out[k] = None if v is None else as_vehicle(v, label(k))
             continue
         if k == "world":
-            out[k] = v  # resolved by asyncnav.worlds.world_keywords before this
+            out[k] = v  # resolved by world_keywords before this
             continue
         default = _KIND.get(k, NAV_DEFAULTS.get(k))
         if v is not None and default is not None:
             _check_kind(k, v, default)
         out[k] = v
+    return out
+
+
+def world_keywords(kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """The keywords with ``world`` resolved, or ValueError naming the keyword: a world file's
+    path or an :class:`~asyncnav.worlds.WorldFile` becomes the ``world``, ``start`` and
+    ``goal`` the simulator takes (a ``start`` or ``goal`` given beside it overrides the
+    file's); an :class:`asyncnav.World` passes with the start and goal it needs."""
+    from asyncnav._core import World
+    from asyncnav.worlds import as_world_file
+
+    out = dict(kwargs)
+    world = out.get("world")
+    if world is None:
+        for key in ("start", "goal"):
+            if out.get(key) is not None:
+                raise ValueError(f"{label(key)} must come with world, got {_show(out[key])}")
+        return out
+    if isinstance(world, World):
+        if out.get("start") is None or out.get("goal") is None:
+            raise ValueError(
+                f"{label('world')} must come with start and goal when it is an asyncnav.World "
+                f"(a world file holds its own), got {_show(world)}"
+            )
+        return out
+    try:
+        wf = as_world_file(world)
+    except ValueError as e:
+        raise ValueError(
+            f"{label('world')} must be a readable world file, got {_show(world)}: {e}"
+        ) from e
+    out["world"] = wf.world
+    for key, value in (("start", wf.start), ("goal", wf.goal)):
+        if out.get(key) is None:
+            out[key] = value
     return out
 
 

@@ -25,7 +25,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from asyncnav import _core
-from asyncnav.envs.keywords import check_keywords, explain
+from asyncnav.envs.keywords import check_keywords, explain, world_keywords
 from asyncnav.envs.render import render_topdown
 from asyncnav.geometry import quaternion_matrix
 from asyncnav.spec import (
@@ -39,7 +39,6 @@ from asyncnav.spec import (
     STATE_DIM,
     Outcome,
 )
-from asyncnav.worlds import world_keywords
 
 #: {outcome code: name} (:data:`asyncnav.spec.OUTCOME_NAMES`).
 OUTCOMES = OUTCOME_NAMES
