@@ -132,16 +132,26 @@ fn mismatches(
     dirs: &[[f32; 3]],
     r: f64,
 ) -> usize {
+    mismatches_against(|o, d| brute_ray(prisms, o, d, r), got, origins, dirs)
+}
+
+/// [`mismatches`] against any reference `range(origin, direction)`.
+fn mismatches_against(
+    range: impl Fn([f32; 3], [f32; 3]) -> f64,
+    got: &[f32],
+    origins: &[[f32; 3]],
+    dirs: &[[f32; 3]],
+) -> usize {
     let mut bad = 0;
     for k in 0..dirs.len() {
-        let want = brute_ray(prisms, origins[k], dirs[k], r);
+        let want = range(origins[k], dirs[k]);
         if !close(got[k], want) {
             // Grazing: some direction within 1e-4 of the ray gives our answer.
             let grazing = [-1e-4f32, 1e-4].iter().any(|&e| {
                 (0..3).any(|i| {
                     let mut d2 = dirs[k];
                     d2[i] += e * (d2[0].abs() + d2[1].abs() + d2[2].abs());
-                    close(got[k], brute_ray(prisms, origins[k], d2, r))
+                    close(got[k], range(origins[k], d2))
                 })
             });
             if !grazing {

@@ -267,8 +267,7 @@ fn random_meshes(seed: u64) -> Vec<Mesh> {
     vec![room, terrain]
 }
 
-/// Rays where ours and the reference disagree, but for grazes: some direction within 1e-4 of
-/// the ray gives our answer.
+/// Rays where ours and the reference disagree, but for grazes (see [`mismatches_against`]).
 fn shape_mismatches(
     shapes: &[Shape],
     meshes: &[Mesh],
@@ -277,28 +276,12 @@ fn shape_mismatches(
     dirs: &[[f32; 3]],
     r: f64,
 ) -> usize {
-    let mut bad = 0;
-    for k in 0..dirs.len() {
-        let want = reference_ray(shapes, meshes, origins[k], dirs[k], r);
-        if close(got[k], want) {
-            continue;
-        }
-        let grazing = [-1e-4f32, 1e-4].iter().any(|&e| {
-            (0..3).any(|i| {
-                let mut d2 = dirs[k];
-                d2[i] += e * (d2[0].abs() + d2[1].abs() + d2[2].abs());
-                close(got[k], reference_ray(shapes, meshes, origins[k], d2, r))
-            })
-        });
-        if !grazing {
-            bad += 1;
-            eprintln!(
-                "ray {k}: o {:?} d {:?} got {} want {want}",
-                origins[k], dirs[k], got[k]
-            );
-        }
-    }
-    bad
+    mismatches_against(
+        |o, d| reference_ray(shapes, meshes, o, d, r),
+        got,
+        origins,
+        dirs,
+    )
 }
 
 #[test]
