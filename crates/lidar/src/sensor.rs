@@ -178,6 +178,13 @@ impl Lidar {
         frame.rem_euclid(self.frames.len() as i64) as usize
     }
 
+    /// Seconds a frame's rays take to fire (1 / rate_hz): a frame cast at time t holds rays
+    /// fired over [t - frame_period, t], ray k of n at fraction (k + 0.5) / n of it, and sees
+    /// each moving obstacle where it was then.
+    pub fn frame_period(&self) -> f64 {
+        1.0 / self.config.rate_hz
+    }
+
     /// Sensor-frame unit directions of the frame at time `t`.
     pub fn directions(&self, t: f64) -> Result<&[[f32; 3]], LidarError> {
         Ok(&self.frames[self.slot(self.frame_index(t)?)])
@@ -222,7 +229,7 @@ impl Lidar {
             first_id,
             limit,
         };
-        match world.frame_caster(sp.origin, limit) {
+        match world.frame_caster(sp.origin, limit, self.frame_period()) {
             FrameCaster::Prisms(c) => self.cast_with(&c, &rays, out),
             FrameCaster::Shaped(c) => self.cast_with(&c, &rays, out),
         }
@@ -234,13 +241,12 @@ impl Lidar {
         let noise = self.config.noise;
         let (lo, hi) = (self.config.min_range, self.config.max_range);
         for (k, (d, r)) in rays.dirs.iter().zip(out.iter_mut()).enumerate() {
-            let mut range = caster.cast(apply(&rays.sp.rotation, *d), rays.limit);
+            let id = rays.ids.map_or(rays.first_id + k, |ids| ids[k] as usize);
+            let fired = (id as f32 + 0.5) / self.rays_per_frame as f32;
+            let mut range = caster.cast(apply(&rays.sp.rotation, *d), rays.limit, fired);
             if range.is_finite() {
                 if !noise.is_off() {
-                    let id = rays
-                        .ids
-                        .map_or((rays.first_id + k) as u64, |ids| u64::from(ids[k]));
-                    range = noise.apply(rays.key, id, range);
+                    range = noise.apply(rays.key, id as u64, range);
                 }
                 if !(range >= lo && range <= hi) {
                     range = f32::INFINITY;

@@ -109,7 +109,7 @@ impl PyNavBatch {
         goal_radius = None, vehicle_radius = None, lateral = None, flight_half_width = None,
         reward_weights = None, terminal_rewards = None, randomize_vehicle = None,
         trial_streams = None, vehicle = None, lidar_offset = None, trunk = None,
-        world = None, start = None, goal = None,
+        world = None, start = None, goal = None, dynamic_obstacles = None, dynamic_speed = None,
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -146,6 +146,8 @@ impl PyNavBatch {
         world: Option<PyRef<'_, PyWorld>>,
         start: Option<[f32; 3]>,
         goal: Option<[f32; 3]>,
+        dynamic_obstacles: Option<usize>,
+        dynamic_speed: Option<(f32, f32)>,
         py: Python<'_>,
     ) -> PyResult<Self> {
         let mut cfg = NavConfig {
@@ -186,6 +188,8 @@ impl PyNavBatch {
         set(&mut t.goal_radius, goal_radius);
         set(&mut t.lateral, lateral);
         set(&mut t.flight_half_width, flight_half_width);
+        set(&mut t.dynamic_obstacles, dynamic_obstacles);
+        set(&mut t.dynamic_speed, dynamic_speed);
         if let Some(name) = trunk {
             t.trunk = Trunk::from_name(name).map_err(world_err)?;
         }
@@ -460,6 +464,11 @@ fn nav_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("terminal_rewards", (goal, collision, limit))?;
     d.set_item("randomize_vehicle", c.vehicle.randomization.is_enabled())?;
     d.set_item("trunk", t.trunk.name())?;
+    d.set_item("dynamic_obstacles", t.dynamic_obstacles)?;
+    d.set_item(
+        "dynamic_speed",
+        (decimal(t.dynamic_speed.0), decimal(t.dynamic_speed.1)),
+    )?;
     // A given world and its route: none by default (each episode draws a forest).
     for key in ["world", "start", "goal"] {
         d.set_item(key, py.None())?;

@@ -1,8 +1,8 @@
 //! Binding of `asyncnav.World`: converts and validates, then calls asyncnav-world.
 
 use asyncnav_world::{
-    Backend, ForestParams, Mesh, Origins, Prism, Shape, ShapeKind, Trunk, World as CoreWorld,
-    WorldError,
+    Backend, ForestParams, Mesh, Motion, Mover, Origins, Prism, Shape, ShapeKind, Trunk,
+    World as CoreWorld, WorldError,
 };
 use numpy::{
     PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods,
@@ -14,6 +14,8 @@ use pyo3::prelude::*;
 type ShapeTuple = (String, [f32; 3], [f32; 4], Vec<f32>);
 /// A shape as Python reads it back.
 type ShapeRow = (&'static str, [f32; 3], [f32; 4], Vec<f32>);
+/// A mover as Python reads it back: its shape now, then (motion, its values).
+type MoverRow = (ShapeRow, &'static str, Vec<f32>);
 /// A mesh as Python reads it back: vertices (V, 3) and triangles (T, 3).
 type MeshArrays<'py> = (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<u32>>);
 
@@ -291,6 +293,63 @@ impl PyWorld {
             .collect()
     }
 
+    /// add_mover(shape, motion, values=()): a mover placed at time 0 (the world's clock must
+    /// be at 0): shape as in World(shapes=...), motion "straight" (values: velocity (3,) m/s),
+    /// "back_and_forth" (the far end (3,) m, then the speed m/s), "hanging" (the anchor (3,)
+    /// m) or "falling" (none). Rapier steps it as the clock advances (`step`).
+    #[pyo3(signature = (shape, motion, values=Vec::new()))]
+    fn add_mover(&mut self, shape: ShapeTuple, motion: &str, values: Vec<f32>) -> PyResult<()> {
+        let movers = self.inner.moving_scene().map_or(0, |m| m.movers().len());
+        let (kind, center, rotation, dims) = shape;
+        let mover = Mover {
+            shape: Shape {
+                kind: shape_kind(movers, &kind, &dims)?,
+                center,
+                rotation,
+            },
+            motion: motion_of(movers, motion, &values)?,
+        };
+        let mut all: Vec<Mover> = self
+            .inner
+            .moving_scene()
+            .map_or_else(Vec::new, |m| m.movers().to_vec());
+        all.push(mover);
+        self.inner = self.inner.clone().with_movers(all).map_err(world_err)?;
+        Ok(())
+    }
+
+    /// The movers now: ((kind, centre, rotation, dims), motion, values) each, the shape where
+    /// rapier has put it.
+    #[getter]
+    fn movers(&self) -> Vec<MoverRow> {
+        let Some(scene) = self.inner.moving_scene() else {
+            return Vec::new();
+        };
+        scene
+            .movers()
+            .iter()
+            .zip(scene.placements())
+            .map(|(m, (center, rotation))| {
+                let values = match m.motion {
+                    Motion::Straight { velocity } => velocity.to_vec(),
+                    Motion::BackAndForth { to, speed } => vec![to[0], to[1], to[2], speed],
+                    Motion::Hanging { anchor } => anchor.to_vec(),
+                    Motion::Falling => Vec::new(),
+                };
+                (
+                    (
+                        m.shape.kind.name(),
+                        center,
+                        rotation,
+                        dims_of(&m.shape.kind),
+                    ),
+                    m.motion.name(),
+                    values,
+                )
+            })
+            .collect()
+    }
+
     /// Number of triangles over all meshes.
     #[getter]
     fn num_triangles(&self) -> usize {
@@ -428,24 +487,27 @@ impl PyWorld {
         Ok(PyArray1::from_vec(py, out))
     }
 
-    /// Boxes, moving boxes, shapes and meshes.
+    /// Boxes, moving boxes, shapes, meshes and movers.
     fn __len__(&self) -> usize {
         let scene = self.inner.shape_scene();
         self.inner.static_prisms().len()
             + self.inner.moving_obstacles().len()
             + scene.shapes().len()
             + scene.meshes().len()
+            + self.inner.moving_scene().map_or(0, |m| m.movers().len())
     }
 
     fn __repr__(&self) -> String {
         let scene = self.inner.shape_scene();
         format!(
-            "World({} static boxes, {} moving, {} shapes, {} meshes of {} triangles, t={} s)",
+            "World({} static boxes, {} moving, {} shapes, {} meshes of {} triangles, {} movers, \
+             t={} s)",
             self.inner.static_prisms().len(),
             self.inner.moving_obstacles().len(),
             scene.shapes().len(),
             scene.meshes().len(),
             scene.num_triangles(),
+            self.inner.moving_scene().map_or(0, |m| m.movers().len()),
             self.inner.time()
         )
     }
@@ -484,6 +546,45 @@ fn shape_kind(index: usize, kind: &str, dims: &[f32]) -> PyResult<ShapeKind> {
         }
         _ => Err(PyValueError::new_err(format!(
             "shape {index}: kind must be 'box', 'cylinder', 'sphere' or 'capsule', got {kind:?}"
+        ))),
+    }
+}
+
+/// The motion called `name` with its `values` (see `World.add_mover`); `index` names it.
+fn motion_of(index: usize, name: &str, values: &[f32]) -> PyResult<Motion> {
+    let want = |n: usize, what: &str| -> PyResult<()> {
+        if values.len() == n {
+            Ok(())
+        } else {
+            Err(PyValueError::new_err(format!(
+                "mover {index} ({name}): values must be {what}, got {values:?}"
+            )))
+        }
+    };
+    let v3 = || [values[0], values[1], values[2]];
+    match name {
+        "straight" => {
+            want(3, "the velocity (vx, vy, vz) m/s")?;
+            Ok(Motion::Straight { velocity: v3() })
+        }
+        "back_and_forth" => {
+            want(4, "the far end (x, y, z) m and the speed m/s")?;
+            Ok(Motion::BackAndForth {
+                to: v3(),
+                speed: values[3],
+            })
+        }
+        "hanging" => {
+            want(3, "the anchor (x, y, z) m")?;
+            Ok(Motion::Hanging { anchor: v3() })
+        }
+        "falling" => {
+            want(0, "empty")?;
+            Ok(Motion::Falling)
+        }
+        _ => Err(PyValueError::new_err(format!(
+            "mover {index}: motion must be 'straight', 'back_and_forth', 'hanging' or \
+             'falling', got {name:?}"
         ))),
     }
 }

@@ -16,4 +16,4 @@ pub use error::SimError;
 pub use reward::{Outcome, REWARD_TERM_NAMES, REWARD_TERMS, RewardConfig, RewardTerms};
 pub use schedule::{LatencyDistribution, PerceptionSchedule, Tick, Timing, TimingConfig};
 pub use state::{STATE_DIM, STATE_LAYOUT, StateSpan};
-pub use task::{Episode, GivenWorld, TaskConfig};
+pub use task::{Episode, GivenWorld, TaskConfig, Walker};

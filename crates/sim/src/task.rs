@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use asyncnav_core::EnvRng;
-use asyncnav_world::{Backend, ForestParams, Trunk, World};
+use asyncnav_world::{Backend, ForestParams, Motion, Mover, Shape, ShapeKind, Trunk, World};
 
 use crate::error::{SimError, invalid};
 
@@ -75,6 +75,10 @@ pub struct TaskConfig {
     pub time_limit_slack: f32,
     /// What the forest's trunks are.
     pub trunk: Trunk,
+    /// Walkers per episode that cross the route ([`Walker`]), as rapier kinematic bodies.
+    pub dynamic_obstacles: usize,
+    /// The walkers' speeds, m/s, uniform per walker.
+    pub dynamic_speed: (f32, f32),
     /// A world flown in every episode instead of a forest (None: draw forests).
     pub world: Option<GivenWorld>,
 }
@@ -100,6 +104,8 @@ impl Default for TaskConfig {
             time_limit_slack: 2.0,
             trunk: Trunk::Prism,
             world: None,
+            dynamic_obstacles: 0,
+            dynamic_speed: (0.5, 1.5),
         }
     }
 }
@@ -155,6 +161,11 @@ impl TaskConfig {
             ("area_margin >= 0", self.area_margin >= 0.0),
             ("time_limit_factor > 0", self.time_limit_factor > 0.0),
             ("time_limit_slack >= 0", self.time_limit_slack >= 0.0),
+            (
+                "0 < dynamic_speed.0 <= dynamic_speed.1",
+                0.0 < self.dynamic_speed.0 && self.dynamic_speed.0 <= self.dynamic_speed.1,
+            ),
+            ("dynamic_obstacles <= 100", self.dynamic_obstacles <= 100),
         ];
         let finite = [
             self.path_length,
@@ -177,6 +188,8 @@ impl TaskConfig {
             self.ceiling,
             self.time_limit_factor,
             self.time_limit_slack,
+            self.dynamic_speed.0,
+            self.dynamic_speed.1,
         ];
         if !finite.iter().all(|v| v.is_finite()) {
             return invalid("task: every value must be finite".into());
@@ -249,11 +262,82 @@ pub struct Episode {
     pub time_limit: f64,
 }
 
+/// A person crossing the route: an upright capsule 1.7 m tall (radius 0.25 m) walking straight
+/// across it at a drawn speed, timed to reach the route line about when a vehicle flying at the
+/// episode's desired speed does.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Walker {
+    /// Where it is at time 0 (its centre, m).
+    pub start: [f32; 3],
+    /// m/s, world frame (across the route).
+    pub velocity: [f32; 3],
+}
+
+impl Walker {
+    pub const RADIUS: f32 = 0.25;
+    pub const HEIGHT: f32 = 1.7;
+
+    /// Draw one: where it crosses (20-80 % of the way along the route), when (the vehicle's
+    /// arrival time at v_des, times 0.7-1.3), its speed and from which side.
+    pub fn draw(cfg: &TaskConfig, episode: &Episode, rng: &mut EnvRng) -> Self {
+        let (s, g) = (episode.start, episode.goal);
+        let along = rng.uniform(0.2, 0.8) as f32;
+        let x = s[0] + along * (g[0] - s[0]);
+        let y_route = s[1] + along * (g[1] - s[1]);
+        let speed = rng.uniform(
+            f64::from(cfg.dynamic_speed.0),
+            f64::from(cfg.dynamic_speed.1),
+        ) as f32;
+        let side = if rng.uniform(0.0, 1.0) < 0.5 {
+            -1.0
+        } else {
+            1.0
+        };
+        let arrival = (x - s[0]) / episode.v_des * rng.uniform(0.7, 1.3) as f32;
+        Self {
+            start: [x, y_route - side * speed * arrival, 0.5 * Self::HEIGHT],
+            velocity: [0.0, side * speed, 0.0],
+        }
+    }
+
+    /// The walker as a mover: a capsule on a straight path.
+    pub fn mover(&self) -> Mover {
+        Mover {
+            shape: Shape::upright(
+                ShapeKind::Capsule {
+                    radius: Self::RADIUS,
+                    height: Self::HEIGHT - 2.0 * Self::RADIUS,
+                },
+                self.start,
+            ),
+            motion: Motion::Straight {
+                velocity: self.velocity,
+            },
+        }
+    }
+}
+
 impl Episode {
     /// Draw an episode from `rng`: the forest's own seed comes from the stream, so the same
     /// (seed, env, episode number) always gives the same world. A given world is flown from
     /// its start to its goal; only the desired speed is drawn.
     pub fn draw(cfg: &TaskConfig, rng: &mut EnvRng) -> Result<Self, SimError> {
+        let mut episode = Self::draw_static(cfg, rng)?;
+        if cfg.dynamic_obstacles > 0 {
+            let walkers = (0..cfg.dynamic_obstacles)
+                .map(|_| Walker::draw(cfg, &episode, rng).mover())
+                .collect();
+            episode.world = episode
+                .world
+                .with_movers(walkers)
+                .map_err(|e| SimError::component("movers", e))?;
+        }
+        Ok(episode)
+    }
+
+    /// The episode's route, speed and static world; no draw is taken for walkers, so a
+    /// batch without them deals the same worlds as before walkers existed.
+    fn draw_static(cfg: &TaskConfig, rng: &mut EnvRng) -> Result<Self, SimError> {
         if let Some(given) = &cfg.world {
             let v_des = rng.uniform(f64::from(cfg.v_des.0), f64::from(cfg.v_des.1)) as f32;
             return Ok(Self {

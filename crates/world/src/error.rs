@@ -16,6 +16,13 @@ pub enum WorldError {
     /// A mesh with non-finite vertices, no triangle or an index out of range.
     #[error("mesh {index} is invalid: {reason}")]
     BadMesh { index: usize, reason: String },
+    /// A mover whose motion's values are out of their domain.
+    #[error("mover {index} ({motion}) is invalid: {reason}")]
+    BadMover {
+        index: usize,
+        motion: &'static str,
+        reason: String,
+    },
     /// A forest parameter out of its domain.
     #[error("invalid forest parameter: {0}")]
     BadForest(String),

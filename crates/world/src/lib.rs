@@ -43,6 +43,7 @@
 mod error;
 mod forest;
 mod grid;
+mod movers;
 mod parry_backend;
 mod prism;
 mod sector;
@@ -54,7 +55,10 @@ mod tests;
 
 pub use error::WorldError;
 pub use forest::{ForestParams, Trunk, forest};
+pub use movers::{GRAVITY, Motion, Mover, MovingScene};
 pub use prism::Prism;
 pub use sector::SectorIndex;
 pub use shapes::{IDENTITY, Mesh, Shape, ShapeKind, ShapeScene};
-pub use world::{Backend, FrameCast, FrameCaster, MovingObstacle, Origins, ShapedCaster, World};
+pub use world::{
+    Backend, FrameCast, FrameCaster, MAX_MOVER_STEP, MovingObstacle, Origins, ShapedCaster, World,
+};

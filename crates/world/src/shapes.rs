@@ -106,7 +106,7 @@ impl Shape {
     }
 
     /// The parry3d pose: the centre, and the rotation normalised.
-    fn pose(&self) -> Pose {
+    pub(crate) fn pose(&self) -> Pose {
         let [w, x, y, z] = self.rotation;
         Pose::from_parts(
             Vector::from(self.center),
@@ -116,7 +116,7 @@ impl Shape {
 
     /// The parry3d shape and its pose. parry's cylinders lie along their own y: they are
     /// turned by +90 deg about x (y onto z) first.
-    fn to_parry(self) -> (Pose, SharedShape) {
+    pub(crate) fn to_parry(self) -> (Pose, SharedShape) {
         let pose = self.pose();
         match self.kind {
             ShapeKind::Cuboid { size } => (

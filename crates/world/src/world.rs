@@ -8,6 +8,7 @@ use asyncnav_core::chunked;
 use crate::error::WorldError;
 use crate::forest::{ForestParams, Trunk, forest};
 use crate::grid::{BLOCK, UniformGrid};
+use crate::movers::{FrameMover, Mover, MovingScene};
 use crate::parry_backend::{self, ParryPrisms};
 use crate::prism::{Prism, PrismGeometry, PrismKernel};
 use crate::sector::SectorIndex;
@@ -15,6 +16,9 @@ use crate::shapes::{Mesh, Shape, ShapeScene};
 
 /// Rays per parallel task: large enough that a task costs far more than its scheduling.
 const RAYS_PER_TASK: usize = 1024;
+
+/// The longest step (s) rapier takes when the clock advances: the control period.
+pub const MAX_MOVER_STEP: f64 = 0.01;
 
 /// Which implementation answers a query. Both give the same answers up to float32 rounding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -60,6 +64,8 @@ pub struct World {
     statics: Vec<Prism>,
     /// Every obstacle that is not an upright prism; empty for the forests.
     shapes: Arc<ShapeScene>,
+    /// Obstacles that move as rapier bodies (None without any).
+    movers: Option<Box<MovingScene>>,
     /// The static prisms with their trigonometry done, for the per-scan index.
     static_geometry: Vec<PrismGeometry>,
     moving: Vec<MovingObstacle>,
@@ -175,45 +181,61 @@ fn cast_index_chunk(
         let unit = &mut unit[..out.len()];
         valid &= normalize_block(ds, unit);
         for (r, d) in out.iter_mut().zip(unit.iter()) {
-            *r = caster.cast(*d, max_range);
+            *r = caster.cast(*d, max_range, 1.0);
         }
     }
     valid
 }
 
-/// Casts the unit rays of one LiDAR frame from one origin: the range of `d` to the first
-/// surface below `max_range` (no farther than the range the caster was built for), ground
-/// included, else +inf.
+/// Casts the unit rays of one LiDAR frame from one origin: the range of `d`, fired at
+/// fraction `fired` in [0, 1] of the frame's span, to the first surface below `max_range` (no
+/// farther than the range the caster was built for), ground included, else +inf.
 pub trait FrameCast {
-    fn cast(&self, d: [f32; 3], max_range: f32) -> f32;
+    fn cast(&self, d: [f32; 3], max_range: f32, fired: f32) -> f32;
 }
 
 impl FrameCast for SectorIndex {
     #[inline(always)]
-    fn cast(&self, d: [f32; 3], max_range: f32) -> f32 {
+    fn cast(&self, d: [f32; 3], max_range: f32, _fired: f32) -> f32 {
         SectorIndex::cast(self, d, max_range)
     }
 }
 
-/// The per-scan index of the prisms and the world's shapes, from one origin.
-#[derive(Debug)]
+/// The per-scan index of the prisms, the world's shapes and its movers over the frame, from
+/// one origin.
 pub struct ShapedCaster<'w> {
     index: SectorIndex,
     origin: [f32; 3],
-    shapes: &'w ShapeScene,
+    shapes: Option<&'w ShapeScene>,
+    movers: Vec<FrameMover>,
+}
+
+impl std::fmt::Debug for ShapedCaster<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ShapedCaster")
+            .field("origin", &self.origin)
+            .field("shapes", &self.shapes)
+            .field("movers", &self.movers.len())
+            .finish()
+    }
 }
 
 impl FrameCast for ShapedCaster<'_> {
     #[inline(always)]
-    fn cast(&self, d: [f32; 3], max_range: f32) -> f32 {
-        let r = self.index.cast(d, max_range);
-        let t = self.shapes.cast(self.origin, d, r.min(max_range));
+    fn cast(&self, d: [f32; 3], max_range: f32, fired: f32) -> f32 {
+        let mut t = self.index.cast(d, max_range).min(max_range);
+        if let Some(s) = self.shapes {
+            t = s.cast(self.origin, d, t);
+        }
+        for m in &self.movers {
+            t = m.cast(self.origin, d, fired, t);
+        }
         if t < max_range { t } else { f32::INFINITY }
     }
 }
 
-/// The caster of one frame: the per-scan index alone for a prism-only world, with the shapes
-/// otherwise. A caller matches once and runs its loop on the variant's [`FrameCast`], so a
+/// The caster of one frame: the per-scan index alone for a world of prisms, with the shapes
+/// and movers otherwise. A caller matches once and runs its loop on the variant's [`FrameCast`], so a
 /// prism-only world's loop holds no test for shapes.
 #[derive(Debug)]
 pub enum FrameCaster<'w> {
@@ -251,9 +273,32 @@ impl World {
             static_geometry: prisms.iter().map(PrismGeometry::from).collect(),
             statics: prisms,
             shapes: Arc::new(ShapeScene::new(shapes, meshes)?),
+            movers: None,
             moving: Vec::new(),
             time: 0.0,
         })
+    }
+
+    /// This world with `movers` (each validated), placed at time 0 and stepped by rapier from
+    /// there; replaces any movers it had. The world's clock must be at 0.
+    pub fn with_movers(mut self, movers: Vec<Mover>) -> Result<Self, WorldError> {
+        if self.time != 0.0 {
+            return Err(WorldError::BadQuery(format!(
+                "movers are placed at time 0; the world's clock is at {} s",
+                self.time
+            )));
+        }
+        self.movers = if movers.is_empty() {
+            None
+        } else {
+            Some(Box::new(MovingScene::new(movers)?))
+        };
+        Ok(self)
+    }
+
+    /// The movers and their rapier bodies (None without any).
+    pub fn moving_scene(&self) -> Option<&MovingScene> {
+        self.movers.as_deref()
     }
 
     /// The compound a query on `backend` reads, made once before its loop: a parry3d compound
@@ -304,23 +349,40 @@ impl World {
         self.time
     }
 
-    /// Set the world time (seconds, finite); moving obstacles follow.
+    /// Set the world time (seconds, finite); moving prisms follow. With movers the clock only
+    /// runs forward ([`Self::advance`] to `t`).
     pub fn set_time(&mut self, t: f64) -> Result<(), WorldError> {
         if !t.is_finite() {
             return Err(WorldError::BadQuery(format!(
                 "time must be finite, got {t}"
             )));
         }
+        if self.movers.is_some() {
+            return self.advance(t - self.time);
+        }
         self.time = t;
         Ok(())
     }
 
-    /// Advance the clock by `dt` seconds (finite).
+    /// Advance the clock by `dt` seconds (finite; >= 0 with movers, which rapier steps at
+    /// most [`MAX_MOVER_STEP`] s at a time).
     pub fn advance(&mut self, dt: f64) -> Result<(), WorldError> {
         if !dt.is_finite() {
             return Err(WorldError::BadQuery(format!("dt must be finite, got {dt}")));
         }
-        self.set_time(self.time + dt)
+        if let Some(m) = &mut self.movers {
+            if dt < 0.0 {
+                return Err(WorldError::BadQuery(format!(
+                    "the movers' physics runs forward only: dt must be >= 0, got {dt}"
+                )));
+            }
+            let steps = (dt / MAX_MOVER_STEP).ceil().max(1.0) as usize;
+            for _ in 0..steps {
+                m.step(dt / steps as f64)?;
+            }
+        }
+        self.time += dt;
+        Ok(())
     }
 
     /// Cells of the any-origin grid along x and y and the cell side (metres): diagnostics.
@@ -364,18 +426,24 @@ impl World {
         )
     }
 
-    /// The caster of a frame from `origin` at the current time (see [`FrameCaster`]): the
-    /// per-scan index, and the shapes where the world has any.
-    pub fn frame_caster(&self, origin: [f32; 3], max_range: f32) -> FrameCaster<'_> {
+    /// The caster of a frame from `origin` whose rays fired over the `span` seconds that end
+    /// now (see [`FrameCaster`]): the per-scan index, and the shapes and the movers (where
+    /// each was when each ray fired) where the world has any.
+    pub fn frame_caster(&self, origin: [f32; 3], max_range: f32, span: f64) -> FrameCaster<'_> {
         let index = self.sector_index(origin, max_range);
-        match self.shapes_if_any() {
-            None => FrameCaster::Prisms(index),
-            Some(shapes) => FrameCaster::Shaped(ShapedCaster {
-                index,
-                origin,
-                shapes,
-            }),
+        let shapes = self.shapes_if_any();
+        if shapes.is_none() && self.movers.is_none() {
+            return FrameCaster::Prisms(index);
         }
+        FrameCaster::Shaped(ShapedCaster {
+            index,
+            origin,
+            shapes,
+            movers: self
+                .movers
+                .as_ref()
+                .map_or_else(Vec::new, |m| m.frame_movers(origin, span)),
+        })
     }
 
     /// The shapes, or None for a world without any: the loops test this once, not per ray.
@@ -411,6 +479,9 @@ impl World {
         let mut best = parry.cast(o, d, ground_hit(o, d).min(max_range));
         if let Some(s) = self.shapes_if_any() {
             best = s.cast(o, d, best);
+        }
+        if let Some(m) = &self.movers {
+            best = m.cast(o, d, best);
         }
         for m in movp {
             best = parry_backend::cast_one(m, o, d, best);
@@ -465,6 +536,11 @@ impl World {
                     best[k] = s.cast(os[k], unit[k], best[k]);
                 }
             }
+            if let Some(m) = &self.movers {
+                for k in 0..n {
+                    best[k] = m.cast(os[k], unit[k], best[k]);
+                }
+            }
             for k in 0..n {
                 let mut b = best[k];
                 for m in moving {
@@ -516,7 +592,7 @@ impl World {
         let movp: Vec<Prism> = self.moving.iter().map(|m| m.at(self.time)).collect();
         let parry = &self.parry_for(backend);
         let index = match (origins, backend) {
-            (Origins::Shared(o), Backend::Kernel) => Some(self.frame_caster(o, max_range)),
+            (Origins::Shared(o), Backend::Kernel) => Some(self.frame_caster(o, max_range, 0.0)),
             _ => None,
         };
         // Directions and per-ray origins are checked inside the parallel loop (a separate
@@ -605,6 +681,9 @@ impl World {
             for (r, p) in out.iter_mut().zip(pts) {
                 let floor = if ground { p[2].max(0.0) } else { f32::INFINITY };
                 let mut best = shapes.map_or(floor, |s| s.distance(*p, floor));
+                if let Some(m) = &self.movers {
+                    best = m.distance(*p, best);
+                }
                 match backend {
                     Backend::Kernel => {
                         best = self.grid.distance(*p, best);

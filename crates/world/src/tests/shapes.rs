@@ -194,7 +194,7 @@ fn random_rotation(rng: &mut Pcg64Mcg) -> [f32; 4] {
 }
 
 /// Shapes of every kind at random poses over 20 x 16 m.
-fn random_shapes(seed: u64, n: usize) -> Vec<Shape> {
+pub(super) fn random_shapes(seed: u64, n: usize) -> Vec<Shape> {
     let mut rng = Pcg64Mcg::seed_from_u64(seed);
     (0..n)
         .map(|k| {
