@@ -1,6 +1,7 @@
 """Environment throughput: env-steps/s of the native vector env, one thread and two.
 
-    python benches/bench_env.py [--envs 4096] [--steps 200]
+    python benches/bench_env.py [--envs 4096] [--steps 200] [--trunk cylinder | --world FILE]
+        [--dynamic-obstacles N]
 
 Async 10 Hz timing (frames really cast), random actions, autoreset on. Both LiDAR patterns:
 "grid" (one ray per pillar, 780 rays per frame, the training default) and "mid360" (the
@@ -30,10 +31,13 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def measure(envs: int, steps: int, threads: int, lidar: str, repeats: int = 5) -> float:
-    """Median env-steps/s over ``repeats`` blocks of ``steps`` steps."""
+def measure(
+    envs: int, steps: int, threads: int, lidar: str, repeats: int = 5, **world: str
+) -> float:
+    """Median env-steps/s over ``repeats`` blocks of ``steps`` steps; ``world``: the
+    ``trunk``, ``world`` and ``dynamic_obstacles`` keywords."""
     asyncnav.set_num_threads(threads)
-    venv = ForestNavVectorEnv(envs, seed=0, lidar=lidar)
+    venv = ForestNavVectorEnv(envs, seed=0, lidar=lidar, **world)
     venv.reset(seed=0)
     rng = np.random.default_rng(0)
     actions = rng.uniform(-0.3, 0.6, (steps, envs, 3)).astype(np.float32)
@@ -53,14 +57,24 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--envs", type=int, default=4096)
     parser.add_argument("--steps", type=int, default=100)
+    parser.add_argument(
+        "--trunk", choices=["prism", "cylinder"], default="prism", help="the forests' trunks"
+    )
+    parser.add_argument("--world", help="a world file flown instead of forests")
+    parser.add_argument(
+        "--dynamic-obstacles", type=int, default=0, help="walkers crossing the route per episode"
+    )
     args = parser.parse_args()
+    world = {"world": args.world} if args.world else {"trunk": args.trunk}
+    world["dynamic_obstacles"] = args.dynamic_obstacles
     print(f"# env benchmark, {datetime.date.today()}, {machine()}, {args.envs} envs, async 10 Hz")
+    print(f"# worlds: {world}")
     print("| lidar | threads | env-steps/s | per core | two / one | peak RSS MiB |")
     print("|---|---|---|---|---|---|")
     for lidar in ("grid", "mid360"):
-        one = measure(args.envs, args.steps, 1, lidar)
+        one = measure(args.envs, args.steps, 1, lidar, **world)
         print(f"| {lidar} | 1 | {one:,.0f} | {one:,.0f} | | {peak_rss_mib():.0f} |")
-        two = measure(args.envs, args.steps, 2, lidar)
+        two = measure(args.envs, args.steps, 2, lidar, **world)
         print(
             f"| {lidar} | 2 | {two:,.0f} | {two / 2:,.0f} | {two / one:.2f}x "
             f"| {peak_rss_mib():.0f} |"

@@ -62,7 +62,13 @@ def test_fly_passes_its_flags_on_and_prints_the_result(tmp_path, capsys, monkeyp
     assert isinstance(pilot, ShieldedPilot) and isinstance(pilot.pilot, GapFollower)
     assert Path(kwargs.pop("out_dir")) == tmp_path
     assert kwargs == dict(
-        seed=5, timing="sync", v_des=3.5, density=0.3, lidar="mid360", trunk="cylinder"
+        seed=5,
+        timing="sync",
+        v_des=3.5,
+        density=0.3,
+        lidar="mid360",
+        trunk="cylinder",
+        dynamic_obstacles=0,
     )
     out = capsys.readouterr().out
     assert "sync perception, 3.5 m/s, scripted gap follower, with the safety shield" in out

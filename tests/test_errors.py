@@ -98,6 +98,10 @@ REFUSED = [
     ("world", _BARE_WORLD, repr(_BARE_WORLD), "must come with start and goal", _OPEN_WORLD),
     ("start", (0.0, 0.0, 1.5), "(0, 0, 1.5)", "must come with world", None),
     ("goal", (20.0, 0.0, 1.5), "(20, 0, 1.5)", "must come with world", None),
+    ("dynamic_obstacles", 101, "101", "must be <= 100", 2),
+    ("dynamic_obstacles", -1, "-1", "must be >= 0", 0),
+    ("dynamic_speed", 0.0, "0", "must be > 0", 1.0),
+    ("dynamic_speed", (2.0, 1.0), "(2, 1)", "0 < low <= high", (1.0, 2.0)),
 ]
 
 

@@ -128,6 +128,15 @@ class World:
         """(vertices (V, 3), triangles (T, 3)) of every mesh."""
     @property
     def num_triangles(self) -> int: ...
+    def add_mover(self, shape: _ShapeTuple, motion: str, values: Sequence[float] = ()) -> None:
+        """A rapier body placed at time 0: motion "straight" (velocity), "back_and_forth" (far
+        end, speed), "hanging" (anchor) or "falling" ()."""
+    @property
+    def movers(
+        self,
+    ) -> list[tuple[tuple[str, list[float], list[float], list[float]], str, list[float]]]:
+        """((kind, centre, rotation, dims) now, motion, values) of every mover."""
+    def without_movers(self) -> World: ...
     @staticmethod
     def forest(
         *,
@@ -447,6 +456,8 @@ class NavBatch:
         world: World | None = None,
         start: tuple[float, float, float] | None = None,
         goal: tuple[float, float, float] | None = None,
+        dynamic_obstacles: int | None = None,
+        dynamic_speed: tuple[float, float] | None = None,
     ) -> None: ...
     @property
     def vehicle(self) -> QuadrotorParams:

@@ -100,6 +100,14 @@ def _add_env_flags(p: argparse.ArgumentParser, timings: Sequence[str]) -> None:
         help="the forest's trunks: upright prisms (the paper's) or cylinders inscribed in them",
     )
     p.add_argument(
+        "--dynamic-obstacles",
+        type=int,
+        default=_nav_default("dynamic_obstacles"),
+        metavar="N",
+        help="walkers (upright capsules) crossing the route in each episode, timed to meet the "
+        "vehicle; their speed is the env's dynamic_speed",
+    )
+    p.add_argument(
         "--world",
         metavar="FILE",
         help="fly this world file (TOML or JSON: start, goal, obstacles; see "
@@ -109,14 +117,15 @@ def _add_env_flags(p: argparse.ArgumentParser, timings: Sequence[str]) -> None:
 
 
 def _world_flags(args: argparse.Namespace) -> dict:
-    """The env keywords of --trunk and --world; the world file is read here first, so that
-    a bad one is reported before any pilot is loaded."""
+    """The env keywords of --trunk, --dynamic-obstacles and --world; the world file is read
+    here first, so that a bad one is reported before any pilot is loaded."""
+    walkers = {"dynamic_obstacles": args.dynamic_obstacles}
     if args.world is None:
-        return {"trunk": args.trunk}
+        return {"trunk": args.trunk, **walkers}
     from asyncnav.worlds import load_world
 
     load_world(args.world)
-    return {"world": str(Path(args.world).resolve())}
+    return {"world": str(Path(args.world).resolve()), **walkers}
 
 
 def _add_lidar_flag(p: argparse.ArgumentParser) -> None:

@@ -14,6 +14,15 @@ their own z)::
 
 Boxes turned about z only are upright prisms and go to the prism kernels; every other shape
 is solid and goes to parry3d's BVH; meshes are surfaces (the vehicle may fly inside a room).
+A shape with a ``motion`` is a mover, a rapier body placed where the dict says at time 0::
+
+    {"type": "capsule", "center": [10, -4, 0.85], "radius": 0.25, "height": 1.2,
+     "motion": {"type": "straight", "velocity": [0, 1.2, 0]}}
+    {"type": "sphere", "center": [8, 0, 2], "radius": 0.3,
+     "motion": {"type": "back_and_forth", "to": [8, 3, 2], "speed": 1.0}}
+    {"type": "cylinder", "center": [12, 0, 2.5], "radius": 0.05, "height": 1.0,
+     "yaw": 0, "motion": {"type": "hanging", "anchor": [12, 0, 3.5]}}
+    {"type": "box", "center": [5, 1, 3], "size": [0.3, 0.3, 0.3], "motion": {"type": "falling"}}
 A world file holds the route and the shapes::
 
     start = [0, 0, 1.5]
@@ -50,6 +59,14 @@ SHAPE_TYPES: Mapping[str, tuple[str, ...]] = {
     "sphere": ("radius",),
     "capsule": ("radius", "height"),
     "mesh": ("path",),
+}
+
+#: The motion types of a mover and the keys each takes.
+MOTION_TYPES: Mapping[str, tuple[str, ...]] = {
+    "straight": ("velocity",),
+    "back_and_forth": ("to", "speed"),
+    "hanging": ("anchor",),
+    "falling": (),
 }
 
 #: A quaternion turned by less than this about x or y counts as upright (a box goes to the
@@ -171,6 +188,33 @@ def shape_from_dict(d: Mapping[str, Any], index: int = 0) -> tuple:
     return (kind, center, rotation, dims)
 
 
+def mover_from_dict(d: Mapping[str, Any], index: int = 0) -> tuple:
+    """The (shape tuple, motion, values) ``World.add_mover`` takes, from a shape dict with a
+    ``motion``; ``index`` names the entry in errors."""
+    motion = d.get("motion")
+    where = f"mover {index}"
+    if not isinstance(motion, Mapping) or motion.get("type") not in MOTION_TYPES:
+        raise WorldFileError(
+            f"{where}: 'motion' must be a table with a 'type' of {sorted(MOTION_TYPES)}, "
+            f"got {motion!r}"
+        )
+    shape = shape_from_dict({k: v for k, v in d.items() if k != "motion"}, index)
+    if shape[0] == "mesh":
+        raise WorldFileError(f"{where}: a mesh cannot move; movers are solid shapes")
+    if shape[0] == "prism":  # a mover stays a shape whatever its turn
+        cx, cy, cz, sx, sy, sz, yaw = shape[1]
+        shape = ("box", [cx, cy, cz], [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)],
+                 [sx, sy, sz])  # fmt: skip
+    kind = motion["type"]
+    where = f"{where} ({kind})"
+    values: list[float] = []
+    for key in MOTION_TYPES[kind]:
+        values += (
+            [_number(motion, key, where)] if key == "speed" else _vector(motion, key, 3, where)
+        )
+    return shape, kind, values
+
+
 def read_mesh(
     path: str | Path,
     *,
@@ -216,8 +260,11 @@ def world_from_shapes(
     """A world of shape dicts (see the module docs) beside static ``boxes`` (M, 7); mesh
     paths are relative to ``base_dir`` (the working directory when None)."""
     rows = [] if boxes is None else np.asarray(boxes, np.float32).reshape(-1, 7).tolist()
-    solids, meshes = [], []
+    solids, meshes, movers = [], [], []
     for k, d in enumerate(shapes):
+        if isinstance(d, Mapping) and "motion" in d:
+            movers.append(mover_from_dict(d, k))
+            continue
         shape = shape_from_dict(d, k)
         if shape[0] == "prism":
             rows.append(shape[1])
@@ -228,7 +275,10 @@ def world_from_shapes(
             meshes.append(read_mesh(path, **shape[2]))
         else:
             solids.append(shape)
-    return World(np.asarray(rows, np.float32).reshape(-1, 7), shapes=solids, meshes=meshes)
+    world = World(np.asarray(rows, np.float32).reshape(-1, 7), shapes=solids, meshes=meshes)
+    for mover in movers:
+        world.add_mover(*mover)
+    return world
 
 
 def world_from_mesh(path: str | Path, **transform: Any) -> World:

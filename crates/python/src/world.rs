@@ -318,6 +318,14 @@ impl PyWorld {
         Ok(())
     }
 
+    /// A copy of this world without its movers: what a planner that knows only the static
+    /// world reads.
+    fn without_movers(&self) -> Self {
+        Self {
+            inner: self.inner.without_movers(),
+        }
+    }
+
     /// The movers now: ((kind, centre, rotation, dims), motion, values) each, the shape where
     /// rapier has put it.
     #[getter]

@@ -296,6 +296,14 @@ impl World {
         Ok(self)
     }
 
+    /// A copy without the movers, at the same time.
+    pub fn without_movers(&self) -> Self {
+        Self {
+            movers: None,
+            ..self.clone()
+        }
+    }
+
     /// The movers and their rapier bodies (None without any).
     pub fn moving_scene(&self) -> Option<&MovingScene> {
         self.movers.as_deref()

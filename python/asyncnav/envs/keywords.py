@@ -70,6 +70,8 @@ KEYWORDS: Mapping[str, Keyword] = MappingProxyType(
         "world": Keyword("world flown instead of a forest (a world file or asyncnav.World)"),
         "start": Keyword("start of the given world's route, x y z", "m"),
         "goal": Keyword("goal of the given world's route, x y z", "m"),
+        "dynamic_obstacles": Keyword("walkers crossing the route per episode"),
+        "dynamic_speed": Keyword("walking speed of the crossing walkers", "m/s"),
     }
 )
 
@@ -83,7 +85,7 @@ _KIND = {
 }
 
 #: The keywords that take one number or a range (low, high) drawn per episode.
-_RANGES = ("v_des", "density")
+_RANGES = ("v_des", "density", "dynamic_speed")
 
 #: Field names of the simulator's messages that are not keywords: the keyword that sets them.
 _FIELD_KEYWORD = {"latency_min_s": "latency", "latency_max_s": "latency"}
@@ -116,6 +118,10 @@ _TASK_RULES: Mapping[str, Mapping[str, Callable[[_Config], str]]] = {
         "vehicle_radius": lambda c: "be smaller than the height the vehicle starts and ends at"
     },
     "goal_radius > 0": {"goal_radius": lambda c: "be > 0"},
+    "0 < dynamic_speed.0 <= dynamic_speed.1": {
+        "dynamic_speed": lambda c: "be > 0 (one speed, or a range (low, high) with 0 < low <= high)"
+    },
+    "dynamic_obstacles <= 100": {"dynamic_obstacles": lambda c: "be <= 100"},
     "vehicle_radius > 0": {"vehicle_radius": lambda c: "be > 0"},
 }
 

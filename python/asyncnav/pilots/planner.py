@@ -81,11 +81,11 @@ def world_clearance(
     batch: Any, env: int, origin: np.ndarray, cell: float, shape: tuple[int, int], reach: float
 ) -> np.ndarray:
     """:func:`grid_clearance` of env ``env``'s prisms; where its world also holds shapes or
-    meshes, the lesser of that and the world's distance to its obstacles (the ground left out)
-    at the cells' centres at the route's height: the planners plan in the plane the route
-    flies in."""
+    meshes, the lesser of that and the world's distance to its obstacles (the ground and the
+    movers left out) at the cells' centres at the route's height: the planners plan in the
+    plane the route flies in, round what stands still."""
     clearance = grid_clearance(batch.boxes(env), origin, cell, shape, reach)
-    world = batch.world(env)
+    world = batch.world(env).without_movers()  # the plan is of the static world
     if world.shapes or world.num_triangles:
         z = float(batch.start_goal(env)[0][2])
         ii, jj = np.indices(shape)
