@@ -141,9 +141,15 @@ fn distance(a: [f32; 3], b: [f32; 3]) -> f32 {
         .sqrt()
 }
 
-/// The pose at fraction `s` in [0, 1] of the way from `a` to `b`.
+/// The pose at fraction `s` in [0, 1] of the way from `a` to `b` (the rotation slerped only
+/// when it turns: a walker's never does).
+#[inline]
 fn between(a: &Pose, b: &Pose, s: f32) -> Pose {
-    a.lerp(b, s)
+    if a.rotation == b.rotation {
+        Pose::from_parts(a.translation.lerp(b.translation, s), a.rotation)
+    } else {
+        a.lerp(b, s)
+    }
 }
 
 /// Rapier's state: the sets and the pipeline's workspace.
@@ -188,18 +194,23 @@ pub(crate) struct FrameMover {
     end: Pose,
     /// A sphere holding the shape all frame long, relative to the frame's origin.
     center: [f32; 3],
+    center_sq: f32,
     radius: f32,
 }
 
 impl FrameMover {
+    /// The sphere (centre relative to the frame's origin, radius) holding the shape all frame.
+    pub(crate) fn bounds(&self) -> ([f32; 3], f32) {
+        (self.center, self.radius)
+    }
+
     /// Entry time of the unit ray from `o` along `d`, fired at fraction `s` of the frame, if
     /// below `best`, else `best`.
     #[inline]
     pub(crate) fn cast(&self, o: [f32; 3], d: [f32; 3], s: f32, best: f32) -> f32 {
         let c = self.center;
         let along = c[0] * d[0] + c[1] * d[1] + c[2] * d[2];
-        let c2 = c[0] * c[0] + c[1] * c[1] + c[2] * c[2];
-        let r2 = self.radius * self.radius;
+        let (c2, r2) = (self.center_sq, self.radius * self.radius);
         // The bounding sphere: behind the origin, beside the ray or beyond `best`.
         if (along < 0.0 && c2 > r2) || c2 - along * along > r2 || along - self.radius > best {
             return best;
@@ -218,6 +229,8 @@ pub struct MovingScene {
     physics: Physics,
     bodies: Vec<RigidBodyHandle>,
     colliders: Vec<ColliderHandle>,
+    /// Whether any mover is dynamic: without one, the pipeline has nothing to integrate.
+    any_dynamic: bool,
     time: f64,
     /// (time, every mover's pose) of the latest steps, newest last.
     history: VecDeque<(f64, Vec<Pose>)>,
@@ -296,6 +309,7 @@ impl MovingScene {
             bodies.push(body);
         }
         let mut scene = Self {
+            any_dynamic: movers.iter().any(|m| !m.motion.is_kinematic()),
             movers,
             physics,
             bodies,
@@ -341,11 +355,20 @@ impl MovingScene {
             .collect()
     }
 
+    /// Push the poses now onto the history, reusing the oldest entry's buffer once it is full.
     fn record(&mut self) {
-        if self.history.len() == HISTORY {
-            self.history.pop_front();
-        }
-        self.history.push_back((self.time, self.poses()));
+        let mut poses = if self.history.len() == HISTORY {
+            self.history.pop_front().map(|(_, p)| p).unwrap_or_default()
+        } else {
+            Vec::with_capacity(self.colliders.len())
+        };
+        poses.clear();
+        poses.extend(
+            self.colliders
+                .iter()
+                .map(|h| *self.physics.colliders[*h].position()),
+        );
+        self.history.push_back((self.time, poses));
     }
 
     /// Advance the clock by `dt` s (finite, >= 0) in one rapier step: kinematic movers to
@@ -361,6 +384,24 @@ impl MovingScene {
             return Ok(());
         }
         let next = self.time + dt;
+        if !self.any_dynamic {
+            // Nothing for rapier to integrate: put each body and its collider where the path
+            // is, the pose rapier's step gives them, without the pipeline's cost.
+            for ((m, b), c) in self.movers.iter().zip(&self.bodies).zip(&self.colliders) {
+                let body = &mut self.physics.bodies[*b];
+                let pose =
+                    Pose::from_parts(Vector::from(m.kinematic_center(next)), *body.rotation());
+                body.set_position(pose, false);
+                let collider = &mut self.physics.colliders[*c];
+                let local = *collider
+                    .position_wrt_parent()
+                    .expect("a mover's collider is attached to its body");
+                collider.set_position(pose * local);
+            }
+            self.time = next;
+            self.record();
+            return Ok(());
+        }
         for (m, h) in self.movers.iter().zip(&self.bodies) {
             if m.motion.is_kinematic() {
                 let body = &mut self.physics.bodies[*h];
@@ -428,11 +469,13 @@ impl MovingScene {
                 let r = shape.compute_local_bounding_sphere();
                 let (ca, cb) = (a.transform_point(r.center), b.transform_point(r.center));
                 let mid = 0.5 * (ca + cb);
+                let center = [mid.x - origin[0], mid.y - origin[1], mid.z - origin[2]];
                 FrameMover {
                     shape,
                     start: a,
                     end: b,
-                    center: [mid.x - origin[0], mid.y - origin[1], mid.z - origin[2]],
+                    center,
+                    center_sq: center.iter().map(|v| v * v).sum(),
                     radius: r.radius + 0.5 * ca.distance(cb),
                 }
             })

@@ -11,7 +11,7 @@ use crate::grid::{BLOCK, UniformGrid};
 use crate::movers::{FrameMover, Mover, MovingScene};
 use crate::parry_backend::{self, ParryPrisms};
 use crate::prism::{Prism, PrismGeometry, PrismKernel};
-use crate::sector::SectorIndex;
+use crate::sector::{SectorIndex, diamond_angle};
 use crate::shapes::{Mesh, Shape, ShapeScene};
 
 /// Rays per parallel task: large enough that a task costs far more than its scheduling.
@@ -208,6 +208,7 @@ pub struct ShapedCaster<'w> {
     origin: [f32; 3],
     shapes: Option<&'w ShapeScene>,
     movers: Vec<FrameMover>,
+    bins: MoverBins,
 }
 
 impl std::fmt::Debug for ShapedCaster<'_> {
@@ -227,10 +228,75 @@ impl FrameCast for ShapedCaster<'_> {
         if let Some(s) = self.shapes {
             t = s.cast(self.origin, d, t);
         }
-        for m in &self.movers {
-            t = m.cast(self.origin, d, fired, t);
+        let mut ahead = self.bins.movers_ahead(d);
+        while ahead != 0 {
+            let k = ahead.trailing_zeros() as usize;
+            ahead &= ahead - 1;
+            t = self.movers[k].cast(self.origin, d, fired, t);
         }
         if t < max_range { t } else { f32::INFINITY }
+    }
+}
+
+/// Azimuth bins of a frame's movers: a bit per mover in every bin its bounding sphere covers
+/// as seen from the origin, so that a ray tests only the movers ahead of it.
+#[derive(Debug, Clone)]
+struct MoverBins {
+    masks: [u64; MOVER_BINS],
+    /// Every mover (a frame with more movers than bits tests all of them on every ray).
+    all: u64,
+}
+
+/// Bins over the diamond angle [0, 4): 1.4 deg each.
+const MOVER_BINS: usize = 256;
+
+impl MoverBins {
+    fn new(movers: &[FrameMover]) -> Self {
+        let all = if movers.len() >= 64 {
+            u64::MAX
+        } else {
+            (1u64 << movers.len()) - 1
+        };
+        let mut masks = [0u64; MOVER_BINS];
+        if movers.is_empty() || movers.len() >= 64 {
+            masks.fill(all);
+            return Self { masks, all };
+        }
+        let bin = |a: f32| ((a * (MOVER_BINS as f32 / 4.0)) as usize).min(MOVER_BINS - 1);
+        for (k, m) in movers.iter().enumerate() {
+            let (c, r) = m.bounds();
+            let h = c[0].hypot(c[1]);
+            if h <= r * 1.01 + 1e-3 {
+                masks.iter_mut().for_each(|b| *b |= 1 << k);
+                continue;
+            }
+            // The azimuths of the two tangents, widened by a bin for rounding.
+            let half = (r / h).asin();
+            let az = c[1].atan2(c[0]);
+            let (lo, hi) = (az - half, az + half);
+            let (b0, b1) = (
+                bin(diamond_angle(lo.cos(), lo.sin())),
+                bin(diamond_angle(hi.cos(), hi.sin())),
+            );
+            let count = (b1 + MOVER_BINS - b0) % MOVER_BINS + 1;
+            for j in 0..count + 2 {
+                masks[(b0 + MOVER_BINS - 1 + j) % MOVER_BINS] |= 1 << k;
+            }
+        }
+        Self { masks, all }
+    }
+
+    /// The movers whose bin the unit ray `d` falls in (all of them for a vertical ray).
+    #[inline(always)]
+    fn movers_ahead(&self, d: [f32; 3]) -> u64 {
+        if self.all == 0 {
+            return 0;
+        }
+        let a = diamond_angle(d[0], d[1]);
+        if a.is_nan() {
+            return self.all;
+        }
+        self.masks[((a * (MOVER_BINS as f32 / 4.0)) as usize).min(MOVER_BINS - 1)]
     }
 }
 
@@ -384,7 +450,8 @@ impl World {
                     "the movers' physics runs forward only: dt must be >= 0, got {dt}"
                 )));
             }
-            let steps = (dt / MAX_MOVER_STEP).ceil().max(1.0) as usize;
+            // A clock summed from control steps overshoots one step by rounding: no extra step.
+            let steps = (dt / MAX_MOVER_STEP - 1e-6).ceil().max(1.0) as usize;
             for _ in 0..steps {
                 m.step(dt / steps as f64)?;
             }
@@ -443,14 +510,16 @@ impl World {
         if shapes.is_none() && self.movers.is_none() {
             return FrameCaster::Prisms(index);
         }
+        let movers = self
+            .movers
+            .as_ref()
+            .map_or_else(Vec::new, |m| m.frame_movers(origin, span));
         FrameCaster::Shaped(ShapedCaster {
             index,
             origin,
             shapes,
-            movers: self
-                .movers
-                .as_ref()
-                .map_or_else(Vec::new, |m| m.frame_movers(origin, span)),
+            bins: MoverBins::new(&movers),
+            movers,
         })
     }
 

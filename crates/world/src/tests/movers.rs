@@ -69,6 +69,22 @@ fn kinematic_paths_follow_their_analytic_positions() {
             &format!("back and forth at {t} s"),
         );
     }
+    // With a dynamic mover beside them, rapier's pipeline moves them: to the same poses.
+    let mut stepped = w0.clone();
+    let mut movers = w0.moving_scene().unwrap().movers().to_vec();
+    movers.push(Mover {
+        shape: ball([0.0, 8.0, 2.0], 0.2),
+        motion: Motion::Falling,
+    });
+    let mut piped = world_of(movers);
+    for _ in 0..300 {
+        stepped.advance(DT).unwrap();
+        piped.advance(DT).unwrap();
+        for k in 0..2 {
+            let c = centre(&stepped, k).map(f64::from);
+            assert_near(centre(&piped, k), c, 1e-5, "the pipeline's kinematic pose");
+        }
+    }
     // The clone taken at time 0 is untouched; the same steps bring it to the same state.
     assert_eq!(centre(&w0, 0), start);
     let mut again = w0.clone();
