@@ -242,7 +242,7 @@ impl FrameCast for ShapedCaster<'_> {
 /// as seen from the origin, so that a ray tests only the movers ahead of it.
 #[derive(Debug, Clone)]
 struct MoverBins {
-    masks: [u64; MOVER_BINS],
+    masks: Box<[u64; MOVER_BINS]>,
     /// Every mover (a frame with more movers than bits tests all of them on every ray).
     all: u64,
 }
@@ -257,7 +257,7 @@ impl MoverBins {
         } else {
             (1u64 << movers.len()) - 1
         };
-        let mut masks = [0u64; MOVER_BINS];
+        let mut masks = Box::new([0u64; MOVER_BINS]);
         if movers.is_empty() || movers.len() >= 64 {
             masks.fill(all);
             return Self { masks, all };
