@@ -129,3 +129,27 @@ def test_walkers_are_deterministic_across_thread_counts():
     finally:
         asyncnav.set_num_threads(previous)
     np.testing.assert_array_equal(one, two)
+
+
+def test_the_shipped_indoor_world_flies_past_its_walker(tmp_path):
+    """The counterpart of the paper's Fig. 5(b): a cluttered room and a person crossing the
+    route. The flight's record tracks the walker and the figure draws it."""
+    from asyncnav.evaluation.figures import flight_figure
+    from asyncnav.evaluation.flights import record_flight, shape_footprint
+    from asyncnav.pilots import make_pilot
+    from asyncnav.worlds import shipped_worlds
+
+    assert "indoor-dynamic" in shipped_worlds()
+    wf = load_world("indoor-dynamic")
+    assert len(wf.world.boxes) == 4 + 12 and [m[1] for m in wf.world.movers] == ["straight"]
+    record = record_flight(make_pilot("kinodynamic"), seed=0, world="indoor-dynamic", v_des=2.0)
+    assert record.outcome == "goal"
+    assert record.movers.shape == (record.steps + 1, 1, 2)
+    # The walker crosses at x = 5 m at 1 m/s: its track is the recorded one.
+    np.testing.assert_allclose(record.movers[:, 0, 0], 5.0, atol=1e-5)
+    np.testing.assert_allclose(np.diff(record.movers[:, 0, 1]), 0.01, atol=1e-4)
+    assert record.mover_radius[0] == pytest.approx(0.25, abs=1e-3)
+    flight_figure(record).savefig(tmp_path / "flight.png")
+    # A cylinder seen from above is its circle; a turned box the hull of its corners.
+    circle = shape_footprint(("cylinder", [1.0, 2.0, 1.0], [1.0, 0.0, 0.0, 0.0], [0.5, 2.0]))
+    np.testing.assert_allclose(np.linalg.norm(circle - [1.0, 2.0], axis=1), 0.5, atol=1e-9)

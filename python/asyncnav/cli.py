@@ -111,8 +111,8 @@ def _add_env_flags(p: argparse.ArgumentParser, timings: Sequence[str]) -> None:
         "--world",
         metavar="FILE",
         help="fly this world file (TOML or JSON: start, goal, obstacles; see "
-        "asyncnav.worlds) in every episode instead of drawn forests (--density and --trunk "
-        "are then unused)",
+        "asyncnav.worlds), or a shipped world by name (indoor-dynamic: the paper's Fig. 5(b)), "
+        "in every episode instead of drawn forests (--density and --trunk are then unused)",
     )
 
 
@@ -124,8 +124,8 @@ def _world_flags(args: argparse.Namespace) -> dict:
         return {"trunk": args.trunk, **walkers}
     from asyncnav.worlds import load_world
 
-    load_world(args.world)
-    return {"world": str(Path(args.world).resolve()), **walkers}
+    path = load_world(args.world).path  # a shipped world's name resolves to its file
+    return {"world": str(Path(path).resolve()), **walkers}
 
 
 def _add_lidar_flag(p: argparse.ArgumentParser) -> None:

@@ -44,6 +44,7 @@ import json
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -287,13 +288,26 @@ def world_from_mesh(path: str | Path, **transform: Any) -> World:
     return World(meshes=[read_mesh(path, **transform)])
 
 
+def shipped_worlds() -> dict[str, Path]:
+    """The world files shipped with asyncnav, by name (``asyncnav/data/worlds``):
+    ``indoor-dynamic``, the counterpart of the paper's Fig. 5(b) (a cluttered room and a
+    person walking across the route)."""
+    folder = resources.files("asyncnav") / "data" / "worlds"
+    return {Path(f.name).stem: Path(str(f)) for f in folder.iterdir() if f.name.endswith(".toml")}
+
+
 def load_world(path: str | Path) -> WorldFile:
-    """The world file at ``path`` (``.toml`` or ``.json``): ``start`` and ``goal`` (3 numbers
-    each, m) and ``obstacles``, a list of shape dicts; optional ``boxes``, rows (cx, cy, cz,
-    sx, sy, sz, yaw)."""
+    """The world file at ``path`` (``.toml`` or ``.json``), or the shipped world of that name
+    (:func:`shipped_worlds`): ``start`` and ``goal`` (3 numbers each, m) and ``obstacles``,
+    a list of shape dicts; optional ``boxes``, rows (cx, cy, cz, sx, sy, sz, yaw)."""
     path = Path(path)
+    if not path.is_file() and str(path) in shipped_worlds():
+        path = shipped_worlds()[str(path)]
     if not path.is_file():
-        raise WorldFileError(f"world file {str(path)!r} does not exist")
+        raise WorldFileError(
+            f"world file {str(path)!r} does not exist (shipped worlds: "
+            f"{', '.join(sorted(shipped_worlds()))})"
+        )
     suffix = path.suffix.lower()
     try:
         if suffix == ".toml":

@@ -27,6 +27,7 @@ from asyncnav.geometry import quaternion_matrix
 PRISM = "#5b6470"
 BAND = "#b0409a"
 GOAL = "#2e9e48"
+MOVER = "#e07b1a"
 VEHICLE = "#d62728"
 LIDAR = "#ff7f0e"  # LiDAR hits and frame arrivals share a colour
 GROUND_HIT = "#d9c7a3"
@@ -102,9 +103,19 @@ def _draw_world(ax, record: FlightRecord) -> list:
     from matplotlib.lines import Line2D
     from matplotlib.patches import Circle, Patch
 
-    ax.add_collection(
-        PolyCollection(box_corners(record.boxes), facecolors=PRISM, edgecolors="none", zorder=1)
-    )
+    outlines = list(box_corners(record.boxes)) + list(record.footprints)
+    ax.add_collection(PolyCollection(outlines, facecolors=PRISM, edgecolors="none", zorder=1))
+    handles = []
+    if record.movers.shape[1]:
+        # Each mover's track, and where it was when the vehicle came nearest.
+        nearest = np.argmin(
+            np.linalg.norm(record.movers - record.position[:, None, :2], axis=2), axis=0
+        )
+        for k, radius in enumerate(record.mover_radius):
+            ax.plot(*record.movers[:, k].T, color=MOVER, lw=1.0, ls=":", zorder=3)
+            at = record.movers[nearest[k], k]
+            ax.add_patch(Circle(at, radius, fc=MOVER, ec="none", alpha=0.6, zorder=3))
+        handles.append(Patch(color=MOVER, alpha=0.6, label="mover at closest approach, track"))
     for y in record.band:
         ax.axhline(y, color=BAND, lw=1.2, ls="--", zorder=2)
     ax.add_patch(
@@ -126,6 +137,7 @@ def _draw_world(ax, record: FlightRecord) -> list:
         Line2D([], [], color=VEHICLE, marker="o", ls="-", label="vehicle, heading"),
         Line2D([], [], color=LIDAR, marker=".", ls="none", label="LiDAR hits, latest frame"),
         Line2D([], [], color=GROUND_HIT, marker=".", ls="none", label="LiDAR hits, ground"),
+        *handles,
     ]
 
 

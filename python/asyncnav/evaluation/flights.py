@@ -29,7 +29,10 @@ class FlightRecord:
     the k-th step: arrays over steps have T + 1 rows for T = ``steps``. World frame, metres,
     seconds, m/s.
 
-    World: ``boxes`` (M, 7) prisms (cx, cy, cz, sx, sy, sz, yaw); ``start``, ``goal`` (3,);
+    World: ``boxes`` (M, 7) prisms (cx, cy, cz, sx, sy, sz, yaw); ``footprints``, the (K, 2)
+    outlines of the world's other shapes seen from above (the hull of their xy projection);
+    ``movers`` (T + 1, N, 2) the xy of every mover's centre at each step and
+    ``mover_radius`` (N,) m, the radius of its outline from above; ``start``, ``goal`` (3,);
     ``band`` (y_low, y_high), the flight area's edges (beyond them is a limit violation);
     ``x_range`` (x_min, x_max) of the pictures; ``vehicle_radius``, ``goal_radius``.
 
@@ -51,6 +54,9 @@ class FlightRecord:
     seed: int
     timing: str
     boxes: np.ndarray
+    footprints: list[np.ndarray]
+    movers: np.ndarray
+    mover_radius: np.ndarray
     start: np.ndarray
     goal: np.ndarray
     band: tuple[float, float]
@@ -109,16 +115,19 @@ def record_flight(pilot: Pilot | Any, seed: int = 0, **env_kwargs: Any) -> Fligh
     try:
         obs, info = env.reset(seed=seed)
         pilot.reset()
-        rows = [_row(obs, info)]
+        batch_env = env.vector.batch
+        world = batch_env.world(0)
+        moving = bool(world.movers)
+        rows = [_row(obs, info, world if moving else None)]
         total = 0.0
         while True:
             batch = {k: v[None] for k, v in obs.items()}
             obs, reward, terminated, truncated, info = env.step(pilot.act(batch, env.vector)[0])
             total += reward
-            rows.append(_row(obs, info))
+            # The step that ends the episode shows its world, not the next episode's.
+            rows.append(_row(obs, info, batch_env.world(0) if moving else None))
             if terminated or truncated:
                 break
-        batch_env = env.vector.batch
         start, goal = (np.asarray(p, dtype=np.float64) for p in batch_env.start_goal(0))
         half = batch_env.flight_half_width
         boxes = np.asarray(batch_env.boxes(0), dtype=np.float64).reshape(-1, 7)
@@ -131,10 +140,13 @@ def record_flight(pilot: Pilot | Any, seed: int = 0, **env_kwargs: Any) -> Fligh
     steps = len(rows) - 1
     duration = float(info["duration"])
     cols = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
+    cols.setdefault("movers", np.zeros((steps + 1, 0, 2)))
     return FlightRecord(
         seed=int(seed),
         timing=timing,
         boxes=boxes,
+        footprints=[shape_footprint(s) for s in world.shapes],
+        mover_radius=np.array([_outline_radius(m[0]) for m in world.movers], np.float64),
         start=start,
         goal=goal,
         band=(float(goal[1] - half), float(goal[1] + half)),
@@ -157,10 +169,15 @@ def record_flight(pilot: Pilot | Any, seed: int = 0, **env_kwargs: Any) -> Fligh
     )
 
 
-def _row(obs: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, np.ndarray]:
-    """The per-step columns of a :class:`FlightRecord` from one observation and info."""
+def _row(
+    obs: dict[str, np.ndarray], info: dict[str, Any], world: Any = None
+) -> dict[str, np.ndarray]:
+    """The per-step columns of a :class:`FlightRecord` from one observation and info, and
+    with the env's ``world`` its movers' positions."""
     state = obs["state"]
+    movers = {} if world is None else {"movers": np.array([m[0][1][:2] for m in world.movers])}
     return {
+        **movers,
         "position": np.asarray(info["position"], dtype=np.float64),
         "quaternion": state[STATE.quaternion].astype(np.float64),
         # |v| is the same in the body frame the state holds and in the world frame.
@@ -170,6 +187,44 @@ def _row(obs: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, np.ndarr
         "new_frame": np.bool_(info["new_frame"]),
         "image": obs["image"].copy(),
     }
+
+
+def _shape_points(shape: tuple) -> np.ndarray:
+    """Points (P, 3) world m on the outline of a shape tuple (kind, centre, rotation, dims):
+    its corners, or circles of 24 points round its axis at its ends."""
+    from asyncnav.geometry import rotate_vectors
+
+    kind, centre, rotation, dims = shape
+    if kind == "box":
+        half = 0.5 * np.asarray(dims, np.float64)
+        local = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)]) * half
+    else:
+        radius = dims[0]
+        half_axis = 0.5 * dims[1] if kind in ("cylinder", "capsule") else 0.0
+        angle = np.linspace(0.0, 2 * np.pi, 24, endpoint=False)
+        c, s, o = np.cos(angle), np.sin(angle), np.zeros_like(angle)
+        # A cylinder's outline is its end circles; a ball's (a capsule's caps) is round
+        # whichever way it is turned: circles in its three planes.
+        planes = [(c, s, o)] if kind == "cylinder" else [(c, s, o), (c, o, s), (o, c, s)]
+        rings = [np.stack(p, 1) * radius for p in planes]
+        local = np.concatenate([r + [0.0, 0.0, z] for r in rings for z in {-half_axis, half_axis}])
+    q = np.broadcast_to(np.asarray(rotation, np.float64), (len(local), 4))
+    return rotate_vectors(q, local) + np.asarray(centre, np.float64)
+
+
+def shape_footprint(shape: tuple) -> np.ndarray:
+    """The (K, 2) outline of a shape tuple seen from above: the convex hull of its xy
+    projection."""
+    from scipy.spatial import ConvexHull
+
+    xy = _shape_points(shape)[:, :2]
+    return xy[ConvexHull(xy).vertices]
+
+
+def _outline_radius(shape: tuple) -> float:
+    """The radius (m) of a disc round a shape's centre holding its outline from above."""
+    xy = _shape_points(shape)[:, :2]
+    return float(np.linalg.norm(xy - np.asarray(shape[1][:2]), axis=1).max())
 
 
 def fly(
