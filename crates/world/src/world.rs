@@ -208,7 +208,8 @@ pub struct ShapedCaster<'w> {
     origin: [f32; 3],
     shapes: Option<&'w ShapeScene>,
     movers: Vec<FrameMover>,
-    bins: MoverBins,
+    /// None for a frame with more movers than a mask has bits: every ray tests them all.
+    bins: Option<MoverBins>,
 }
 
 impl std::fmt::Debug for ShapedCaster<'_> {
@@ -228,11 +229,20 @@ impl FrameCast for ShapedCaster<'_> {
         if let Some(s) = self.shapes {
             t = s.cast(self.origin, d, t);
         }
-        let mut ahead = self.bins.movers_ahead(d);
-        while ahead != 0 {
-            let k = ahead.trailing_zeros() as usize;
-            ahead &= ahead - 1;
-            t = self.movers[k].cast(self.origin, d, fired, t);
+        match &self.bins {
+            Some(bins) => {
+                let mut ahead = bins.movers_ahead(d);
+                while ahead != 0 {
+                    let k = ahead.trailing_zeros() as usize;
+                    ahead &= ahead - 1;
+                    t = self.movers[k].cast(self.origin, d, fired, t);
+                }
+            }
+            None => {
+                for m in &self.movers {
+                    t = m.cast(self.origin, d, fired, t);
+                }
+            }
         }
         if t < max_range { t } else { f32::INFINITY }
     }
@@ -243,7 +253,7 @@ impl FrameCast for ShapedCaster<'_> {
 #[derive(Debug, Clone)]
 struct MoverBins {
     masks: Box<[u64; MOVER_BINS]>,
-    /// Every mover (a frame with more movers than bits tests all of them on every ray).
+    /// Every mover's bit.
     all: u64,
 }
 
@@ -251,17 +261,16 @@ struct MoverBins {
 const MOVER_BINS: usize = 256;
 
 impl MoverBins {
-    fn new(movers: &[FrameMover]) -> Self {
-        let all = if movers.len() >= 64 {
-            u64::MAX
-        } else {
-            (1u64 << movers.len()) - 1
+    /// The bins of at most 64 movers (None for more).
+    fn new(movers: &[FrameMover]) -> Option<Self> {
+        if movers.len() > 64 {
+            return None;
+        }
+        let all = match movers.len() {
+            64 => u64::MAX,
+            n => (1u64 << n) - 1,
         };
         let mut masks = Box::new([0u64; MOVER_BINS]);
-        if movers.is_empty() || movers.len() >= 64 {
-            masks.fill(all);
-            return Self { masks, all };
-        }
         let bin = |a: f32| ((a * (MOVER_BINS as f32 / 4.0)) as usize).min(MOVER_BINS - 1);
         for (k, m) in movers.iter().enumerate() {
             let (c, r) = m.bounds();
@@ -283,15 +292,12 @@ impl MoverBins {
                 masks[(b0 + MOVER_BINS - 1 + j) % MOVER_BINS] |= 1 << k;
             }
         }
-        Self { masks, all }
+        Some(Self { masks, all })
     }
 
     /// The movers whose bin the unit ray `d` falls in (all of them for a vertical ray).
     #[inline(always)]
     fn movers_ahead(&self, d: [f32; 3]) -> u64 {
-        if self.all == 0 {
-            return 0;
-        }
         let a = diamond_angle(d[0], d[1]);
         if a.is_nan() {
             return self.all;
@@ -301,8 +307,8 @@ impl MoverBins {
 }
 
 /// The caster of one frame: the per-scan index alone for a world of prisms, with the shapes
-/// and movers otherwise. A caller matches once and runs its loop on the variant's [`FrameCast`], so a
-/// prism-only world's loop holds no test for shapes.
+/// and movers otherwise. A caller matches once and runs its loop on the variant's
+/// [`FrameCast`], so a prism-only world's loop holds no test for shapes or movers.
 #[derive(Debug)]
 pub enum FrameCaster<'w> {
     Prisms(SectorIndex),

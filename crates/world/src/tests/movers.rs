@@ -289,6 +289,43 @@ fn a_frame_sees_each_mover_where_it_was_when_each_ray_fired() {
 }
 
 #[test]
+fn frames_with_many_movers_see_every_one() {
+    // 70 balls on a ring round the sensor: more movers than a bin mask has bits.
+    let movers: Vec<Mover> = (0..70)
+        .map(|k| {
+            let a = k as f32 * std::f32::consts::TAU / 70.0;
+            Mover {
+                shape: ball([5.0 * a.cos(), 5.0 * a.sin(), 1.5], 0.15),
+                motion: Motion::Straight {
+                    velocity: [0.0, 0.0, 0.1],
+                },
+            }
+        })
+        .collect();
+    let w = world_of(movers.clone());
+    let still = frozen(&w);
+    let FrameCaster::Shaped(caster) = w.frame_caster([0.0, 0.0, 1.5], 30.0, 0.0) else {
+        panic!("shaped");
+    };
+    for k in 0..70 {
+        let a = k as f32 * std::f32::consts::TAU / 70.0;
+        let d = [a.cos(), a.sin(), 0.0];
+        let mut want = [0.0f32];
+        still
+            .cast_rays(
+                Origins::Shared([0.0, 0.0, 1.5]),
+                &[d],
+                30.0,
+                Backend::Kernel,
+                &mut want,
+            )
+            .unwrap();
+        assert!((caster.cast(d, 30.0, 1.0) - 4.85).abs() < 1e-4, "mover {k}");
+        assert!((want[0] - 4.85).abs() < 1e-4);
+    }
+}
+
+#[test]
 fn bad_movers_and_clocks_name_what_was_expected() {
     let bad = |motion: Motion| {
         World::from_prisms(Vec::new())
