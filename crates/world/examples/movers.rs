@@ -1,5 +1,6 @@
-//! Cost of the movers: one rapier step of five walkers, and a 20k-ray frame through the shaped
-//! caster with them, against the prism forest's frame alone (minimum over repeats, one thread).
+//! Cost of the movers: a step of five walkers (and, with a dynamic mover, rapier's pipeline
+//! step), the frame caster's build, a collision test, and a 20k-ray frame through the shaped
+//! caster with them against the prism forest's frame alone (minimum over repeats, one thread).
 //!
 //!     cargo run --release -p asyncnav-world --example movers
 
@@ -41,7 +42,23 @@ fn main() {
     let forest = common::reference_forest();
     let mut moving = forest.clone().with_movers(walkers()).expect("movers");
     let step = min_time(2000, || moving.advance(0.01).expect("step"));
-    println!("rapier step, 5 kinematic walkers: {:.1} us", step * 1e6);
+    println!(
+        "a step of 5 kinematic walkers (no pipeline): {:.1} us",
+        step * 1e6
+    );
+    let mut swinging = walkers();
+    swinging.push(Mover {
+        shape: Shape::upright(ShapeKind::Ball { radius: 0.2 }, [10.0, 0.5, 2.0]),
+        motion: Motion::Hanging {
+            anchor: [10.0, 0.0, 3.0],
+        },
+    });
+    let mut piped = forest.clone().with_movers(swinging).expect("movers");
+    let step = min_time(2000, || piped.advance(0.01).expect("step"));
+    println!(
+        "a rapier pipeline step, 5 walkers and a hanging ball: {:.1} us",
+        step * 1e6
+    );
     for (name, w) in [("prisms alone", &forest), ("with 5 walkers", &moving)] {
         let build = min_time(2000, || {
             std::hint::black_box(w.frame_caster(common::SENSOR, 20.0, 0.1));
