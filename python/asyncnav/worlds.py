@@ -23,6 +23,7 @@ A shape with a ``motion`` is a mover, a rapier body placed where the dict says a
     {"type": "cylinder", "center": [12, 0, 2.5], "radius": 0.05, "height": 1.0,
      "yaw": 0, "motion": {"type": "hanging", "anchor": [12, 0, 3.5]}}
     {"type": "box", "center": [5, 1, 3], "size": [0.3, 0.3, 0.3], "motion": {"type": "falling"}}
+
 A world file holds the route and the shapes::
 
     start = [0, 0, 1.5]
