@@ -74,14 +74,7 @@ fn main() {
             collide * 1e6
         );
     }
-    let (lo, hi) = ((-7f32).to_radians(), 52f32.to_radians());
-    let dirs: Vec<[f32; 3]> = (0..20000)
-        .map(|k| {
-            let az = (k / 4) as f32 * 1.3f32.to_radians();
-            let el = lo + (hi - lo) * (((k / 4) as f32 * 0.618_034) % 1.0) + (k % 4) as f32 * 0.05;
-            [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()]
-        })
-        .collect();
+    let dirs = common::frame_directions();
     let mut out = vec![0.0f32; dirs.len()];
     for (name, w) in [("prisms alone", &forest), ("with 5 walkers", &moving)] {
         let t = min_time(200, || {

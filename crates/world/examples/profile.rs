@@ -6,14 +6,7 @@ use asyncnav_world::{Backend, Origins, World};
 fn main() {
     let only_any = std::env::args().any(|a| a == "--any");
     let (s, w) = (common::SENSOR, common::reference_forest());
-    let (lo, hi) = ((-7f32).to_radians(), 52f32.to_radians());
-    let dirs: Vec<[f32; 3]> = (0..20000)
-        .map(|k| {
-            let az = (k / 4) as f32 * 1.3f32.to_radians();
-            let el = lo + (hi - lo) * (((k / 4) as f32 * 0.618_034) % 1.0) + (k % 4) as f32 * 0.05;
-            [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()]
-        })
-        .collect();
+    let dirs = common::frame_directions();
     let origins = vec![s; dirs.len()];
     let mut out = vec![0.0; dirs.len()];
     let n = dirs.len();

@@ -19,3 +19,17 @@ pub fn reference_forest() -> World {
     })
     .expect("forest")
 }
+
+/// 20,000 unit directions spread like a Mid-360 frame: four emitters 0.05 rad apart, the
+/// azimuth turning 1.3 deg a firing, the elevation over -7..52 deg by a golden-ratio sequence.
+#[allow(dead_code)] // not every example casts a frame
+pub fn frame_directions() -> Vec<[f32; 3]> {
+    let (lo, hi) = ((-7f32).to_radians(), 52f32.to_radians());
+    (0..20000)
+        .map(|k| {
+            let az = (k / 4) as f32 * 1.3f32.to_radians();
+            let el = lo + (hi - lo) * (((k / 4) as f32 * 0.618_034) % 1.0) + (k % 4) as f32 * 0.05;
+            [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()]
+        })
+        .collect()
+}
