@@ -53,6 +53,7 @@ import numpy as np
 import tomllib
 
 from asyncnav._core import World
+from asyncnav.geometry import quaternion_matrix
 
 #: The shape types of a dict and the size keys each takes.
 SHAPE_TYPES: Mapping[str, tuple[str, ...]] = {
@@ -240,14 +241,7 @@ def read_mesh(
     triangles = np.asarray(mesh.faces, np.int64)
     if len(triangles) == 0:
         raise WorldFileError(f"mesh file {str(path)!r} holds no triangle")
-    w, x, y, z = np.asarray(rotation, np.float64) / np.linalg.norm(rotation)
-    r = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    r = quaternion_matrix(np.asarray(rotation, np.float64))
     placed = (vertices * np.broadcast_to(np.asarray(scale, np.float64), (3,))) @ r.T
     placed += np.asarray(translation, np.float64)
     return placed.astype(np.float32), triangles

@@ -240,9 +240,10 @@ impl Lidar {
     fn cast_with(&self, caster: &impl FrameCast, rays: &FrameRays<'_>, out: &mut [f32]) {
         let noise = self.config.noise;
         let (lo, hi) = (self.config.min_range, self.config.max_range);
+        let per_ray = 1.0 / self.rays_per_frame as f32;
         for (k, (d, r)) in rays.dirs.iter().zip(out.iter_mut()).enumerate() {
             let id = rays.ids.map_or(rays.first_id + k, |ids| ids[k] as usize);
-            let fired = (id as f32 + 0.5) / self.rays_per_frame as f32;
+            let fired = (id as f32 + 0.5) * per_ray;
             let mut range = caster.cast(apply(&rays.sp.rotation, *d), rays.limit, fired);
             if range.is_finite() {
                 if !noise.is_off() {

@@ -521,16 +521,21 @@ impl PyWorld {
     }
 }
 
+/// Ok if `values` holds `n` numbers, else the error `rule()`, with what was given.
+fn count_is(values: &[f32], n: usize, rule: impl Fn() -> String) -> PyResult<()> {
+    if values.len() == n {
+        Ok(())
+    } else {
+        Err(PyValueError::new_err(format!("{}, got {values:?}", rule())))
+    }
+}
+
 /// The kind called `kind` with its `dims` (see `World(shapes=...)`); `index` names the shape.
 fn shape_kind(index: usize, kind: &str, dims: &[f32]) -> PyResult<ShapeKind> {
-    let want = |n: usize, what: &str| -> PyResult<()> {
-        if dims.len() == n {
-            Ok(())
-        } else {
-            Err(PyValueError::new_err(format!(
-                "shape {index} ({kind}): dims must be {what}, got {dims:?}"
-            )))
-        }
+    let want = |n, what| {
+        count_is(dims, n, || {
+            format!("shape {index} ({kind}): dims must be {what}")
+        })
     };
     match kind {
         "box" => {
@@ -560,14 +565,10 @@ fn shape_kind(index: usize, kind: &str, dims: &[f32]) -> PyResult<ShapeKind> {
 
 /// The motion called `name` with its `values` (see `World.add_mover`); `index` names it.
 fn motion_of(index: usize, name: &str, values: &[f32]) -> PyResult<Motion> {
-    let want = |n: usize, what: &str| -> PyResult<()> {
-        if values.len() == n {
-            Ok(())
-        } else {
-            Err(PyValueError::new_err(format!(
-                "mover {index} ({name}): values must be {what}, got {values:?}"
-            )))
-        }
+    let want = |n, what| {
+        count_is(values, n, || {
+            format!("mover {index} ({name}): values must be {what}")
+        })
     };
     let v3 = || [values[0], values[1], values[2]];
     match name {

@@ -334,12 +334,16 @@ impl MovingScene {
         self.time
     }
 
-    /// Every mover's pose now (its collider's: centre and rotation of the shape).
-    pub fn poses(&self) -> Vec<Pose> {
-        self.colliders
-            .iter()
-            .map(|h| *self.physics.colliders[*h].position())
-            .collect()
+    /// Every mover's pose now (its collider's: centre and rotation of the shape): the newest
+    /// recorded step, which every step records.
+    pub fn poses(&self) -> &[Pose] {
+        &self.newest().1
+    }
+
+    fn newest(&self) -> &(f64, Vec<Pose>) {
+        self.history
+            .back()
+            .expect("the history holds the first pose")
     }
 
     /// The centre (m) and rotation (w, x, y, z) of every mover's shape now.
@@ -435,10 +439,7 @@ impl MovingScene {
     /// Every mover's pose at time `t` (s), interpolated between the recorded steps; the
     /// oldest or the newest pose outside them.
     fn poses_at(&self, t: f64) -> Vec<Pose> {
-        let newest = self
-            .history
-            .back()
-            .expect("the history holds the first pose");
+        let newest = self.newest();
         if t >= newest.0 || self.history.len() == 1 {
             return newest.1.clone();
         }
@@ -460,10 +461,9 @@ impl MovingScene {
     /// `span` seconds that end now: each with its poses at the frame's start and now.
     pub(crate) fn frame_movers(&self, origin: [f32; 3], span: f64) -> Vec<FrameMover> {
         let start = self.poses_at(self.time - span.max(0.0));
-        let end = self.poses();
         self.colliders
             .iter()
-            .zip(start.into_iter().zip(end))
+            .zip(start.into_iter().zip(self.poses().iter().copied()))
             .map(|(h, (a, b))| {
                 let shape = self.physics.colliders[*h].shared_shape().clone();
                 let r = shape.compute_local_bounding_sphere();
