@@ -1,7 +1,7 @@
 """Environment throughput: env-steps/s of the native vector env, one thread and two.
 
     python benches/bench_env.py [--envs 4096] [--steps 200] [--trunk cylinder | --world FILE]
-        [--dynamic-obstacles N]
+        [--dynamic-obstacles N] [--vehicle-body X Y Z] [--one-thread]
 
 Async 10 Hz timing (frames really cast), random actions, autoreset on. Both LiDAR patterns:
 "grid" (one ray per pillar, 780 rays per frame, the training default) and "mid360" (the
@@ -32,10 +32,10 @@ def peak_rss_mib() -> float:
 
 
 def measure(
-    envs: int, steps: int, threads: int, lidar: str, repeats: int = 5, **world: str
+    envs: int, steps: int, threads: int, lidar: str, repeats: int = 5, **world: object
 ) -> float:
     """Median env-steps/s over ``repeats`` blocks of ``steps`` steps; ``world``: the
-    ``trunk``, ``world`` and ``dynamic_obstacles`` keywords."""
+    ``trunk``, ``world``, ``dynamic_obstacles`` and ``vehicle_body`` keywords."""
     asyncnav.set_num_threads(threads)
     venv = ForestNavVectorEnv(envs, seed=0, lidar=lidar, **world)
     venv.reset(seed=0)
@@ -64,9 +64,19 @@ def main() -> None:
     parser.add_argument(
         "--dynamic-obstacles", type=int, default=0, help="walkers crossing the route per episode"
     )
+    parser.add_argument(
+        "--vehicle-body",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        help="collide as a box of these full sides (m) at the vehicle's attitude",
+    )
+    parser.add_argument("--one-thread", action="store_true", help="skip the two-thread runs")
     args = parser.parse_args()
     world = {"world": args.world} if args.world else {"trunk": args.trunk}
     world["dynamic_obstacles"] = args.dynamic_obstacles
+    if args.vehicle_body:
+        world["vehicle_body"] = tuple(args.vehicle_body)
     print(f"# env benchmark, {datetime.date.today()}, {machine()}, {args.envs} envs, async 10 Hz")
     print(f"# worlds: {world}")
     print("| lidar | threads | env-steps/s | per core | two / one | peak RSS MiB |")
@@ -74,6 +84,8 @@ def main() -> None:
     for lidar in ("grid", "mid360"):
         one = measure(args.envs, args.steps, 1, lidar, **world)
         print(f"| {lidar} | 1 | {one:,.0f} | {one:,.0f} | | {peak_rss_mib():.0f} |")
+        if args.one_thread:
+            continue
         two = measure(args.envs, args.steps, 2, lidar, **world)
         print(
             f"| {lidar} | 2 | {two:,.0f} | {two / 2:,.0f} | {two / one:.2f}x "

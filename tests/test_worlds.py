@@ -15,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from reference import rotation_matrix
 
 from asyncnav import Lidar, World
 from asyncnav.envs.nav import ForestNavVectorEnv
@@ -26,19 +27,8 @@ from asyncnav.worlds import WorldFileError, load_world, read_mesh, shape_from_di
 RNG = np.random.default_rng(0)
 
 
-def _rotation_matrix(q) -> np.ndarray:
-    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def _box_distance(p, center, size, q) -> np.ndarray:
-    local = (np.asarray(p) - center) @ _rotation_matrix(q)  # R^T (p - c), row-wise
+    local = (np.asarray(p) - center) @ rotation_matrix(q)  # R^T (p - c), row-wise
     excess = np.maximum(np.abs(local) - 0.5 * np.asarray(size), 0.0)
     return np.linalg.norm(excess, axis=1)
 

@@ -184,6 +184,14 @@ class World:
         unless ground=False; 0 inside a solid."""
     def collides(self, points: _ArrayLike, radius: float) -> npt.NDArray[np.bool_]:
         """(P,) whether a sphere of `radius` m at each point touches a surface."""
+    def box_collides(
+        self,
+        center: tuple[float, float, float],
+        rotation: tuple[float, float, float, float],
+        sides: tuple[float, float, float],
+    ) -> bool:
+        """Whether a box of full sides (m) at center (m), turned by the unit quaternion
+        rotation (w, x, y, z), touches a surface: the vehicle's body at its attitude."""
     def __len__(self) -> int: ...
 
 _Worlds = World | Sequence[World]
@@ -444,6 +452,7 @@ class NavBatch:
         v_max: tuple[float, float, float] | None = None,
         goal_radius: float | None = None,
         vehicle_radius: float | None = None,
+        vehicle_body: tuple[float, float, float] | None = None,
         lateral: float | None = None,
         flight_half_width: float | None = None,
         reward_weights: tuple[float, float, float, float] | None = None,

@@ -108,6 +108,14 @@ def _add_env_flags(p: argparse.ArgumentParser, timings: Sequence[str]) -> None:
         "vehicle; their speed is the env's dynamic_speed",
     )
     p.add_argument(
+        "--vehicle-body",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        help="collide as a box of these full sides (m: arms and guards) at the vehicle's "
+        "attitude instead of the sphere of the env's vehicle_radius",
+    )
+    p.add_argument(
         "--world",
         metavar="FILE",
         help="fly this world file (TOML or JSON: start, goal, obstacles; see "
@@ -117,9 +125,11 @@ def _add_env_flags(p: argparse.ArgumentParser, timings: Sequence[str]) -> None:
 
 
 def _world_flags(args: argparse.Namespace) -> dict:
-    """The env keywords of --trunk, --dynamic-obstacles and --world; the world file is read
-    here first, so that a bad one is reported before any pilot is loaded."""
+    """The env keywords of --trunk, --dynamic-obstacles, --vehicle-body and --world; the world
+    file is read here first, so that a bad one is reported before any pilot is loaded."""
     walkers = {"dynamic_obstacles": args.dynamic_obstacles}
+    if args.vehicle_body is not None:
+        walkers["vehicle_body"] = tuple(args.vehicle_body)
     if args.world is None:
         return {"trunk": args.trunk, **walkers}
     from asyncnav.worlds import load_world

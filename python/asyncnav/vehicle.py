@@ -1,5 +1,7 @@
 """The vehicle an env flies, in the user's terms: its dynamics and controller limits
-(:class:`~asyncnav.QuadrotorParams`) and its collision sphere (``vehicle_radius``, m).
+(:class:`~asyncnav.QuadrotorParams`) and its collision shape: the sphere of ``vehicle_radius``
+(m), or with ``vehicle_body=(x, y, z)`` a box of those full sides (m, body frame: arms and
+guards) at the vehicle's attitude.
 
 ``ForestNav-v0`` and :func:`asyncnav.envs.make_vec` take ``vehicle=`` as a
 ``QuadrotorParams`` or as a mapping of its keywords (what a JSON or TOML config holds, and what
@@ -51,14 +53,27 @@ def as_vehicle(value: Any, name: str = "vehicle") -> QuadrotorParams:
         raise type(e)(f"{name}: {e}") from e
 
 
-def vehicle_record(vehicle: Any = None, vehicle_radius: float | None = None) -> dict[str, Any]:
+def body_radius(vehicle_body: Any) -> float:
+    """The half-diagonal (m) of a body box of full sides ``vehicle_body`` (x, y, z): the
+    sphere that holds it, which the env's rules on start, goal and clearance use."""
+    return 0.5 * math.sqrt(sum(float(v) ** 2 for v in vehicle_body))
+
+
+def vehicle_record(
+    vehicle: Any = None, vehicle_radius: float | None = None, vehicle_body: Any = None
+) -> dict[str, Any]:
     """The JSON-ready record of a vehicle: ``{"params": QuadrotorParams keywords,
-    "collision_radius": m}``; None takes the env's defaults."""
+    "collision_radius": m, "collision_box": [x, y, z] m or None}``; None takes the env's
+    defaults. With a box, the radius is the box's half-diagonal."""
     from asyncnav.spec import NAV_DEFAULTS
 
     params = as_vehicle(NAV_DEFAULTS["vehicle"] if vehicle is None else vehicle)
-    radius = NAV_DEFAULTS["vehicle_radius"] if vehicle_radius is None else vehicle_radius
+    if vehicle_body is not None:
+        radius = body_radius(vehicle_body)
+    else:
+        radius = NAV_DEFAULTS["vehicle_radius"] if vehicle_radius is None else vehicle_radius
     return {
         "params": {k: list(v) if isinstance(v, tuple) else v for k, v in params.to_dict().items()},
         "collision_radius": float(radius),
+        "collision_box": None if vehicle_body is None else [float(v) for v in vehicle_body],
     }

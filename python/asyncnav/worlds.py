@@ -13,7 +13,8 @@ their own z)::
     {"type": "mesh", "path": "room.obj", "scale": 1, "translation": [0, 0, 0], "yaw": 0}
 
 Boxes turned about z only are upright prisms and go to the prism kernels; every other shape
-is solid and goes to parry3d's BVH; meshes are surfaces (the vehicle may fly inside a room).
+is solid and goes to parry3d's BVH; meshes are surfaces (the vehicle may fly inside a room),
+cast through obvhs's wide BVH.
 A shape with a ``motion`` is a mover, a rapier body placed where the dict says at time 0::
 
     {"type": "capsule", "center": [10, -4, 0.85], "radius": 0.25, "height": 1.2,

@@ -106,7 +106,7 @@ impl PyNavBatch {
         latency = None, latency_distribution = None, drop_prob = None, path_length = None,
         width = None, density = None, side = None, height = None, v_des = None, lidar = None,
         range_noise_std = None, dropout = None, physics_dt = None, v_max = None,
-        goal_radius = None, vehicle_radius = None, lateral = None, flight_half_width = None,
+        goal_radius = None, vehicle_radius = None, vehicle_body = None, lateral = None, flight_half_width = None,
         reward_weights = None, terminal_rewards = None, randomize_vehicle = None,
         trial_streams = None, vehicle = None, lidar_offset = None, trunk = None,
         world = None, start = None, goal = None, dynamic_obstacles = None, dynamic_speed = None,
@@ -134,6 +134,7 @@ impl PyNavBatch {
         v_max: Option<[f32; 3]>,
         goal_radius: Option<f32>,
         vehicle_radius: Option<f32>,
+        vehicle_body: Option<[f32; 3]>,
         lateral: Option<f32>,
         flight_half_width: Option<f32>,
         reward_weights: Option<[f32; 4]>,
@@ -206,8 +207,16 @@ impl PyNavBatch {
                 ));
             }
         };
-        if let Some(r) = vehicle_radius {
-            t.set_vehicle_radius(r);
+        match (vehicle_radius, vehicle_body) {
+            (Some(_), Some(_)) => {
+                return Err(PyValueError::new_err(
+                    "vehicle_radius and vehicle_body both set the collision shape: give one \
+                     (vehicle_body's sphere is its half-diagonal)",
+                ));
+            }
+            (Some(r), None) => t.set_vehicle_radius(r),
+            (None, Some(b)) => t.set_vehicle_body(b),
+            (None, None) => {}
         }
         let r = &mut cfg.reward;
         set(&mut r.weights, reward_weights);
@@ -456,6 +465,7 @@ fn nav_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("v_max", (vx, vy, vz))?;
     d.set_item("goal_radius", decimal(t.goal_radius))?;
     d.set_item("vehicle_radius", decimal(t.vehicle_radius))?;
+    d.set_item("vehicle_body", t.vehicle_body.map(decimals))?;
     d.set_item("lateral", decimal(t.lateral))?;
     d.set_item("flight_half_width", decimal(t.flight_half_width))?;
     let [w0, w1, w2, w3] = decimals(r.weights);

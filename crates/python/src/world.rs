@@ -119,8 +119,8 @@ fn pair(v: (f32, f32), what: &str) -> PyResult<(f32, f32)> {
 ///
 /// Boxes are rows (cx, cy, cz, sx, sy, sz, yaw): centre (m), full side lengths (m), yaw about
 /// +z (rad), held in the specialised ray kernels. Shapes (boxes at any orientation, cylinders,
-/// spheres, capsules) are solid and meshes are surfaces, both answered by parry3d's BVHs (see
-/// the asyncnav-world crate docs); `World.from_shapes`, `World.from_mesh` and
+/// spheres, capsules) are solid and meshes are surfaces, held in BVHs (parry3d's; obvhs's for
+/// the meshes' ray casts; see the asyncnav-world crate docs); `World.from_shapes`, `World.from_mesh` and
 /// `asyncnav.worlds` build them from dicts, mesh files and world files.
 #[pyclass(name = "World", module = "asyncnav")]
 pub struct PyWorld {
@@ -493,6 +493,20 @@ impl PyWorld {
         py.detach(|| self.inner.collides(p, radius, &mut out))
             .map_err(world_err)?;
         Ok(PyArray1::from_vec(py, out))
+    }
+
+    /// box_collides(center, rotation, sides) -> bool: whether a box of full `sides` (x, y, z,
+    /// m, its own frame) centred at `center` (m) and turned by the unit quaternion `rotation`
+    /// (w, x, y, z) touches an obstacle or the ground: the vehicle's body at its attitude.
+    fn box_collides(
+        &self,
+        center: [f32; 3],
+        rotation: [f32; 4],
+        sides: [f32; 3],
+    ) -> PyResult<bool> {
+        self.inner
+            .box_collides(center, rotation, sides.map(|s| 0.5 * s))
+            .map_err(world_err)
     }
 
     /// Boxes, moving boxes, shapes, meshes and movers.

@@ -610,11 +610,17 @@ fn tick_env(
     }
     let task = &cfg.task;
     let world = &env.episode.world;
-    let mut hit = [false];
-    world
-        .collides(&[p], task.vehicle_radius, &mut hit)
-        .map_err(|e| SimError::component("world", e))?;
-    let outcome = if hit[0] {
+    let hit = match task.vehicle_body {
+        Some(size) => world.box_collides(p, q, size.map(|s| 0.5 * s)),
+        None => {
+            let mut hit = [false];
+            world
+                .collides(&[p], task.vehicle_radius, &mut hit)
+                .map(|()| hit[0])
+        }
+    }
+    .map_err(|e| SimError::component("world", e))?;
+    let outcome = if hit {
         Outcome::Collision
     } else if env.episode.out_of_limits(task, p) {
         Outcome::Limit

@@ -58,6 +58,9 @@ pub struct TaskConfig {
     /// The vehicle is a sphere of this radius for collisions (the Hummingbird's arm is 0.17 m;
     /// 0.3 m adds the propellers and a margin).
     pub vehicle_radius: f32,
+    /// The vehicle's body as a box of these full sides (m, body frame: arms and guards) at its
+    /// attitude for collisions; None: the sphere of `vehicle_radius`.
+    pub vehicle_body: Option<[f32; 3]>,
     /// Flying more than this before x = 0 or beyond x = path_length ends the episode (a limit
     /// violation).
     pub area_margin: f32,
@@ -97,6 +100,7 @@ impl Default for TaskConfig {
             clear_radius: 1.0,
             goal_radius: 1.0,
             vehicle_radius: 0.3,
+            vehicle_body: None,
             area_margin: 3.0,
             flight_half_width: 5.0,
             ceiling: 4.0,
@@ -117,6 +121,15 @@ impl TaskConfig {
     pub fn set_vehicle_radius(&mut self, r: f32) {
         self.vehicle_radius = r;
         self.clear_radius = self.clear_radius.max(r);
+    }
+
+    /// Make the vehicle a box of full sides `size` (m) at its attitude; `vehicle_radius`
+    /// becomes the box's half-diagonal, the sphere holding it, for the rules on start, goal and
+    /// clearance ([`Self::set_vehicle_radius`]).
+    pub fn set_vehicle_body(&mut self, size: [f32; 3]) {
+        self.vehicle_body = Some(size);
+        let r = 0.5 * (size[0] * size[0] + size[1] * size[1] + size[2] * size[2]).sqrt();
+        self.set_vehicle_radius(r);
     }
 
     /// Check every field; the error names the rule broken.
@@ -158,6 +171,11 @@ impl TaskConfig {
             ),
             ("goal_radius > 0", self.goal_radius > 0.0),
             ("vehicle_radius > 0", self.vehicle_radius > 0.0),
+            (
+                "vehicle_body sides > 0",
+                self.vehicle_body
+                    .is_none_or(|b| b.iter().all(|v| v.is_finite() && *v > 0.0)),
+            ),
             ("area_margin >= 0", self.area_margin >= 0.0),
             ("time_limit_factor > 0", self.time_limit_factor > 0.0),
             ("time_limit_slack >= 0", self.time_limit_slack >= 0.0),

@@ -29,7 +29,7 @@
 //!
 //! Every other obstacle (cuboids at any orientation, cylinders, balls, capsules, triangle
 //! meshes) is a [`Shape`] or a [`Mesh`] of the world's [`ShapeScene`], answered by parry3d's
-//! BVHs. The choice is automatic: every query asks the prism kernels, then the shapes where the
+//! BVHs (meshes' ray casts by obvhs's eight-wide BVH, about twice as fast). The choice is automatic: every query asks the prism kernels, then the shapes where the
 //! world has any, so a prism-only world pays one branch per ray for them.
 //!
 //! Moving obstacles are few: the per-scan index includes them at the world's current time; the
@@ -40,9 +40,11 @@
 //! SI units, world frame x forward, y left, z up; all arrays float32. Ray casts count the
 //! ground and treat prisms and the ground as solid: a ray starting inside has range 0.
 
+mod body;
 mod error;
 mod forest;
 mod grid;
+mod mesh_bvh;
 mod movers;
 mod parry_backend;
 mod prism;

@@ -494,6 +494,15 @@ impl MovingScene {
         })
     }
 
+    /// Whether `shape` at `pose` overlaps a mover as it is now.
+    pub(crate) fn intersects(&self, pose: &Pose, shape: &dyn parry3d::shape::Shape) -> bool {
+        self.colliders.iter().any(|h| {
+            let c = &self.physics.colliders[*h];
+            parry3d::query::intersection_test(pose, shape, c.position(), c.shape())
+                .is_ok_and(|i| i.intersecting)
+        })
+    }
+
     /// Distance from `p` to the nearest mover now (0 inside), if below `best`, else `best`.
     pub fn distance(&self, p: [f32; 3], best: f32) -> f32 {
         let q = Vector::from(p);

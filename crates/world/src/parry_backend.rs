@@ -20,7 +20,7 @@ pub(crate) fn pose_of(p: &Prism) -> Pose {
     )
 }
 
-fn cuboid_of(p: &Prism) -> Cuboid {
+pub(crate) fn cuboid_of(p: &Prism) -> Cuboid {
     Cuboid::new(Vector::new(
         0.5 * p.size[0],
         0.5 * p.size[1],

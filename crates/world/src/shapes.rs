@@ -4,8 +4,8 @@
 //! Primitives are solid (a ray starting inside one has range 0, a point inside is at distance
 //! 0), held in one parry3d `Compound` and its BVH. Meshes are surfaces: a mesh is a map of
 //! walls (a room, a cave) that the vehicle flies inside as often as outside, so neither side is
-//! solid. All the meshes of a scene are merged into one parry3d `TriMesh`, whose own BVH
-//! answers its queries. The upright prisms of the forests do not live here: their kernels
+//! solid. All the meshes of a scene are merged into one: parry3d's `TriMesh` answers its
+//! distances, obvhs's wide BVH (`mesh_bvh.rs`) its ray casts. The upright prisms of the forests do not live here: their kernels
 //! (`grid.rs`, `sector.rs`) are several times faster and stay the path for them.
 
 use parry3d::math::{Pose, Rotation, Vector};
@@ -13,6 +13,7 @@ use parry3d::query::{PointQuery, Ray, RayCast};
 use parry3d::shape::{Compound, SharedShape, TriMesh};
 
 use crate::error::WorldError;
+use crate::mesh_bvh::MeshBvh;
 
 /// What a primitive is, in its own frame (metres). Axial shapes have their axis along their
 /// own z.
@@ -184,7 +185,8 @@ pub struct ShapeScene {
     shapes: Vec<Shape>,
     meshes: Vec<Mesh>,
     compound: Option<Compound>,
-    mesh: Option<TriMesh>,
+    /// The merged meshes, for distances, and their BVH for ray casts.
+    mesh: Option<(TriMesh, MeshBvh)>,
 }
 
 impl std::fmt::Debug for ShapeScene {
@@ -211,19 +213,20 @@ impl ShapeScene {
         let mesh = if meshes.is_empty() {
             None
         } else {
-            let mut vertices = Vec::new();
+            let mut vertices: Vec<[f32; 3]> = Vec::new();
             let mut triangles = Vec::new();
             for m in &meshes {
                 let base = vertices.len() as u32;
-                vertices.extend(m.vertices.iter().map(|v| Vector::from(*v)));
+                vertices.extend(&m.vertices);
                 triangles.extend(m.triangles.iter().map(|t| t.map(|i| i + base)));
             }
-            Some(
-                TriMesh::new(vertices, triangles).map_err(|e| WorldError::BadMesh {
+            let bvh = MeshBvh::new(&vertices, &triangles);
+            let trimesh = TriMesh::new(vertices.into_iter().map(Vector::from).collect(), triangles)
+                .map_err(|e| WorldError::BadMesh {
                     index: 0,
                     reason: format!("parry3d refused the merged mesh: {e}"),
-                })?,
-            )
+                })?;
+            Some((trimesh, bvh))
         };
         Ok(Self {
             shapes,
@@ -260,10 +263,20 @@ impl ShapeScene {
         if let Some(c) = &self.compound {
             best = c.cast_local_ray(&ray, best, true).unwrap_or(best);
         }
-        if let Some(m) = &self.mesh {
-            best = m.cast_local_ray(&ray, best, false).unwrap_or(best);
+        if let Some((_, bvh)) = &self.mesh {
+            best = bvh.cast(o, d, best);
         }
         best
+    }
+
+    /// Whether `shape` at `pose` overlaps a primitive or crosses a mesh's surface.
+    pub(crate) fn intersects(&self, pose: &Pose, shape: &dyn parry3d::shape::Shape) -> bool {
+        let touches = |other: &dyn parry3d::shape::Shape| {
+            parry3d::query::intersection_test(pose, shape, &Pose::IDENTITY, other)
+                .is_ok_and(|i| i.intersecting)
+        };
+        self.compound.as_ref().is_some_and(|c| touches(c))
+            || self.mesh.as_ref().is_some_and(|(m, _)| touches(m))
     }
 
     /// Distance from `p` to the nearest shape (0 inside a primitive) or mesh surface, if below
@@ -275,7 +288,7 @@ impl ShapeScene {
         if let Some(c) = &self.compound {
             best = best.min(c.distance_to_local_point(q, true));
         }
-        if let Some(m) = &self.mesh {
+        if let Some((m, _)) = &self.mesh {
             best = best.min(m.distance_to_local_point(q, false));
         }
         best

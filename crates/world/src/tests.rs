@@ -4,6 +4,7 @@ use crate::*;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
+mod body;
 mod movers;
 mod properties;
 mod shapes;

@@ -59,6 +59,7 @@ KEYWORDS: Mapping[str, Keyword] = MappingProxyType(
         "v_max": Keyword("velocity per unit action, x y z", "m/s"),
         "goal_radius": Keyword("goal radius", "m"),
         "vehicle_radius": Keyword("vehicle radius", "m"),
+        "vehicle_body": Keyword("vehicle's collision box at its attitude, full sides x y z", "m"),
         "lateral": Keyword("lateral spread of start and goal", "m"),
         "flight_half_width": Keyword("half-width of the flight area", "m"),
         "reward_weights": Keyword("weights of the safety, velocity, height and attitude rewards"),
@@ -82,6 +83,7 @@ _KIND = {
     "density": (0.0, 0.0),
     "start": (0.0, 0.0, 0.0),
     "goal": (0.0, 0.0, 0.0),
+    "vehicle_body": (0.0, 0.0, 0.0),
 }
 
 #: The keywords that take one number or a range (low, high) drawn per episode.
@@ -123,6 +125,7 @@ _TASK_RULES: Mapping[str, Mapping[str, Callable[[_Config], str]]] = {
     },
     "dynamic_obstacles <= 100": {"dynamic_obstacles": lambda c: "be <= 100"},
     "vehicle_radius > 0": {"vehicle_radius": lambda c: "be > 0"},
+    "vehicle_body sides > 0": {"vehicle_body": lambda c: "have three sides > 0"},
 }
 
 #: Rules the simulator states in its field names, in the keyword's terms.

@@ -39,6 +39,7 @@ from asyncnav.spec import (
     STATE_DIM,
     Outcome,
 )
+from asyncnav.vehicle import body_radius
 
 #: {outcome code: name} (:data:`asyncnav.spec.OUTCOME_NAMES`).
 OUTCOMES = OUTCOME_NAMES
@@ -183,8 +184,9 @@ class ForestNavVectorEnv(VectorEnv):
     lateral + flight_half_width <= width / 2 keeps prisms all over the band),
     ``reward_weights`` (static safety, velocity, height, attitude), ``terminal_rewards``
     (goal, collision, limit), ``randomize_vehicle``, ``seed``, ``vehicle`` (the dynamics and
-    controller limits: an :class:`~asyncnav.QuadrotorParams` or a mapping of its keywords; the
-    collision shape is the sphere of ``vehicle_radius``; :mod:`asyncnav.vehicle`).
+    controller limits: an :class:`~asyncnav.QuadrotorParams` or a mapping of its keywords),
+    ``vehicle_body`` (x, y, z full sides, m: the collision shape is this box at the vehicle's
+    attitude instead of the sphere of ``vehicle_radius``; :mod:`asyncnav.vehicle`).
     """
 
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -204,6 +206,8 @@ class ForestNavVectorEnv(VectorEnv):
             float(NAV_DEFAULTS[k] if kwargs.get(k) is None else kwargs[k])
             for k in ("vehicle_radius", "goal_radius")
         )
+        if kwargs.get("vehicle_body") is not None:
+            self._radii = (body_radius(kwargs["vehicle_body"]), self._radii[1])
         self.num_envs = num_envs
         self.render_mode = render_mode
         self.single_observation_space, self.single_action_space = _spaces(self._batch)

@@ -69,12 +69,14 @@ SENSOR_KEYWORDS = (
 def flight_record(env: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """What a policy was trained to fly with, from the ForestNav keywords ``env`` of its
     training (None or left out: the env's defaults): ``{"vehicle": {"params": QuadrotorParams
-    keywords, "collision_radius": m}, "sensor": {lidar, range_noise_std, dropout,
-    perception_hz, timing, latency}}``, JSON-ready."""
+    keywords, "collision_radius": m, "collision_box": [x, y, z] m or None}, "sensor": {lidar,
+    range_noise_std, dropout, perception_hz, timing, latency}}``, JSON-ready."""
     env = {k: v for k, v in (env or {}).items() if v is not None}
     sensor = {k: env.get(k, NAV_DEFAULTS[k]) for k in SENSOR_KEYWORDS}
     return {
-        "vehicle": vehicle_record(env.get("vehicle"), env.get("vehicle_radius")),
+        "vehicle": vehicle_record(
+            env.get("vehicle"), env.get("vehicle_radius"), env.get("vehicle_body")
+        ),
         "sensor": {k: list(v) if isinstance(v, tuple) else v for k, v in sensor.items()},
     }
 

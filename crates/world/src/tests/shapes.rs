@@ -187,7 +187,7 @@ fn reference_distance(shapes: &[Shape], meshes: &[Mesh], p: [f32; 3]) -> f64 {
     solid.chain(surfaces).fold(q[2].max(0.0), f64::min)
 }
 
-fn random_rotation(rng: &mut Pcg64Mcg) -> [f32; 4] {
+pub(super) fn random_rotation(rng: &mut Pcg64Mcg) -> [f32; 4] {
     let q = [0; 4].map(|_| rng.random_range(-1.0f32..1.0));
     let n = q.iter().map(|c| c * c).sum::<f32>().sqrt().max(1e-3);
     q.map(|c| c / n)
@@ -227,7 +227,7 @@ pub(super) fn random_shapes(seed: u64, n: usize) -> Vec<Shape> {
 
 /// A closed box room (a mesh of 12 triangles, 10 x 8 x 4 m from (-1, -4, 0)) and a bumpy
 /// terrain patch of 2 * 8 * 8 triangles over x in [12, 20].
-fn random_meshes(seed: u64) -> Vec<Mesh> {
+pub(super) fn random_meshes(seed: u64) -> Vec<Mesh> {
     let mut rng = Pcg64Mcg::seed_from_u64(seed);
     let (lo, hi) = ([-1.0f32, -4.0, 0.0], [9.0f32, 4.0, 4.0]);
     let vertices: Vec<[f32; 3]> = (0..8)
@@ -312,6 +312,39 @@ fn shape_rays_match_the_traced_reference_on_every_path() {
         assert_eq!(
             shape_mismatches(&shapes, &meshes, &out, &shared, &dirs, 30.0),
             0
+        );
+    }
+}
+
+/// Axis-aligned rays and rays with signed-zero components (a LiDAR frame has both: sin(0)
+/// and -sin(0)) inside the room, on every path.
+#[test]
+fn mesh_rays_along_the_axes_and_signed_zeros_hit_the_walls() {
+    let meshes = random_meshes(0);
+    let world = World::new(Vec::new(), Vec::new(), meshes.clone()).unwrap();
+    let values = [-1.0f32, -0.0, 0.0, 1.0];
+    let dirs: Vec<[f32; 3]> = values
+        .iter()
+        .flat_map(|&x| values.iter().flat_map(move |&y| values.map(|z| [x, y, z])))
+        .filter(|d| d.iter().any(|c| *c != 0.0))
+        .chain([[0.6156615, -0.0, 0.7880108], [-0.0, 0.8, -0.6]])
+        .collect();
+    let o = [4.0, 0.5, 2.0];
+    let shared = vec![o; dirs.len()];
+    for (origins, backend) in [
+        (Origins::Shared(o), Backend::Kernel),
+        (Origins::PerRay(&shared), Backend::Kernel),
+        (Origins::PerRay(&shared), Backend::Parry),
+    ] {
+        let mut out = vec![0.0f32; dirs.len()];
+        world
+            .cast_rays(origins, &dirs, 30.0, backend, &mut out)
+            .unwrap();
+        assert!(out.iter().all(|t| t.is_finite()), "{backend:?}: {out:?}");
+        assert_eq!(
+            shape_mismatches(&[], &meshes, &out, &shared, &dirs, 30.0),
+            0,
+            "{backend:?}"
         );
     }
 }
