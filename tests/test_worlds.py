@@ -8,8 +8,10 @@ oracle see the shapes."""
 
 from __future__ import annotations
 
+import copy
 import json
 import math
+import pickle
 
 import gymnasium as gym
 import numpy as np
@@ -166,6 +168,57 @@ def test_the_oracle_plans_round_shapes_it_cannot_see_as_boxes(tmp_path):
     assert clearance[50 + 20, 100] == pytest.approx(0.5, abs=1e-4)
     result = evaluate(make_pilot("kinodynamic"), trials=4, seed=1, world=path)
     assert result["success_rate"] == 1.0, result
+
+
+def _everything_world() -> World:
+    """A box, a cylinder, a room mesh, a walker and a moving box, 0.73 s into its clock."""
+    verts = np.array([[x, y, z] for x in (-2, 30) for y in (-9, 9) for z in (0, 6)], np.float32)
+    tris = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1]])
+    world = World(
+        np.array([[5.0, 0.0, 1.0, 1.0, 1.0, 2.0, 0.3]]),
+        shapes=[("cylinder", (8.0, 2.0, 1.0), (1.0, 0.0, 0.0, 0.0), [0.3, 2.0])],
+        meshes=[(verts, tris)],
+    )
+    world.add_mover(
+        ("capsule", (10.0, -3.0, 1.0), (1.0, 0.0, 0.0, 0.0), [0.25, 1.2]),
+        "straight",
+        [0.0, 1.0, 0.0],
+    )
+    world.add_mover(
+        ("sphere", (14.0, 0.0, 2.0), (1.0, 0.0, 0.0, 0.0), [0.3]), "hanging", [14.0, 0.8, 3.0]
+    )
+    world.add_moving(np.array([12.0, 3.0, 1.0, 1.0, 1.0, 2.0, 0.0]), np.array([0.0, -0.5, 0.0]))
+    world.step(0.73)
+    return world
+
+
+def test_a_world_pickles_and_copies_with_everything_it_holds():
+    world = _everything_world()
+    dirs = RNG.normal(size=(4000, 3))
+    origin = np.array([3.0, 0.5, 1.5])
+    for twin in (pickle.loads(pickle.dumps(world)), copy.deepcopy(world)):
+        assert twin.time == world.time and len(twin) == len(world)
+        np.testing.assert_array_equal(twin.boxes, world.boxes)
+        assert twin.shapes == world.shapes
+        for (v, t), (v0, t0) in zip(twin.meshes, world.meshes, strict=True):
+            np.testing.assert_array_equal(v, v0)
+            np.testing.assert_array_equal(t, t0)
+        for m, m0 in zip(twin.movers, world.movers, strict=True):
+            assert m[1:] == m0[1:] and m[0][0] == m0[0][0]
+            np.testing.assert_allclose(m[0][1], m0[0][1], atol=1e-5)  # restepped from 0
+        np.testing.assert_allclose(
+            twin.cast_rays(origin, dirs, 20.0), world.cast_rays(origin, dirs, 20.0), atol=1e-4
+        )
+
+
+def test_an_env_of_a_world_object_passes_gymnasiums_checker():
+    env = gym.make(
+        "asyncnav/ForestNav-v0",
+        world=_everything_world().without_movers(),
+        start=(0.0, 0.0, 1.5),
+        goal=(20.0, 0.0, 1.5),
+    )
+    check_env(env.unwrapped, skip_render_check=True)
 
 
 def test_the_lidar_sees_shapes_where_they_are():

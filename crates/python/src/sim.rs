@@ -106,10 +106,11 @@ impl PyNavBatch {
         latency = None, latency_distribution = None, drop_prob = None, path_length = None,
         width = None, density = None, side = None, height = None, v_des = None, lidar = None,
         range_noise_std = None, dropout = None, physics_dt = None, v_max = None,
-        goal_radius = None, vehicle_radius = None, vehicle_body = None, lateral = None, flight_half_width = None,
-        reward_weights = None, terminal_rewards = None, randomize_vehicle = None,
-        trial_streams = None, vehicle = None, lidar_offset = None, trunk = None,
-        world = None, start = None, goal = None, dynamic_obstacles = None, dynamic_speed = None,
+        goal_radius = None, vehicle_radius = None, vehicle_body = None, lateral = None,
+        flight_half_width = None, reward_weights = None, terminal_rewards = None,
+        randomize_vehicle = None, trial_streams = None, vehicle = None, lidar_offset = None,
+        trunk = None, world = None, start = None, goal = None, dynamic_obstacles = None,
+        dynamic_speed = None,
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(

@@ -120,8 +120,8 @@ fn pair(v: (f32, f32), what: &str) -> PyResult<(f32, f32)> {
 /// Boxes are rows (cx, cy, cz, sx, sy, sz, yaw): centre (m), full side lengths (m), yaw about
 /// +z (rad), held in the specialised ray kernels. Shapes (boxes at any orientation, cylinders,
 /// spheres, capsules) are solid and meshes are surfaces, held in BVHs (parry3d's; obvhs's for
-/// the meshes' ray casts; see the asyncnav-world crate docs); `World.from_shapes`, `World.from_mesh` and
-/// `asyncnav.worlds` build them from dicts, mesh files and world files.
+/// the meshes' ray casts; see the asyncnav-world crate docs); `World.from_shapes`,
+/// `World.from_mesh` and `asyncnav.worlds` build them from dicts, mesh files and world files.
 #[pyclass(name = "World", module = "asyncnav")]
 pub struct PyWorld {
     pub(crate) inner: CoreWorld,
@@ -338,12 +338,6 @@ impl PyWorld {
             .iter()
             .zip(scene.placements())
             .map(|(m, (center, rotation))| {
-                let values = match m.motion {
-                    Motion::Straight { velocity } => velocity.to_vec(),
-                    Motion::BackAndForth { to, speed } => vec![to[0], to[1], to[2], speed],
-                    Motion::Hanging { anchor } => anchor.to_vec(),
-                    Motion::Falling => Vec::new(),
-                };
                 (
                     (
                         m.shape.kind.name(),
@@ -352,7 +346,7 @@ impl PyWorld {
                         dims_of(&m.shape.kind),
                     ),
                     m.motion.name(),
-                    values,
+                    motion_values(&m.motion),
                 )
             })
             .collect()
@@ -509,6 +503,73 @@ impl PyWorld {
             .map_err(world_err)
     }
 
+    /// Pickling (and copying): the world is rebuilt from what made it, the static boxes,
+    /// shapes, meshes, the movers and moving boxes as placed at time 0, and its clock set
+    /// again. Movers are restepped from time 0: kinematic ones land where they were, dynamic
+    /// ones within the integrator's rounding where the clock is not a whole number of steps.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let py = slf.py();
+        let this = slf.borrow();
+        let w = &this.inner;
+        let flat: Vec<f32> = w.static_prisms().iter().flat_map(|p| p.to_row()).collect();
+        let boxes = PyArray1::from_vec(py, flat).reshape([w.static_prisms().len(), 7])?;
+        let movers: Vec<MoverRow> = w.moving_scene().map_or_else(Vec::new, |scene| {
+            scene
+                .movers()
+                .iter()
+                .map(|m| {
+                    let s = &m.shape;
+                    (
+                        (s.kind.name(), s.center, s.rotation, dims_of(&s.kind)),
+                        m.motion.name(),
+                        motion_values(&m.motion),
+                    )
+                })
+                .collect()
+        });
+        let moving: Vec<([f32; 7], [f32; 3])> = w
+            .moving_obstacles()
+            .iter()
+            .map(|m| (m.prism_at_zero.to_row(), m.velocity))
+            .collect();
+        let state = (
+            boxes,
+            this.shapes(),
+            this.meshes(py)?,
+            movers,
+            moving,
+            w.time(),
+        );
+        Ok((
+            slf.get_type().getattr("_rebuild")?,
+            state.into_pyobject(py)?.into_any(),
+        ))
+    }
+
+    /// The world `__reduce__` describes.
+    #[staticmethod]
+    #[allow(clippy::type_complexity)]
+    fn _rebuild(
+        py: Python<'_>,
+        boxes: &Bound<'_, PyAny>,
+        shapes: Vec<ShapeTuple>,
+        meshes: Vec<(Bound<'_, PyAny>, Bound<'_, PyAny>)>,
+        movers: Vec<(ShapeTuple, String, Vec<f32>)>,
+        moving: Vec<([f32; 7], [f32; 3])>,
+        time: f64,
+    ) -> PyResult<Self> {
+        let mut world = Self::new(py, Some(boxes), Some(shapes), Some(meshes))?;
+        for (shape, motion, values) in movers {
+            world.add_mover(shape, &motion, values)?;
+        }
+        for (k, (row, velocity)) in moving.into_iter().enumerate() {
+            let p = Prism::from_row(row, k).map_err(world_err)?;
+            world.inner.add_moving(p, velocity).map_err(world_err)?;
+        }
+        world.inner.set_time(time).map_err(world_err)?;
+        Ok(world)
+    }
+
     /// Boxes, moving boxes, shapes, meshes and movers.
     fn __len__(&self) -> usize {
         let scene = self.inner.shape_scene();
@@ -620,6 +681,16 @@ fn dims_of(kind: &ShapeKind) -> Vec<f32> {
             vec![radius, height]
         }
         ShapeKind::Ball { radius } => vec![radius],
+    }
+}
+
+/// The values `add_mover` takes for `motion`.
+fn motion_values(motion: &Motion) -> Vec<f32> {
+    match *motion {
+        Motion::Straight { velocity } => velocity.to_vec(),
+        Motion::BackAndForth { to, speed } => vec![to[0], to[1], to[2], speed],
+        Motion::Hanging { anchor } => anchor.to_vec(),
+        Motion::Falling => Vec::new(),
     }
 }
 

@@ -29,8 +29,9 @@
 //!
 //! Every other obstacle (cuboids at any orientation, cylinders, balls, capsules, triangle
 //! meshes) is a [`Shape`] or a [`Mesh`] of the world's [`ShapeScene`], answered by parry3d's
-//! BVHs (meshes' ray casts by obvhs's eight-wide BVH, about twice as fast). The choice is automatic: every query asks the prism kernels, then the shapes where the
-//! world has any, so a prism-only world pays one branch per ray for them.
+//! BVHs (meshes' ray casts by obvhs's eight-wide BVH, about twice as fast). The choice is
+//! automatic: every query asks the prism kernels, then the shapes where the world has any, so
+//! a prism-only world pays one branch per ray for them.
 //!
 //! Moving obstacles are few: the per-scan index includes them at the world's current time; the
 //! grid walk and the parry path test them one by one after the static prisms.

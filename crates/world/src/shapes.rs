@@ -5,8 +5,9 @@
 //! 0), held in one parry3d `Compound` and its BVH. Meshes are surfaces: a mesh is a map of
 //! walls (a room, a cave) that the vehicle flies inside as often as outside, so neither side is
 //! solid. All the meshes of a scene are merged into one: parry3d's `TriMesh` answers its
-//! distances, obvhs's wide BVH (`mesh_bvh.rs`) its ray casts. The upright prisms of the forests do not live here: their kernels
-//! (`grid.rs`, `sector.rs`) are several times faster and stay the path for them.
+//! distances, obvhs's wide BVH (`mesh_bvh.rs`) its ray casts. The upright prisms of the
+//! forests do not live here: their kernels (`grid.rs`, `sector.rs`) are several times faster
+//! and stay the path for them.
 
 use parry3d::math::{Pose, Rotation, Vector};
 use parry3d::query::{PointQuery, Ray, RayCast};
@@ -269,7 +270,8 @@ impl ShapeScene {
         best
     }
 
-    /// Whether `shape` at `pose` overlaps a primitive or crosses a mesh's surface.
+    /// Whether `shape` at `pose` overlaps a primitive or crosses a mesh's surface (parry3d
+    /// tests every pair of a convex shape with these; an unsupported pair would read as apart).
     pub(crate) fn intersects(&self, pose: &Pose, shape: &dyn parry3d::shape::Shape) -> bool {
         let touches = |other: &dyn parry3d::shape::Shape| {
             parry3d::query::intersection_test(pose, shape, &Pose::IDENTITY, other)
