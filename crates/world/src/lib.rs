@@ -42,6 +42,7 @@
 //! ground and treat prisms and the ground as solid: a ray starting inside has range 0.
 
 mod body;
+mod cylinders;
 mod error;
 mod forest;
 mod grid;

@@ -13,12 +13,12 @@ use crate::prism::{PrismGeometry, fmax, fmin};
 
 /// Buckets over the diamond angle [0, 4). 1024 keeps a bucket near 0.35 deg on average, below
 /// the angle a 0.4 m prism subtends at 40 m, so most buckets hold only the prisms truly ahead.
-const BUCKETS: usize = 1024;
+pub(crate) const BUCKETS: usize = 1024;
 /// Widening of every footprint interval, in diamond-angle units (about 3e-4 rad), to absorb
 /// float32 rounding of the angles of corners and rays.
 const PAD: f32 = 2e-4;
 /// A footprint closer than this to the origin horizontally (metres) goes into every bucket.
-const INSIDE: f32 = 1e-4;
+pub(crate) const INSIDE: f32 = 1e-4;
 
 /// A prism seen from the scan origin: the origin in its frame is precomputed.
 #[derive(Debug, Clone, Copy)]
@@ -54,7 +54,7 @@ pub(crate) fn diamond_angle(x: f32, y: f32) -> f32 {
 }
 
 #[inline(always)]
-fn bucket_of(a: f32) -> usize {
+pub(crate) fn bucket_of(a: f32) -> usize {
     // `as usize` saturates and sends NaN to 0.
     ((a * (BUCKETS as f32 / 4.0)) as usize).min(BUCKETS - 1)
 }
@@ -92,43 +92,7 @@ impl SectorIndex {
             };
             kept.push((entry, first, count));
         }
-        // Nearest first, ties in the order met (as a stable sort would). Sorted as (distance
-        // bits, position) keys: the squared distances are >= 0, so their bits order like the
-        // values, and sorting 8-byte keys in place took the reference frame's build from
-        // 10.6-10.9 to 9.5-9.6 us (examples/index_build.rs, minima) against a stable sort of
-        // the 52-byte entries.
-        let mut order: Vec<u64> = kept
-            .iter()
-            .enumerate()
-            .map(|(k, e)| (u64::from(e.0.near_sq.to_bits()) << 32) | k as u64)
-            .collect();
-        order.sort_unstable();
-        let kept: Vec<(Entry, usize, usize)> = order
-            .iter()
-            .map(|&key| kept[(key & 0xffff_ffff) as usize])
-            .collect();
-        let mut offsets = vec![0u32; BUCKETS + 1];
-        for &(_, first, count) in &kept {
-            for b in 0..count {
-                offsets[(first + b) % BUCKETS + 1] += 1;
-            }
-        }
-        for b in 1..=BUCKETS {
-            offsets[b] += offsets[b - 1];
-        }
-        let mut fill = offsets.clone();
-        let mut entries = Vec::with_capacity(offsets[BUCKETS] as usize);
-        // Size with a placeholder, then write every slot through the running offsets.
-        if let Some(&(e, _, _)) = kept.first() {
-            entries.resize(offsets[BUCKETS] as usize, e);
-        }
-        for &(e, first, count) in &kept {
-            for b in 0..count {
-                let slot = &mut fill[(first + b) % BUCKETS];
-                entries[*slot as usize] = e;
-                *slot += 1;
-            }
-        }
+        let (offsets, entries) = bucketed(kept, |e| e.near_sq);
         Self {
             origin,
             offsets,
@@ -221,10 +185,58 @@ fn upright_slab(e: &Entry, d: [f32; 3], inv_z: f32) -> f32 {
     }
 }
 
+/// The bucket layout of `kept` (entry, first bucket, bucket count): offsets (BUCKETS + 1) into
+/// the entries, each bucket's entries nearest first (by `near_sq`, >= 0) and ties in the order
+/// met, as a stable sort would give. Sorted as (distance bits, position) keys: the squared
+/// distances are >= 0, so their bits order like the values, and sorting 8-byte keys in place
+/// took the reference frame's build from 10.6-10.9 to 9.5-9.6 us (examples/index_build.rs,
+/// minima) against a stable sort of the 52-byte entries.
+// Out of line: inlined into `SectorIndex::new` it built the reference frame's index 10 % slower
+// (examples/index_build.rs, minima in one run).
+#[inline(never)]
+pub(crate) fn bucketed<T: Copy>(
+    kept: Vec<(T, usize, usize)>,
+    near_sq: impl Fn(&T) -> f32,
+) -> (Vec<u32>, Vec<T>) {
+    let mut order: Vec<u64> = kept
+        .iter()
+        .enumerate()
+        .map(|(k, e)| (u64::from(near_sq(&e.0).to_bits()) << 32) | k as u64)
+        .collect();
+    order.sort_unstable();
+    let kept: Vec<(T, usize, usize)> = order
+        .iter()
+        .map(|&key| kept[(key & 0xffff_ffff) as usize])
+        .collect();
+    let mut offsets = vec![0u32; BUCKETS + 1];
+    for &(_, first, count) in &kept {
+        for b in 0..count {
+            offsets[(first + b) % BUCKETS + 1] += 1;
+        }
+    }
+    for b in 1..=BUCKETS {
+        offsets[b] += offsets[b - 1];
+    }
+    let mut fill = offsets.clone();
+    let mut entries = Vec::with_capacity(offsets[BUCKETS] as usize);
+    // Size with a placeholder, then write every slot through the running offsets.
+    if let Some(&(e, _, _)) = kept.first() {
+        entries.resize(offsets[BUCKETS] as usize, e);
+    }
+    for &(e, first, count) in &kept {
+        for b in 0..count {
+            let slot = &mut fill[(first + b) % BUCKETS];
+            entries[*slot as usize] = e;
+            *slot += 1;
+        }
+    }
+    (offsets, entries)
+}
+
 /// First bucket and number of buckets of the azimuth interval the footprint covers from
 /// `origin` (which lies outside it). The footprint is convex and misses the origin, so its
 /// corners lie within less than half a turn and the sign of a cross product orders them.
-fn interval_buckets(origin: [f32; 3], corners: &[[f32; 2]; 4]) -> (usize, usize) {
+pub(crate) fn interval_buckets(origin: [f32; 3], corners: &[[f32; 2]; 4]) -> (usize, usize) {
     let corners = corners.map(|c| [c[0] - origin[0], c[1] - origin[1]]);
     let cross = |a: [f32; 2], b: [f32; 2]| a[0] * b[1] - a[1] * b[0];
     let (mut lo, mut hi) = (corners[0], corners[0]);

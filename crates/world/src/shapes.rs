@@ -13,6 +13,7 @@ use parry3d::math::{Pose, Rotation, Vector};
 use parry3d::query::{PointQuery, Ray, RayCast};
 use parry3d::shape::{Compound, SharedShape, TriMesh};
 
+use crate::cylinders::UprightCylinder;
 use crate::error::WorldError;
 use crate::mesh_bvh::MeshBvh;
 
@@ -186,6 +187,11 @@ pub struct ShapeScene {
     shapes: Vec<Shape>,
     meshes: Vec<Mesh>,
     compound: Option<Compound>,
+    /// The upright cylinders, which a LiDAR frame casts through its own index
+    /// (`cylinders.rs`), and the compound of the other primitives, which it casts through
+    /// parry3d.
+    upright: Vec<UprightCylinder>,
+    frame_compound: Option<Compound>,
     /// The merged meshes, for distances, and their BVH for ray casts.
     mesh: Option<(TriMesh, MeshBvh)>,
 }
@@ -209,8 +215,17 @@ impl ShapeScene {
         for (k, m) in meshes.iter().enumerate() {
             m.validate(k)?;
         }
-        let compound = (!shapes.is_empty())
-            .then(|| Compound::new(shapes.iter().map(|s| s.to_parry()).collect()));
+        let compound_of = |parts: Vec<&Shape>| {
+            (!parts.is_empty()).then(|| Compound::new(parts.iter().map(|s| s.to_parry()).collect()))
+        };
+        let compound = compound_of(shapes.iter().collect());
+        let upright: Vec<UprightCylinder> = shapes.iter().filter_map(UprightCylinder::of).collect();
+        let frame_compound = compound_of(
+            shapes
+                .iter()
+                .filter(|s| UprightCylinder::of(s).is_none())
+                .collect(),
+        );
         let mesh = if meshes.is_empty() {
             None
         } else {
@@ -233,6 +248,8 @@ impl ShapeScene {
             shapes,
             meshes,
             compound,
+            upright,
+            frame_compound,
             mesh,
         })
     }
@@ -259,9 +276,21 @@ impl ShapeScene {
     /// `t_best` (0 from inside a primitive).
     #[inline]
     pub fn cast(&self, o: [f32; 3], d: [f32; 3], t_best: f32) -> f32 {
+        self.cast_through(self.compound.as_ref(), o, d, t_best)
+    }
+
+    /// The ray through `compound` and the meshes.
+    #[inline(always)]
+    fn cast_through(
+        &self,
+        compound: Option<&Compound>,
+        o: [f32; 3],
+        d: [f32; 3],
+        t_best: f32,
+    ) -> f32 {
         let ray = Ray::new(Vector::from(o), Vector::from(d));
         let mut best = t_best;
-        if let Some(c) = &self.compound {
+        if let Some(c) = compound {
             best = c.cast_local_ray(&ray, best, true).unwrap_or(best);
         }
         if let Some((_, bvh)) = &self.mesh {
@@ -279,6 +308,17 @@ impl ShapeScene {
         };
         self.compound.as_ref().is_some_and(|c| touches(c))
             || self.mesh.as_ref().is_some_and(|(m, _)| touches(m))
+    }
+
+    /// The upright cylinders among the shapes.
+    pub(crate) fn upright_cylinders(&self) -> &[UprightCylinder] {
+        &self.upright
+    }
+
+    /// [`Self::cast`] but for the upright cylinders, which a frame's cylinder index casts.
+    #[inline]
+    pub(crate) fn cast_frame(&self, o: [f32; 3], d: [f32; 3], t_best: f32) -> f32 {
+        self.cast_through(self.frame_compound.as_ref(), o, d, t_best)
     }
 
     /// Distance from `p` to the nearest shape (0 inside a primitive) or mesh surface, if below

@@ -5,6 +5,7 @@ use std::sync::Arc;
 
 use asyncnav_core::chunked;
 
+use crate::cylinders::CylinderIndex;
 use crate::error::WorldError;
 use crate::forest::{ForestParams, Trunk, forest};
 use crate::grid::{BLOCK, UniformGrid};
@@ -205,6 +206,8 @@ impl FrameCast for SectorIndex {
 /// one origin.
 pub struct ShapedCaster<'w> {
     index: SectorIndex,
+    /// The upright cylinders among the shapes (None without any).
+    cylinders: Option<CylinderIndex>,
     origin: [f32; 3],
     shapes: Option<&'w ShapeScene>,
     movers: Vec<FrameMover>,
@@ -226,8 +229,11 @@ impl FrameCast for ShapedCaster<'_> {
     #[inline(always)]
     fn cast(&self, d: [f32; 3], max_range: f32, fired: f32) -> f32 {
         let mut t = self.index.cast(d, max_range).min(max_range);
+        if let Some(c) = &self.cylinders {
+            t = c.cast(d, t);
+        }
         if let Some(s) = self.shapes {
-            t = s.cast(self.origin, d, t);
+            t = s.cast_frame(self.origin, d, t);
         }
         match &self.bins {
             Some(bins) => {
@@ -520,8 +526,13 @@ impl World {
             .movers
             .as_ref()
             .map_or_else(Vec::new, |m| m.frame_movers(origin, span));
+        let cylinders = shapes
+            .map(ShapeScene::upright_cylinders)
+            .filter(|c| !c.is_empty())
+            .map(|c| CylinderIndex::new(origin, c, max_range));
         FrameCaster::Shaped(ShapedCaster {
             index,
+            cylinders,
             origin,
             shapes,
             bins: MoverBins::new(&movers),

@@ -316,6 +316,56 @@ fn shape_rays_match_the_traced_reference_on_every_path() {
     }
 }
 
+/// Upright cylinders (turned about z or not) go to the frame's cylinder index: its ranges from
+/// origins beside, inside, over and under them against the traced reference.
+#[test]
+fn frames_cast_upright_cylinders_as_the_reference_does() {
+    let mut rng = Pcg64Mcg::seed_from_u64(21);
+    let cylinders: Vec<Shape> = (0..60)
+        .map(|_| {
+            let yaw: f32 = rng.random_range(-3.0..3.0);
+            let height = rng.random_range(0.3f32..4.0);
+            Shape {
+                kind: ShapeKind::Cylinder {
+                    radius: rng.random_range(0.1..0.8),
+                    height,
+                },
+                center: [
+                    rng.random_range(0.0..20.0),
+                    rng.random_range(-8.0..8.0),
+                    rng.random_range(0.2..3.0),
+                ],
+                rotation: [(0.5 * yaw).cos(), 0.0, 0.0, (0.5 * yaw).sin()],
+            }
+        })
+        .collect();
+    let world = World::new(Vec::new(), cylinders.clone(), Vec::new()).unwrap();
+    assert_eq!(world.shape_scene().upright_cylinders().len(), 60);
+    let n = 3000;
+    let dirs: Vec<[f32; 3]> = (0..n).map(|_| random_dir(&mut rng)).collect();
+    let c0 = cylinders[0].center;
+    let origins = [
+        [10.0, 0.0, 1.5],
+        [2.0, -6.0, 0.5],
+        [c0[0], c0[1], c0[2]],       // inside one
+        [c0[0], c0[1], c0[2] + 5.0], // over it
+        [c0[0], c0[1], 0.05],        // under it, or inside
+        [c0[0] + 0.05, c0[1], 6.0],
+    ];
+    let mut side_hits = 0;
+    for o in origins {
+        let mut out = vec![0.0f32; n];
+        world
+            .cast_rays(Origins::Shared(o), &dirs, 30.0, Backend::Kernel, &mut out)
+            .unwrap();
+        let shared = vec![o; n];
+        let bad = shape_mismatches(&cylinders, &[], &out, &shared, &dirs, 30.0);
+        assert_eq!(bad, 0, "from {o:?}: {bad} rays disagree");
+        side_hits += out.iter().filter(|t| t.is_finite() && **t > 0.0).count();
+    }
+    assert!(side_hits > 1000, "{side_hits}");
+}
+
 /// Axis-aligned rays and rays with signed-zero components (a LiDAR frame has both: sin(0)
 /// and -sin(0)) inside the room, on every path.
 #[test]
