@@ -111,6 +111,7 @@ def test_a_flat_body_passes_under_a_plate_its_bounding_sphere_would_hit():
 def test_the_body_keyword_is_checked_and_recorded():
     env = gym.make("asyncnav/ForestNav-v0", vehicle_body=(0.5, 0.5, 0.1))
     check_env(env.unwrapped, skip_render_check=True)
+    assert env.unwrapped.vector.radii[0] == pytest.approx(0.5 * np.sqrt(0.51))
     with pytest.raises(ValueError, match="give one"):
         _plate_env(vehicle_body=(0.5, 0.5, 0.1), vehicle_radius=0.3)
     with pytest.raises(ValueError, match=r"vehicle_body.*sides > 0"):

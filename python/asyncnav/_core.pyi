@@ -485,6 +485,9 @@ class NavBatch:
     @property
     def flight_half_width(self) -> float:
         """|y - y_goal| beyond it, m, is a limit violation."""
+    @property
+    def vehicle_radius(self) -> float:
+        """The collision radius, m: the sphere's, or a body box's half-diagonal."""
     def reset(self, seed: int | None = None) -> None: ...
     def step(self, actions: _ArrayLike) -> None: ...
     def snapshot(self) -> bytes:

@@ -278,6 +278,13 @@ impl PyNavBatch {
         self.inner.config().task.width
     }
 
+    /// The vehicle's collision radius, m: the sphere's, or with a body box the half-diagonal
+    /// of the box (the sphere that holds it).
+    #[getter]
+    fn vehicle_radius(&self) -> f32 {
+        self.inner.config().task.vehicle_radius
+    }
+
     /// Half-width of the flight area, m: |y - y_goal| beyond it is a limit violation.
     #[getter]
     fn flight_half_width(&self) -> f32 {

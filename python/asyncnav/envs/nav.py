@@ -39,7 +39,6 @@ from asyncnav.spec import (
     STATE_DIM,
     Outcome,
 )
-from asyncnav.vehicle import body_radius
 
 #: {outcome code: name} (:data:`asyncnav.spec.OUTCOME_NAMES`).
 OUTCOMES = OUTCOME_NAMES
@@ -201,13 +200,12 @@ class ForestNavVectorEnv(VectorEnv):
         except ValueError as e:
             # The simulator names its own fields and rules; say it in the keywords' terms.
             raise ValueError(explain(str(e), given)) from e
-        # (vehicle, goal) radius, m, for the pictures (the batch does not report them).
-        self._radii = tuple(
-            float(NAV_DEFAULTS[k] if kwargs.get(k) is None else kwargs[k])
-            for k in ("vehicle_radius", "goal_radius")
+        # (vehicle, goal) radius, m, for the pictures.
+        goal_radius = kwargs.get("goal_radius")
+        self._radii = (
+            float(self._batch.vehicle_radius),
+            float(NAV_DEFAULTS["goal_radius"] if goal_radius is None else goal_radius),
         )
-        if kwargs.get("vehicle_body") is not None:
-            self._radii = (body_radius(kwargs["vehicle_body"]), self._radii[1])
         self.num_envs = num_envs
         self.render_mode = render_mode
         self.single_observation_space, self.single_action_space = _spaces(self._batch)
