@@ -35,6 +35,29 @@ fn box_samples(c: [f32; 3], q: [f32; 4], half: [f32; 3], n: usize) -> Vec<[f32; 
     out
 }
 
+/// `world.box_collides` for the box, asserted against points filling it: a box that touches has
+/// a sample within a lattice cell's half-diagonal of a surface, one that does not has no sample
+/// inside a solid.
+fn box_collides_checked(world: &World, c: [f32; 3], q: [f32; 4], half: [f32; 3]) -> bool {
+    let n = 9;
+    let got = world.box_collides(c, q, half).unwrap();
+    let pts = box_samples(c, q, half, n);
+    let mut dist = vec![0.0f32; pts.len()];
+    world.distance(&pts, Backend::Kernel, &mut dist).unwrap();
+    let nearest = dist.iter().copied().fold(f32::INFINITY, f32::min);
+    let cell = half.map(|h| 2.0 * h / (n - 1) as f32);
+    let slack = 0.5 * (cell[0] * cell[0] + cell[1] * cell[1] + cell[2] * cell[2]).sqrt();
+    if got {
+        assert!(
+            nearest <= slack + 1e-4,
+            "{c:?} {q:?} {half:?}: {nearest} > {slack}"
+        );
+    } else {
+        assert!(nearest > 0.0, "{c:?} {q:?} {half:?}: a sample inside");
+    }
+    got
+}
+
 #[test]
 fn body_boxes_agree_with_points_filling_them() {
     let prisms = random_world(4, 60);
@@ -42,32 +65,53 @@ fn body_boxes_agree_with_points_filling_them() {
     let meshes = random_meshes(4);
     let world = World::new(prisms, shapes, meshes).unwrap();
     let mut rng = Pcg64Mcg::seed_from_u64(9);
-    let n = 9;
     let (mut hits, mut misses) = (0, 0);
     for _ in 0..3000 {
         let c = random_origins(&mut rng, 1)[0];
         let q = random_rotation(&mut rng);
         let half = [0; 3].map(|_| rng.random_range(0.05f32..0.6));
-        let got = world.box_collides(c, q, half).unwrap();
-        let pts = box_samples(c, q, half, n);
-        let mut dist = vec![0.0f32; pts.len()];
-        world.distance(&pts, Backend::Kernel, &mut dist).unwrap();
-        let nearest = dist.iter().copied().fold(f32::INFINITY, f32::min);
-        // A lattice cell's half-diagonal: every point of the box is this close to a sample.
-        let cell = half.map(|h| 2.0 * h / (n - 1) as f32);
-        let slack = 0.5 * (cell[0] * cell[0] + cell[1] * cell[1] + cell[2] * cell[2]).sqrt();
-        if got {
+        if box_collides_checked(&world, c, q, half) {
             hits += 1;
-            assert!(
-                nearest <= slack + 1e-4,
-                "{c:?} {q:?} {half:?}: {nearest} > {slack}"
-            );
         } else {
             misses += 1;
-            assert!(nearest > 0.0, "{c:?} {q:?} {half:?}: a sample inside");
         }
     }
     assert!(hits > 300 && misses > 300, "{hits} hits, {misses} misses");
+}
+
+/// Boxes near walkers that rapier has moved, against the same sampling reference.
+#[test]
+fn body_boxes_meet_movers_where_they_are_now() {
+    let walker = |x: f32, vy: f32| Mover {
+        shape: Shape::upright(
+            ShapeKind::Capsule {
+                radius: 0.25,
+                height: 1.2,
+            },
+            [x, -2.0, 0.85],
+        ),
+        motion: Motion::Straight {
+            velocity: [0.0, vy, 0.0],
+        },
+    };
+    let mut world = World::from_prisms(Vec::new())
+        .unwrap()
+        .with_movers(vec![walker(3.0, 1.0), walker(6.0, 1.5)])
+        .unwrap();
+    world.advance(1.5).unwrap(); // the walkers are at y = -0.5 and 0.25
+    let mut rng = Pcg64Mcg::seed_from_u64(10);
+    let mut hits = 0;
+    for _ in 0..1500 {
+        let c = [
+            rng.random_range(2.0f32..7.0),
+            rng.random_range(-1.5f32..1.2),
+            rng.random_range(0.5f32..2.2),
+        ];
+        let q = random_rotation(&mut rng);
+        let half = [0; 3].map(|_| rng.random_range(0.05f32..0.4));
+        hits += usize::from(box_collides_checked(&world, c, q, half));
+    }
+    assert!(hits > 100, "{hits} hits");
 }
 
 #[test]
