@@ -289,11 +289,17 @@ mod tests {
         for _ in 0..20 {
             let team = Team::new(2).unwrap();
             let seen = Mutex::new(std::collections::HashSet::new());
+            // Tasks wait for the other thread to join this job, for 5 s in all: on a loaded
+            // machine a woken thread may take milliseconds to be scheduled, and a team whose
+            // second thread stays out of its first job fails here.
+            let deadline = std::time::Instant::now() + Duration::from_secs(5);
             team.run(64, &|_| {
-                std::thread::sleep(Duration::from_micros(300));
                 seen.lock()
                     .unwrap()
                     .insert(std::thread::current().name().map(str::to_owned));
+                while seen.lock().unwrap().len() < 2 && std::time::Instant::now() < deadline {
+                    std::thread::sleep(Duration::from_micros(100));
+                }
             });
             assert_eq!(seen.lock().unwrap().len(), 2);
         }
