@@ -127,6 +127,30 @@ pub struct PyWorld {
     pub(crate) inner: CoreWorld,
 }
 
+impl PyWorld {
+    /// Add `movers` (shape, motion, values) after the world's own, placed at time 0, with one
+    /// rebuild of the rapier scene; errors name a mover by its index among all of them.
+    fn add_movers(&mut self, movers: Vec<(ShapeTuple, String, Vec<f32>)>) -> PyResult<()> {
+        let mut all: Vec<Mover> = self
+            .inner
+            .moving_scene()
+            .map_or_else(Vec::new, |m| m.movers().to_vec());
+        for ((kind, center, rotation, dims), motion, values) in movers {
+            let index = all.len();
+            all.push(Mover {
+                shape: Shape {
+                    kind: shape_kind(index, &kind, &dims)?,
+                    center,
+                    rotation,
+                },
+                motion: motion_of(index, &motion, &values)?,
+            });
+        }
+        self.inner = self.inner.clone().with_movers(all).map_err(world_err)?;
+        Ok(())
+    }
+}
+
 #[pymethods]
 impl PyWorld {
     /// World(boxes=None, *, shapes=None, meshes=None): static boxes (M, 7) or none (only the
@@ -299,23 +323,7 @@ impl PyWorld {
     /// m) or "falling" (none). Rapier steps it as the clock advances (`step`).
     #[pyo3(signature = (shape, motion, values=Vec::new()))]
     fn add_mover(&mut self, shape: ShapeTuple, motion: &str, values: Vec<f32>) -> PyResult<()> {
-        let movers = self.inner.moving_scene().map_or(0, |m| m.movers().len());
-        let (kind, center, rotation, dims) = shape;
-        let mover = Mover {
-            shape: Shape {
-                kind: shape_kind(movers, &kind, &dims)?,
-                center,
-                rotation,
-            },
-            motion: motion_of(movers, motion, &values)?,
-        };
-        let mut all: Vec<Mover> = self
-            .inner
-            .moving_scene()
-            .map_or_else(Vec::new, |m| m.movers().to_vec());
-        all.push(mover);
-        self.inner = self.inner.clone().with_movers(all).map_err(world_err)?;
-        Ok(())
+        self.add_movers(vec![(shape, motion.to_owned(), values)])
     }
 
     /// A copy of this world without its movers: what a planner that knows only the static
@@ -559,9 +567,7 @@ impl PyWorld {
         time: f64,
     ) -> PyResult<Self> {
         let mut world = Self::new(py, Some(boxes), Some(shapes), Some(meshes))?;
-        for (shape, motion, values) in movers {
-            world.add_mover(shape, &motion, values)?;
-        }
+        world.add_movers(movers)?;
         for (k, (row, velocity)) in moving.into_iter().enumerate() {
             let p = Prism::from_row(row, k).map_err(world_err)?;
             world.inner.add_moving(p, velocity).map_err(world_err)?;
