@@ -13,7 +13,6 @@ use obvhs::cwbvh::CwBvh;
 use obvhs::cwbvh::builder::build_cwbvh_from_tris;
 use obvhs::cwbvh::node::{CwBvhNode, extract_byte64};
 use obvhs::ray::Ray;
-use obvhs::rt_triangle::RtTriangle;
 use obvhs::triangle::Triangle;
 
 /// A mesh's BVH and its triangles, stored in the BVH's leaf order so that a leaf's triangles
@@ -21,7 +20,7 @@ use obvhs::triangle::Triangle;
 #[derive(Clone)]
 pub(crate) struct MeshBvh {
     bvh: CwBvh,
-    triangles: Vec<RtTriangle>,
+    triangles: Vec<PackedTriangle>,
     /// The CPU runs the AVX2 build of the traversal.
     wide: bool,
 }
@@ -41,16 +40,18 @@ impl MeshBvh {
             })
             .collect();
         // Without spatial splits every triangle sits in exactly one leaf, so the leaf order is
-        // a permutation of the triangles.
+        // a permutation of the triangles. obvhs's slowest build: a mesh is built once per
+        // world and cast every frame, and its tree casts about 6 % faster than the medium
+        // build's at 100k triangles for 3x the build time (0.37 s there).
         let params = BvhBuildParams {
             pre_split: false,
-            ..BvhBuildParams::medium_build()
+            ..BvhBuildParams::very_slow_build()
         };
         let bvh = build_cwbvh_from_tris(&tris, params, &mut Default::default());
         let ordered = bvh
             .primitive_indices
             .iter()
-            .map(|&k| RtTriangle::from(&tris[k as usize]))
+            .map(|&k| PackedTriangle::new(&tris[k as usize]))
             .collect();
         Self {
             bvh,
@@ -117,6 +118,56 @@ impl MeshBvh {
             }
         );
         ray.tmax
+    }
+}
+
+/// A triangle as obvhs's `RtTriangle` lays it out for its intersection test (v0, e1 = v0 - v1,
+/// e2 = v2 - v0 and the unnormalised normal e1 x e2), without its four-lane padding: 48 bytes
+/// instead of 64, so that a large mesh's triangles take three quarters of the cache.
+#[derive(Clone, Copy)]
+struct PackedTriangle {
+    v0: [f32; 3],
+    e1: [f32; 3],
+    e2: [f32; 3],
+    ng: [f32; 3],
+}
+
+impl PackedTriangle {
+    fn new(t: &Triangle) -> Self {
+        let (e1, e2) = (t.v0 - t.v1, t.v2 - t.v0);
+        Self {
+            v0: t.v0.into(),
+            e1: e1.into(),
+            e2: e2.into(),
+            ng: e1.cross(e2).into(),
+        }
+    }
+
+    /// obvhs's `RtTriangle::intersect` (Möller-Trumbore, either side), the same arithmetic:
+    /// the distance along the ray within [tmin, tmax], else infinity.
+    #[inline(always)]
+    fn intersect(&self, ray: &Ray) -> f32 {
+        let (v0, e1, e2, ng) = (
+            Vec3A::from(self.v0),
+            Vec3A::from(self.e1),
+            Vec3A::from(self.e2),
+            Vec3A::from(self.ng),
+        );
+        let c = v0 - ray.origin;
+        let r = ray.direction.cross(c);
+        let inv_det = 1.0 / ng.dot(ray.direction);
+        let u = r.dot(e2) * inv_det;
+        let v = r.dot(e1) * inv_det;
+        let w = 1.0 - u - v;
+        // The sign bits of u, v and w together: a -0.0 counts as outside, as in obvhs.
+        let outside = (u.to_bits() | v.to_bits() | w.to_bits()) & 0x8000_0000 != 0;
+        if inv_det != 0.0 && !outside {
+            let t = ng.dot(c) * inv_det;
+            if t >= ray.tmin && t <= ray.tmax {
+                return t;
+            }
+        }
+        f32::INFINITY
     }
 }
 
@@ -250,6 +301,9 @@ unsafe fn intersect_children_avx2(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) ->
     traversal_mask(node, oct_inv4, hits)
 }
 
+/// One ray's place in a closest-hit traversal that advances a node at a time, so that two
+/// rays' traversals can be interleaved: each waits on its own memory fetches while the other
+/// computes.
 #[cfg(target_arch = "x86_64")]
 fn has_avx2() -> bool {
     is_x86_feature_detected!("avx2")
