@@ -301,9 +301,6 @@ unsafe fn intersect_children_avx2(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) ->
     traversal_mask(node, oct_inv4, hits)
 }
 
-/// One ray's place in a closest-hit traversal that advances a node at a time, so that two
-/// rays' traversals can be interleaved: each waits on its own memory fetches while the other
-/// computes.
 #[cfg(target_arch = "x86_64")]
 fn has_avx2() -> bool {
     is_x86_feature_detected!("avx2")
@@ -324,6 +321,35 @@ mod tests {
     use super::*;
     use rand::{RngExt, SeedableRng};
     use rand_pcg::Pcg64Mcg;
+
+    /// The packed triangles answer every ray exactly as obvhs's `RtTriangle` does.
+    #[test]
+    fn packed_triangles_intersect_as_obvhs_does() {
+        let mut rng = Pcg64Mcg::seed_from_u64(5);
+        let point =
+            |rng: &mut Pcg64Mcg| Vec3A::from([0; 3].map(|_| rng.random_range(-3.0f32..3.0)));
+        let mut hits = 0;
+        for _ in 0..20_000 {
+            let tri = Triangle {
+                v0: point(&mut rng),
+                v1: point(&mut rng),
+                v2: point(&mut rng),
+            };
+            // Aimed at a point of the triangle's plane near it: about half the rays hit.
+            let (u, v) = (
+                rng.random_range(-0.3f32..1.0),
+                rng.random_range(-0.3f32..1.0),
+            );
+            let aim = tri.v0 + u * (tri.v1 - tri.v0) + v * (tri.v2 - tri.v0);
+            let o = point(&mut rng);
+            let ray = Ray::new(o, (aim - o).normalize_or(Vec3A::X), 0.0, 10.0);
+            let want = obvhs::rt_triangle::RtTriangle::from(&tri).intersect(&ray);
+            let got = PackedTriangle::new(&tri).intersect(&ray);
+            hits += usize::from(want.is_finite());
+            assert_eq!(got.to_bits(), want.to_bits(), "{tri:?} {ray:?}");
+        }
+        assert!(hits > 5000, "{hits} hits of 20000");
+    }
 
     /// The CPU-specific build answers every ray exactly as the baseline build does.
     #[test]
