@@ -33,7 +33,15 @@ def stage_figures(config: TrainConfig, stage: int, updates: int) -> dict[str, fl
     one = dataclasses.replace(
         spec, env_steps=(updates + 1) * config.num_envs * config.rollout_steps
     )
-    cfg = dataclasses.replace(config, stages=[dataclasses.asdict(one)], init_policy=None)
+    # From random weights: no start policy, so no anchor to it and no critic-only warm-up.
+    ppo = {**config.ppo, "anchor_kl": 0.0}
+    cfg = dataclasses.replace(
+        config,
+        stages=[dataclasses.asdict(one)],
+        init_policy=None,
+        ppo=ppo,
+        critic_warmup_updates=0,
+    )
     trainer = Trainer(cfg, log=False)
     trainer.update_once()  # warm-up: thread pools, first frames, allocator
     runs = [trainer.update_once() for _ in range(updates)]
@@ -63,7 +71,10 @@ def main() -> None:
         ):
             if value is not None:
                 config = dataclasses.replace(config, **{field: value})
-        stages = [args.stage - 1] if args.stage else [0, 1]
+        count = len(config.curriculum())
+        if args.stage and args.stage > count:
+            parser.error(f"--stage {args.stage}: the config has {count} stage(s)")
+        stages = [args.stage - 1] if args.stage else list(range(min(count, 2)))
         figures = [stage_figures(config, k, args.updates) for k in stages]
     names = [("I (ideal)", "II (async)")[k] for k in stages]
     keys = [STAGE_KEYS[k] for k in stages]

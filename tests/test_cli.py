@@ -16,12 +16,12 @@ RATES = ("success_rate", "collision_rate", "limit_rate", "timeout_rate")
 
 
 def eval_output(capsys, args):
-    """Run ``asyncnav eval`` with ``args``; its exit status and the JSON it printed, less the
-    sensor it names (checked here: the --lidar flag's, else the env's default)."""
+    """Run ``asyncnav eval`` with ``args``; its exit status and the JSON it printed, whose
+    sensor is checked here (the --lidar flag's, else the env's default)."""
     code = main(["eval", *args])
     printed = json.loads(capsys.readouterr().out)
     if code == 0:
-        sensor = printed.pop("sensor")
+        sensor = printed["sensor"]
         lidar = args[args.index("--lidar") + 1] if "--lidar" in args else NAV_DEFAULTS["lidar"]
         assert sensor["lidar"] == lidar
         assert tuple(sensor["lidar_offset"]) == NAV_DEFAULTS["lidar_offset"]
@@ -134,7 +134,13 @@ def test_train_then_eval_reports_what_evaluate_gives(tmp_path, capsys):
     )
     assert code == 0
     written = json.loads(out.read_text())
-    assert written.pop("sensor")["lidar"] == NAV_DEFAULTS["lidar"]
+    # The result names what flew: the default LiDAR, the timing and rate of the flags.
+    sensor = written["sensor"]
+    assert (sensor["lidar"], sensor["timing"], sensor["perception_hz"]) == (
+        NAV_DEFAULTS["lidar"],
+        "sync",
+        12.0,
+    )
     assert written == printed
     assert written == evaluate(load_policy(run / "checkpoint.pt"), **flags)
     assert written["trials"] == 3
@@ -194,7 +200,6 @@ def test_eval_the_planner_reports_what_evaluate_gives(tmp_path, capsys):
     code, printed = eval_output(capsys, [*args, "--json", str(out)])
     assert code == 0
     result = json.loads(out.read_text())
-    assert result.pop("sensor")["lidar"] == NAV_DEFAULTS["lidar"]
     assert result == printed
     assert result == evaluate(ForestPlanner(), trials=4, seed=3, timing="ideal")
     assert "shield_rate" not in result
@@ -242,7 +247,6 @@ def test_eval_with_the_shield_reports_how_often_it_stepped_in(tmp_path, capsys):
     args = ["eval", "--shield", "--trials", "8", "--seed", "777", "--json", str(out)]
     assert main(args) == 0
     result = json.loads(out.read_text())
-    result.pop("sensor")
     want = evaluate(load_policy("pretrained"), trials=8, seed=777, shield=SafetyShield())
     assert result == want and 0.0 < result["shield_rate"] < 0.5
     assert_counts_add_up(result)

@@ -90,6 +90,43 @@ def update_worker(rank: int, port: int, pattern: str) -> None:
     leave()
 
 
+def rank_returns(rank: int) -> torch.Tensor:
+    """Each rank's own returns: other sizes, means and spreads."""
+    g = torch.Generator().manual_seed(100 + rank)
+    return torch.randn(50 + 70 * rank, generator=g) * (1 + 2 * rank) + 3 * rank
+
+
+def reductions_worker(rank: int, port: int, pattern: str) -> None:
+    from asyncnav.learning import distributed
+    from asyncnav.learning.ppo import RunningMeanStd
+
+    join(rank, port)
+    normalizer = RunningMeanStd(epsilon=0.0)
+    normalizer.update(rank_returns(rank))
+    checks = {
+        "moments": (normalizer.count, normalizer.mean, normalizer.var),
+        "same": distributed.same_everywhere(7),
+        "differ": distributed.same_everywhere(7 + rank),
+    }
+    torch.save(checks, pattern.format(rank))
+    leave()
+
+
+def test_two_ranks_merge_their_returns_moments_and_see_whether_a_count_agrees(tmp_path):
+    """The value normaliser of two ranks on their own returns holds the moments of both
+    batches together (one process on the concatenation), on both ranks; and a count is the
+    same everywhere only where it is."""
+    mp.spawn(reductions_worker, args=(free_port(), str(tmp_path / "rank{}.pt")), nprocs=2)
+    ranks = [torch.load(tmp_path / f"rank{k}.pt") for k in (0, 1)]
+    both = torch.cat([rank_returns(0), rank_returns(1)]).double()
+    for rank in ranks:
+        count, mean, var = rank["moments"]
+        assert count == len(both)
+        assert abs(mean - both.mean().item()) < 1e-9
+        assert abs(var - both.var(unbiased=False).item()) < 1e-9
+        assert rank["same"] is True and rank["differ"] is False
+
+
 def test_two_ranks_average_their_gradients_to_the_one_process_gradient_of_both_batches(tmp_path):
     out = tmp_path / "grads.pt"
     mp.spawn(averaged_gradient_worker, args=(free_port(), str(out)), nprocs=2)
@@ -106,8 +143,8 @@ def test_two_ranks_average_their_gradients_to_the_one_process_gradient_of_both_b
 
 def test_two_ranks_on_the_same_data_make_one_process_updates_and_stay_equal(tmp_path):
     """Each rank's update averages equal gradients, so both take exactly the steps one
-    process takes on that batch (the value normaliser merges both ranks' returns: the same
-    mean and variance)."""
+    process takes on that batch (the merge of the value normaliser on different returns is
+    tested above)."""
     port = free_port()
     mp.spawn(update_worker, args=(port, str(tmp_path / "rank{}.pt")), nprocs=2)
     ranks = [torch.load(tmp_path / f"rank{k}.pt") for k in (0, 1)]

@@ -79,6 +79,33 @@ def test_ppo_loss_falls_on_a_fixed_batch():
     assert after < before - 0.05, (before, after)
 
 
+def test_ppo_moves_the_policy_towards_the_actions_its_advantages_favour():
+    """The batch's advantages favour a first action component near +0.5: PPO brings the
+    policy's mean action there, and the same batch with the advantages negated takes it away
+    (a sign error in the surrogate, the ratio or the log-probability would swap the two)."""
+
+    def distance_after(sign: float) -> tuple[float, float]:
+        torch.manual_seed(0)
+        policy = TEMPolicy(hidden_dims=(64, 64))
+        batch = fixed_batch(policy)
+        batch.advantages = sign * batch.advantages
+        learner = PPOLearner(policy, PPOConfig(epochs=1, minibatches=1, learning_rate=1e-3))
+
+        def distance() -> float:
+            z = policy.encode(batch.images)[batch.frame_index]
+            mean = policy.point_action(z, batch.states, batch.aoi, "mean")
+            return float((mean[:, 0] - 0.5).abs().mean())
+
+        before = distance()
+        for _ in range(30):
+            learner.update(batch)
+        return before, distance()
+
+    before, towards = distance_after(1.0)
+    _, away = distance_after(-1.0)
+    assert towards < before - 0.02 and away > before + 0.02, (before, towards, away)
+
+
 def test_non_finite_minibatches_are_skipped_and_change_nothing():
     torch.manual_seed(0)
     policy = TEMPolicy(hidden_dims=(32,))

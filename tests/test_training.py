@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import copy
+import itertools
 import json
+from dataclasses import asdict
 
 import numpy as np
 import pytest
@@ -15,9 +17,15 @@ from asyncnav.errors import CheckpointError
 from asyncnav.evaluation.evaluate import evaluate
 from asyncnav.learning.ppo import RunningMeanStd
 from asyncnav.learning.rollout import RolloutCollector
-from asyncnav.learning.trainer import TrainConfig, Trainer
+from asyncnav.learning.trainer import SuccessWindow, TrainConfig, Trainer, resume_changes
 from asyncnav.models import TEMPolicy
-from asyncnav.models.io import export_policy, load_policy
+from asyncnav.models.io import (
+    export_policy,
+    load_policy,
+    policy_flight_record,
+    policy_provenance,
+    policy_wall_time,
+)
 from asyncnav.recipes import PPO_RECIPES
 
 
@@ -42,7 +50,8 @@ def test_checkpoints_round_trip_and_load_weights_only(tmp_path):
     back = load_checkpoint(path)
     torch.testing.assert_close(back["w"], state["w"])
     assert back["nested"] == state["nested"]
-    assert not (tmp_path / "c.pt.tmp").exists()
+    # Written through a temporary file renamed into place: none is left beside it.
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.pt"]
 
 
 def test_tampered_truncated_and_foreign_files_are_refused(tmp_path):
@@ -101,6 +110,7 @@ RESUMED_STATE = (
     "stage_steps",
     "updates",
     "recent",
+    "train_seconds",
     "torch_rng",
     "generator",
 )
@@ -111,7 +121,7 @@ def test_a_resumed_trainer_holds_the_state_it_was_saved_with(tmp_path):
     first = Trainer(tiny_config(tmp_path), log=False)
     first.update_once()
     first.update_once()  # stage I's 64 steps are spent: the curriculum moves on to async
-    first.recent.extend([1, 0, 1])  # a success window to carry over
+    first.recent.add(2, 3)  # a success window to carry over
     saved = copy.deepcopy(first.state())
     save_checkpoint(first.checkpoint_path, first.state())
     torch.manual_seed(1234)  # another process's RNG state: the resume must restore its own
@@ -138,7 +148,10 @@ def test_a_resumed_trainer_makes_the_update_the_saving_one_would_have_made(tmp_p
     resumed.update_once()
     torch.set_rng_state(saved_rng)
     first.update_once()
-    assert_identical(resumed.state(), first.state())
+    # Everything but the wall seconds it took, which the clock decides.
+    got, want = resumed.state(), first.state()
+    assert got.pop("train_seconds") > 0 and want.pop("train_seconds") > 0
+    assert_identical(got, want)
     for p, q in zip(first.policy.parameters(), resumed.policy.parameters(), strict=True):
         torch.testing.assert_close(q, p, rtol=0, atol=0)
 
@@ -218,7 +231,9 @@ def test_the_curriculum_moves_from_ideal_to_async(tmp_path):
 
 
 def test_each_stage_flies_the_timing_its_config_gives(tmp_path):
-    trainer = Trainer(tiny_config(tmp_path, stage_timings=("sync", "ideal")), log=False)
+    # Two updates a stage: a sync decision is 10 ticks of the budget.
+    config = tiny_config(tmp_path, stage_timings=("sync", "ideal"), stage1_env_steps=640)
+    trainer = Trainer(config, log=False)
     seen = []
     while not trainer.done():
         seen.append((int(trainer.update_once()["stage"]), trainer.collector.env.step_dt))
@@ -251,6 +266,17 @@ def test_evaluation_reports_the_rates_and_exports_load(tmp_path):
     out = export_policy(trainer.checkpoint_path, tmp_path / "policy.pt")
     policy = load_policy(out)
     assert isinstance(policy, TEMPolicy) and not policy.training
+    # The file records the run: its budget, its config and the sensor of its last stage.
+    assert policy_provenance(out) == (sum(trainer.stage_steps), json.dumps(asdict(trainer.config)))
+    assert (
+        policy_wall_time(out) == pytest.approx(trainer.train_seconds) and trainer.train_seconds > 0
+    )
+    sensor = policy_flight_record(out)["sensor"]
+    assert (sensor["timing"], sensor["lidar"], sensor["range_noise_std"]) == (
+        "async",
+        "mid360",
+        0.02,
+    )
     result = evaluate(policy, trials=6, num_envs=3, density=0.2, speed=2.5, seed=7)
     assert result["trials"] == 6
     rates = ("success_rate", "collision_rate", "limit_rate", "timeout_rate")
@@ -365,7 +391,8 @@ def test_training_logs_without_tensorboard_name_the_install_command(tmp_path, mo
 def test_a_curriculum_of_any_stages_flies_each_with_its_timing_and_budget(tmp_path):
     stages = [
         {"timing": "ideal", "env_steps": 64},
-        {"timing": "sync", "env_steps": 64, "perception_hz": 5.0},
+        # Budgets count control ticks: a 5 Hz sync decision is 20, so 1,280 is two updates.
+        {"timing": "sync", "env_steps": 1280, "perception_hz": 5.0},
         {"timing": "async", "env_steps": 32, "success": 0.5, "window": 10},
     ]
     trainer = Trainer(tiny_config(tmp_path, stages=stages), log=False)
@@ -373,7 +400,7 @@ def test_a_curriculum_of_any_stages_flies_each_with_its_timing_and_budget(tmp_pa
     seen = []
     while not trainer.done():
         seen.append((int(trainer.update_once()["stage"]), trainer.collector.env.step_dt))
-    assert trainer.stage_steps == [64, 64, 32]
+    assert trainer.stage_steps == [64, 1280, 32]
     # The collector after each stage's first update (two updates a stage: still its own).
     first = dict(reversed(seen))
     # ideal decides every 10 ms; sync once per frame of its 5 Hz; async every 10 ms
@@ -382,13 +409,13 @@ def test_a_curriculum_of_any_stages_flies_each_with_its_timing_and_budget(tmp_pa
     alone = Trainer(tiny_config(tmp_path / "b", stages=[stages[1]]), log=False)
     while not alone.done():
         alone.update_once()
-    assert alone.stage_steps == [64]
+    assert alone.stage_steps == [1280]
     # A checkpoint of another curriculum does not resume into this one.
     alone.config.out_dir = str(tmp_path / "b")
     from asyncnav.checkpoint import save_checkpoint
 
     save_checkpoint(alone.checkpoint_path, alone.state())
-    with pytest.raises(ValueError, match="1 curriculum stages; this config has 3"):
+    with pytest.raises(ValueError, match="stages differ"):
         Trainer(tiny_config(tmp_path / "b", stages=stages), resume=True, log=False)
     for bad, rule in [
         ([], "at least one"),
@@ -531,3 +558,73 @@ def test_a_rollouts_reward_terms_are_the_sums_of_the_steps_it_trains_on():
     np.testing.assert_allclose(log.reward_term_sums, expected, rtol=1e-9)
     assert log.episodes > 0  # short flights: some episodes ended, and their next steps were cut
     assert log.reward_steps < 1500 * 4
+
+
+def test_the_success_window_counts_the_last_episodes_pro_rata():
+    window = SuccessWindow(10)
+    window.add(8, 8)  # eight successes
+    assert not window.full and window.rate == 1.0
+    window.add(0, 4)  # four failures: the window holds the last 10, 6 of the first update's
+    assert window.full and window.rate == pytest.approx((6 + 0) / 10)
+    window.add(10, 20)  # an update alone fills it: the older ones drop out
+    assert window.rate == pytest.approx(0.5) and len(window.counts) == 1
+    window.add(5, 0)  # an update in which nothing ended changes nothing
+    assert window.rate == pytest.approx(0.5)
+    back = SuccessWindow.from_state(10, window.state())
+    assert back.rate == window.rate and back.counts == window.counts
+    # A window saved as 0/1 outcomes (older checkpoints) comes back as their count.
+    assert SuccessWindow.from_state(4, [1, 0, 1, 1]).rate == pytest.approx(0.75)
+    # Brute force: the pro-rata rate is the mean over every order of the oldest update.
+    counts = [(3, 5), (1, 4), (2, 3)]
+    window = SuccessWindow(9, counts)
+    outcomes = [[1] * s + [0] * (e - s) for s, e in counts]
+    oldest = outcomes[0]
+    orders = set(itertools.permutations(oldest))
+    means = [np.mean((list(order) + outcomes[1] + outcomes[2])[-9:]) for order in orders]
+    assert window.rate == pytest.approx(np.mean(means))
+
+
+def test_a_stage_with_a_success_rule_ends_once_its_window_reaches_it(tmp_path):
+    stages = [
+        {"timing": "ideal", "env_steps": 10_000, "success": 0.01, "window": 1},
+        {"timing": "async", "env_steps": 32},
+    ]
+    trainer = Trainer(tiny_config(tmp_path, stages=stages), log=False)
+    trainer.recent.add(1, 1)  # as if an episode had just succeeded
+    stats = trainer.update_once()
+    assert stats["episodes"] == 0  # 80 ms of flight from hover: no episode ends
+    # A window of one success reaches the rule: the stage ends long before its budget.
+    assert trainer.stage == 1 and trainer.stage_steps == [32, 0]
+    never = Trainer(
+        tiny_config(
+            tmp_path / "b", stages=[{**stages[0], "success": 1.0, "env_steps": 64}, stages[1]]
+        ),
+        log=False,
+    )
+    while never.stage == 0:
+        never.update_once()
+    assert never.stage_steps[0] == 64  # a rate never reached: the budget ends the stage
+
+
+def test_a_resume_with_another_config_is_refused_by_its_fields(tmp_path):
+    first = Trainer(tiny_config(tmp_path), log=False)
+    first.update_once()
+    save_checkpoint(first.checkpoint_path, first.state())
+    record = (tmp_path / "run" / "config.json").read_text()
+    with pytest.raises(ValueError, match="num_envs, seed"):
+        Trainer(tiny_config(tmp_path, num_envs=8, seed=3), resume=True, log=False)
+    # Where it runs, its threads and its budgets may change; its record stays the first's.
+    longer = Trainer(
+        tiny_config(tmp_path, stage2_env_steps=640, torch_threads=1), resume=True, log=False
+    )
+    assert longer.updates == 1 and longer.budget(1) == 640
+    assert (tmp_path / "run" / "config.json").read_text() == record
+    assert resume_changes({"hidden_dims": [32]}, {"hidden_dims": (32,), "later_field": 1}) == []
+
+
+def test_a_sync_stage_counts_its_budget_in_control_ticks(tmp_path):
+    stages = [{"timing": "sync", "env_steps": 640}]
+    trainer = Trainer(tiny_config(tmp_path, stages=stages), log=False)
+    assert trainer.ticks_per_step == 10
+    stats = trainer.update_once()  # 4 envs x 8 decisions of 10 ticks
+    assert trainer.stage_steps == [320] and stats["env_steps"] == 320

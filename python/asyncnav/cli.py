@@ -700,9 +700,6 @@ def _eval(args: argparse.Namespace) -> int:
             **world,
             **scale,
         )
-    # What flew: the result names its sensor (the env's defaults for what the flags leave).
-    result["sensor"] = {k: NAV_DEFAULTS[k] for k in ("range_noise_std", "dropout", "lidar_offset")}
-    result["sensor"]["lidar"] = args.lidar
     if args.fixed_aoi is not None:
         result["fixed_aoi_s"] = args.fixed_aoi
     if args.action != "mode":

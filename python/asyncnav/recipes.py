@@ -2,11 +2,14 @@
 
 Each recipe is two stages: an :class:`~asyncnav.learning.imitation.ImitationConfig` file
 (``NAME.json``) and a :class:`~asyncnav.learning.refine.RefineConfig` file (``NAME-refine.json``);
-the four differ only in what the paper varies (perception timing, the TEM).
+the four differ only in what the paper varies (perception timing, the TEM), and where a sync
+decision, ten control ticks, must be counted as such.
 ``asyncnav recipe NAME`` runs both (``asyncnav imitate --recipe NAME`` the first alone), and the
 shipped policy file of the same name (:func:`asyncnav.load_policy`) is what it made. The sync
-model's refinement flies 600 decisions a flight and no ideal flights: one sync decision is ten
-control ticks, so its flights hold the same 48,000 control ticks per env as the others'.
+model's imitation flies 40 decisions an iteration (the others' 400 ticks), keeps every
+decision (the others one tick in 8: 1.47 M samples against 1.84 M) and correlates its DART
+noise by 0.6 a decision (0.95 a tick, 0.95^10); its refinement flies 600 decisions a flight and
+no ideal flights, the same 48,000 control ticks per env as the others'.
 This module imports nothing heavy: the command line reads it to build its parser.
 """
 

@@ -13,6 +13,7 @@ from typing import Any
 from asyncnav.envs.nav import ForestNavVectorEnv
 from asyncnav.evaluation.parallel import run_shards, shards
 from asyncnav.evaluation.trials import TrialResults
+from asyncnav.models.io import sensor_record
 from asyncnav.pilots import Pilot, ShieldedPilot, as_pilot
 from asyncnav.safety import SafetyShield
 from asyncnav.spec import NAV_DEFAULTS, TABLE_I_SPEED
@@ -136,7 +137,9 @@ def evaluate(
 
     Returns success_rate, collision_rate, timeout_rate (limit violations count as neither and
     are reported as limit_rate), mean_speed (m/s, over all episodes), success_speed (m/s, over
-    the successful ones; None when none succeeded), mean_aoi (s) and trials.
+    the successful ones; None when none succeeded), mean_aoi (s), trials and sensor (the
+    LiDAR, its noise, dropout, offset, perception rate, timing and latency it flew with:
+    :func:`~asyncnav.models.io.sensor_record`).
     With a ``shield`` (or a :class:`~asyncnav.pilots.ShieldedPilot` as ``policy``) every action
     passes through the shield first, and shield_rate is the fraction of the scored control
     steps whose action it changed; a ShieldedPilot together with a ``shield`` is a ValueError
@@ -164,4 +167,9 @@ def evaluate(
         **env_kwargs,
     )
     shielded = shield is not None or isinstance(policy, ShieldedPilot)
-    return results.summary(shielded=shielded)
+    result = results.summary(shielded=shielded)
+    # What flew: the sensor of these trials (the env's defaults for what the keywords leave).
+    result["sensor"] = sensor_record(
+        {**env_kwargs, "timing": timing, "perception_hz": perception_hz}
+    )
+    return result

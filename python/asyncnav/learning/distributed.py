@@ -56,6 +56,9 @@ def init_ranks(device: torch.device) -> Ranks:
     """Join the launcher's process group (gloo for a CPU learner, nccl for CUDA) once; the
     ranks of this process."""
     ranks = launched_ranks()
+    if device.type == "cuda":
+        # nccl's collectives (and ``summed``'s tensors) go to the current device: this rank's.
+        torch.cuda.set_device(device)
     if ranks.parallel and not dist.is_initialized():
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
     return ranks
@@ -107,9 +110,19 @@ def summed(values: list[float]) -> list[float]:
         return list(values)
     t = torch.tensor(values, dtype=torch.float64)
     if dist.get_backend() == "nccl":
-        t = t.cuda()
+        t = t.cuda(torch.cuda.current_device())
     dist.all_reduce(t)
     return t.cpu().tolist()
+
+
+def same_everywhere(value: int) -> bool:
+    """Whether every rank holds the same integer ``value`` (True in one process): the sums
+    of the values and of their squares over ranks match n v and n v^2 only then."""
+    if not active():
+        return True
+    n = dist.get_world_size()
+    total, squares = summed([float(value), float(value) ** 2])
+    return total == n * value and squares == n * float(value) ** 2
 
 
 def global_moments(x: torch.Tensor) -> tuple[float, float, float]:

@@ -23,12 +23,11 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
 import asyncnav
 from asyncnav.checkpoint import load_checkpoint, save_checkpoint
-from asyncnav.envs.nav import ForestNavVectorEnv
+from asyncnav.envs.nav import ForestNavVectorEnv, control_ticks_per_step
 from asyncnav.learning import distributed
 from asyncnav.learning.config_files import config_from_dict, read_config_file, training_env
 from asyncnav.learning.ppo import PPOConfig, PPOLearner
@@ -37,6 +36,16 @@ from asyncnav.models.policy import CNN_CHANNELS, TEMPolicy
 from asyncnav.spec import NAV_DEFAULTS, REWARD_TERM_NAMES
 from asyncnav.tem import TEM_FREQUENCY, is_frequency
 
+#: The update statistics that average over the episodes that ended in its rollout.
+EPISODE_STATS = frozenset(
+    ("collision_rate", "limit_rate", "timeout_rate", "mean_return", "mean_speed", "mean_aoi")
+)
+#: Config fields a resume may change: where and how fast it runs, and the stages' budgets
+#: (a run trained on for longer), not what it trains.
+RESUME_MAY_CHANGE = frozenset(
+    ("out_dir", "device", "torch_threads", "sim_threads", "stage1_env_steps", "stage2_env_steps")
+)
+
 #: The paper's curriculum: stage I synchronous with ideal perception, stage II asynchronous.
 STAGES = ("ideal", "async")
 TIMINGS = ("ideal", "async", "sync")
@@ -44,7 +53,8 @@ TIMINGS = ("ideal", "async", "sync")
 
 @dataclass(frozen=True)
 class Stage:
-    """One stage of a curriculum: ``env_steps`` env steps (its budget) with ``timing``
+    """One stage of a curriculum: ``env_steps`` env steps (its budget, in 100 Hz control
+    ticks: a sync decision at 10 Hz counts 10) with ``timing``
     (:data:`TIMINGS`; sync flies one decision per frame) at ``perception_hz`` (Hz; ideal
     perceives every control step whatever it says). With ``success`` the stage also ends once
     the success rate over its last ``window`` episodes reaches it; the last stage always
@@ -84,6 +94,59 @@ class Stage:
             ),
         }
         return [rule for rule, ok in rules.items() if not ok]
+
+
+class SuccessWindow:
+    """The success rate over a stage's last ``window`` episodes, kept as the (successes,
+    episodes) count of each update. An update's episodes are counted, not ordered, so where
+    the window begins inside an update it takes that update's share pro rata: appending an
+    update's successes before its failures would leave the window's oldest end all failures."""
+
+    def __init__(self, window: int, counts: list[tuple[int, int]] | None = None):
+        self.window = int(window)
+        self.counts: deque[tuple[int, int]] = deque()
+        for success, ended in counts or []:
+            self.add(success, ended)
+
+    def add(self, success: int, ended: int) -> None:
+        """Count an update's ``ended`` episodes, ``success`` of them successes."""
+        if ended:
+            self.counts.append((int(success), int(ended)))
+        # Drop the oldest updates the window no longer reaches.
+        while self.counts and self.episodes - self.counts[0][1] >= self.window:
+            self.counts.popleft()
+
+    @property
+    def episodes(self) -> int:
+        return sum(ended for _, ended in self.counts)
+
+    @property
+    def full(self) -> bool:
+        """Whether ``window`` episodes have ended."""
+        return self.episodes >= self.window
+
+    @property
+    def rate(self) -> float:
+        """Successes over the last ``window`` episodes (fewer before it is full; 0 with none)."""
+        total = self.episodes
+        if total == 0:
+            return 0.0
+        surplus = max(total - self.window, 0)  # episodes of the oldest update left out
+        oldest_success, oldest_ended = self.counts[0]
+        successes = sum(success for success, _ in self.counts)
+        successes -= oldest_success * surplus / oldest_ended
+        return successes / (total - surplus)
+
+    def state(self) -> list[list[int]]:
+        return [list(c) for c in self.counts]
+
+    @classmethod
+    def from_state(cls, window: int, state: list) -> SuccessWindow:
+        """The window of :meth:`state`; a list of 0/1 outcomes (a checkpoint written before
+        the counts) becomes one update's count."""
+        if state and not isinstance(state[0], list | tuple):
+            return cls(window, [(sum(state), len(state))])
+        return cls(window, [tuple(c) for c in state])
 
 
 def require_tensorboard(who: str) -> None:
@@ -212,6 +275,21 @@ class TrainConfig:
         PPOConfig(**self.ppo)
 
 
+def resume_changes(saved: dict[str, Any], config: dict[str, Any]) -> list[str]:
+    """The fields (sorted) where ``config`` (a TrainConfig as a dict) trains otherwise than
+    the ``saved`` run's config: those the saved one holds but :data:`RESUME_MAY_CHANGE`, each
+    stage's ``env_steps`` left out, compared as JSON reads them (a tuple and a list of the
+    same values are the same)."""
+
+    def plain(key: str, value: Any) -> Any:
+        if key == "stages" and value:
+            value = [{k: v for k, v in stage.items() if k != "env_steps"} for stage in value]
+        return json.loads(json.dumps(value, default=str))
+
+    keys = set(saved) - RESUME_MAY_CHANGE
+    return sorted(k for k in keys if plain(k, saved[k]) != plain(k, config.get(k)))
+
+
 def resolve_device(name: str, local_rank: int = 0) -> torch.device:
     """The device a config's ``device`` names; "cuda" without an index is the GPU of this
     process's ``local_rank`` (each torchrun rank its own). ValueError where CUDA is asked for
@@ -275,7 +353,9 @@ class Trainer:
         self.stage = 0
         self.stage_steps = [0] * len(self.stages)
         self.updates = 0
-        self.recent = deque(maxlen=self.stages[0].window)  # 1 success, 0 otherwise
+        self.recent = SuccessWindow(self.stages[0].window)
+        #: Wall seconds of the updates made so far, over every sitting of the run.
+        self.train_seconds = 0.0
         self.generator = torch.Generator().manual_seed(config.seed)
         saved = self._restore(self.checkpoint_path) if resume else None
         if not resume and config.init_policy:
@@ -290,7 +370,8 @@ class Trainer:
             from torch.utils.tensorboard import SummaryWriter
 
             self.writer = SummaryWriter(str(self.out / "tb"))
-        if self.ranks.main:
+        if self.ranks.main and saved is None:
+            # The run's record (training_curve.py reads it); a resume trains the same config.
             (self.out / "config.json").write_text(json.dumps(asdict(config), indent=2))
 
     @property
@@ -330,7 +411,11 @@ class Trainer:
             "stage": self.stage,
             "stage_steps": list(self.stage_steps),
             "updates": self.updates,
-            "recent": list(self.recent),
+            "recent": self.recent.state(),
+            "train_seconds": self.train_seconds,
+            "cuda_rng": torch.cuda.get_rng_state(self.device)
+            if self.device.type == "cuda"
+            else None,
             "torch_rng": torch.get_rng_state(),
             "generator": self.generator.get_state(),
             "config": asdict(self.config),
@@ -346,6 +431,12 @@ class Trainer:
             raise ValueError(
                 f"{path} holds no env state (an older checkpoint): a resume could not fly on "
                 "the episodes it was flying; start the run again"
+            )
+        changed = resume_changes(s.get("config") or {}, asdict(self.config))
+        if changed:
+            raise ValueError(
+                f"{path} was saved by a run of another config ({', '.join(changed)} differ): "
+                "resume with the config it was started with"
             )
         if s.get("world_size", 1) != self.ranks.world_size:
             raise ValueError(
@@ -365,8 +456,18 @@ class Trainer:
             list(s["stage_steps"]),
             s["updates"],
         )
-        self.recent = deque(s["recent"], maxlen=self.stages[self.stage].window)
+        self.recent = SuccessWindow.from_state(self.stages[self.stage].window, s["recent"])
+        self.train_seconds = float(s.get("train_seconds", 0.0))
         torch.set_rng_state(s["torch_rng"])
+        if self.device.type == "cuda" and s.get("cuda_rng") is not None:
+            # A GPU learner samples its actions from the device's generator.
+            torch.cuda.set_rng_state(s["cuda_rng"], self.device)
+        if not distributed.same_everywhere(self.updates):
+            raise ValueError(
+                f"the ranks' checkpoints hold different updates (this rank's, {path}: "
+                f"{self.updates}): the run stopped between their saves; resume from a "
+                "consistent set (the ranks save together every checkpoint_every updates)"
+            )
         self.generator.set_state(s["generator"])
         return s
 
@@ -385,6 +486,16 @@ class Trainer:
 
         load_weights_into(self.policy, path)
         self.policy.train()
+
+    @property
+    def ticks_per_step(self) -> int:
+        """Control ticks one env step of the current stage spans (10 for a sync decision at
+        10 Hz, else 1): budgets and env-steps/s count control ticks, as imitation and
+        refinement do, so that the timings' budgets compare."""
+        cfg, stage = self.config, self.stages[self.stage]
+        return control_ticks_per_step(
+            {**cfg.env, **stage.env, "timing": stage.timing, "perception_hz": stage.perception_hz}
+        )
 
     def budget(self, stage: int) -> int:
         return self.stages[stage].env_steps
@@ -416,19 +527,20 @@ class Trainer:
             minibatches=self.stages[self.stage].minibatches,
         )
         t2 = time.perf_counter()
-        steps = cfg.rollout_steps * cfg.num_envs * self.ranks.world_size
+        steps = cfg.rollout_steps * cfg.num_envs * self.ranks.world_size * self.ticks_per_step
         self.stage_steps[self.stage] += steps
         self.updates += 1
+        self.train_seconds += t2 - t0
         # Every rank's episodes, so that every rank sees the same success window and switches
         # stage at the same update.
         episodes = EpisodeLog.from_list(distributed.summed(episodes.as_list()))
         success, ended = episodes.success, episodes.episodes
-        self.recent.extend([1] * success + [0] * (ended - success))
+        self.recent.add(success, ended)
         sim = self.collector.sim_seconds - sim0
         stats.update(
             stage=self.stage,
             env_steps=sum(self.stage_steps),
-            success_rate=float(np.mean(self.recent)) if self.recent else 0.0,
+            success_rate=self.recent.rate,
             episodes=ended,
             collision_rate=episodes.collision / max(ended, 1),
             limit_rate=episodes.limit / max(ended, 1),
@@ -444,7 +556,10 @@ class Trainer:
         if self.writer is not None:
             step = sum(self.stage_steps)
             for k, v in stats.items():
-                self.writer.add_scalar(f"train/{k}", v, step)
+                # An update in which no episode ended has no outcome rates: none is logged,
+                # rather than a 0 that reads as a fall of the curve.
+                if ended or k not in EPISODE_STATS:
+                    self.writer.add_scalar(f"train/{k}", v, step)
             # Each term's mean per trained step, unweighted (the env's info["reward_terms"]).
             trained_steps = max(episodes.reward_steps, 1)
             for name, total in zip(REWARD_TERM_NAMES, episodes.reward_term_sums, strict=True):
@@ -454,7 +569,7 @@ class Trainer:
             self.stage_steps[self.stage] >= self.budget(self.stage)
             or (
                 stage.success is not None
-                and len(self.recent) == self.recent.maxlen
+                and self.recent.full
                 and stats["success_rate"] >= stage.success
             )
         )
@@ -465,7 +580,7 @@ class Trainer:
     def _advance(self) -> None:
         """On to the next stage: its timing, a fresh collector and success window."""
         self.stage += 1
-        self.recent = deque(maxlen=self.stages[self.stage].window)
+        self.recent = SuccessWindow(self.stages[self.stage].window)
         self.collector = self._collector()
 
     def run(self, progress: bool = True, max_updates: int | None = None) -> None:

@@ -23,7 +23,7 @@ from asyncnav.checkpoint import FORMAT, load_checkpoint, save_checkpoint
 from asyncnav.errors import CheckpointError, OutsideTrainingWarning, PolicyFileError
 from asyncnav.models.policy import CNN_CHANNELS, TEMPolicy
 from asyncnav.recipes import FIG4_MODELS
-from asyncnav.spec import NAV_DEFAULTS, TRAINING_SENSOR
+from asyncnav.spec import NAV_DEFAULTS
 from asyncnav.tem import TEM_FREQUENCY
 from asyncnav.vehicle import vehicle_record
 
@@ -72,13 +72,20 @@ def flight_record(env: Mapping[str, Any] | None = None) -> dict[str, Any]:
     keywords, "collision_radius": m, "collision_box": [x, y, z] m or None}, "sensor": {lidar,
     range_noise_std, dropout, perception_hz, timing, latency}}``, JSON-ready."""
     env = {k: v for k, v in (env or {}).items() if v is not None}
-    sensor = {k: env.get(k, NAV_DEFAULTS[k]) for k in SENSOR_KEYWORDS}
     return {
         "vehicle": vehicle_record(
             env.get("vehicle"), env.get("vehicle_radius"), env.get("vehicle_body")
         ),
-        "sensor": {k: list(v) if isinstance(v, tuple) else v for k, v in sensor.items()},
+        "sensor": sensor_record(env),
     }
+
+
+def sensor_record(env: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The sensor of the ForestNav keywords ``env`` (the env's defaults for what they leave
+    out): :data:`SENSOR_KEYWORDS` and their values, JSON-ready."""
+    env = {k: v for k, v in (env or {}).items() if v is not None}
+    sensor = {k: env.get(k, NAV_DEFAULTS[k]) for k in SENSOR_KEYWORDS}
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in sensor.items()}
 
 
 def save_policy(
@@ -112,10 +119,26 @@ def save_policy(
     )
 
 
+def run_flight_record(config: Mapping[str, Any]) -> dict[str, Any]:
+    """:func:`flight_record` of a PPO run's config (a TrainConfig as a dict): the vehicle and
+    sensor of its last curriculum stage, the keywords that stage flew with (the trainer's
+    sensor defaults under the config's ``env`` under the stage's) and its timing and rate."""
+    from asyncnav.learning.config_files import training_env
+    from asyncnav.learning.trainer import TrainConfig
+
+    run = TrainConfig.from_dict(dict(config))
+    last = run.curriculum()[-1]
+    env = training_env({**run.env, **last.env})
+    return flight_record({**env, "timing": last.timing, "perception_hz": last.perception_hz})
+
+
 def export_policy(checkpoint: str | Path, out: str | Path) -> Path:
-    """Write the model and its architecture from a training checkpoint to a small policy file."""
+    """Write the model and its architecture from a training checkpoint to a small policy file,
+    with the run's budget (env steps, wall seconds), its config as the recipe and the vehicle
+    and sensor of its last stage (:func:`run_flight_record`)."""
     state = load_checkpoint(checkpoint)
     cfg = state["config"]
+    wall = state.get("train_seconds")
     return save_checkpoint(
         out,
         {
@@ -126,6 +149,9 @@ def export_policy(checkpoint: str | Path, out: str | Path) -> Path:
             "cnn_channels": list(cfg.get("cnn_channels", CNN_CHANNELS)),
             "feature_frame": cfg.get("feature_frame", "body"),
             "trained_env_steps": sum(state["stage_steps"]),
+            "recipe": json.dumps(cfg, default=str),
+            "training_wall_s": None if wall is None else float(wall),
+            "flown_with": run_flight_record(cfg),
         },
     )
 
@@ -214,9 +240,10 @@ def policy_provenance(source: str | Path = PRETRAINED) -> tuple[int, str]:
 
 def policy_wall_time(source: str | Path = PRETRAINED) -> float | None:
     """The wall time (s) its training took, as a policy file records it (``training_wall_s``
-    of :func:`save_policy`); None where it records none (a checkpoint, an older file)."""
+    of :func:`save_policy`) or a training checkpoint its updates' seconds; None where it
+    records none (an older file or checkpoint)."""
     _, state = _read(source)
-    wall = state.get("training_wall_s")
+    wall = state.get("train_seconds" if "config" in state else "training_wall_s")
     return None if wall is None else float(wall)
 
 
@@ -226,7 +253,7 @@ def policy_flight_record(source: str | Path = PRETRAINED) -> dict[str, Any] | No
     none (written before policy files kept them)."""
     _, state = _read(source)
     if "config" in state:
-        return flight_record({**TRAINING_SENSOR, **(state["config"].get("env") or {})})
+        return run_flight_record(state["config"])
     return state.get("flown_with")
 
 

@@ -75,8 +75,8 @@ class ImitationConfig:
     #: Workers are spawned processes: a script that calls :func:`imitate` with them needs the
     #: ``if __name__ == "__main__":`` guard. At most one worker per core runs at a time (the
     #: others wait their turn). Memory: a worker holds about twice its data while it saves it
-    #: (768,000 samples: about 2.4 GB), then the main process the joined copy (the shipped
-    #: recipe's 8 x 768,000 samples: about 10.6 GB).
+    #: (768,000 samples: about 2.4 GB), then the main process the joined copy (8 x 768,000
+    #: samples, the earlier grid recipe's: about 10.6 GB; the shipped recipe joins 1.84 M).
     collect_workers: int = 1
     env: dict[str, Any] | None = None
 
