@@ -8,7 +8,7 @@ import pytest
 from asyncnav import load_policy
 from asyncnav.cli import main
 from asyncnav.evaluation.evaluate import evaluate
-from asyncnav.pilots import ForestPlanner, GapFollower, LearnedPilot, ShieldedPilot
+from asyncnav.pilots import SCRIPTED, ForestPlanner, GapFollower, LearnedPilot, ShieldedPilot
 from asyncnav.safety import SafetyShield
 from asyncnav.spec import NAV_DEFAULTS
 
@@ -17,10 +17,17 @@ RATES = ("success_rate", "collision_rate", "limit_rate", "timeout_rate")
 
 def eval_output(capsys, args):
     """Run ``asyncnav eval`` with ``args``; its exit status and the JSON it printed, whose
-    sensor is checked here (the --lidar flag's, else the env's default)."""
+    sensor is checked here (the --lidar flag's, else the env's default) and whose record of
+    the run (policy and seed) is checked and left out."""
     code = main(["eval", *args])
     printed = json.loads(capsys.readouterr().out)
     if code == 0:
+        run = printed.pop("run")
+        assert run["policy"] == args[args.index("--policy") + 1]
+        seed = int(args[args.index("--seed") + 1]) if "--seed" in args else 12345
+        assert run["seed"] == seed
+        scripted = run["policy"] in SCRIPTED
+        assert (run["policy_sha256"] is None) == scripted
         sensor = printed["sensor"]
         lidar = args[args.index("--lidar") + 1] if "--lidar" in args else NAV_DEFAULTS["lidar"]
         assert sensor["lidar"] == lidar
@@ -134,6 +141,7 @@ def test_train_then_eval_reports_what_evaluate_gives(tmp_path, capsys):
     )
     assert code == 0
     written = json.loads(out.read_text())
+    assert written.pop("run")["density"] == 0.15
     # The result names what flew: the default LiDAR, the timing and rate of the flags.
     sensor = written["sensor"]
     assert (sensor["lidar"], sensor["timing"], sensor["perception_hz"]) == (
@@ -200,6 +208,7 @@ def test_eval_the_planner_reports_what_evaluate_gives(tmp_path, capsys):
     code, printed = eval_output(capsys, [*args, "--json", str(out)])
     assert code == 0
     result = json.loads(out.read_text())
+    assert result.pop("run")["policy_sha256"] is None
     assert result == printed
     assert result == evaluate(ForestPlanner(), trials=4, seed=3, timing="ideal")
     assert "shield_rate" not in result
@@ -247,6 +256,7 @@ def test_eval_with_the_shield_reports_how_often_it_stepped_in(tmp_path, capsys):
     args = ["eval", "--shield", "--trials", "8", "--seed", "777", "--json", str(out)]
     assert main(args) == 0
     result = json.loads(out.read_text())
+    result.pop("run")
     want = evaluate(load_policy("pretrained"), trials=8, seed=777, shield=SafetyShield())
     assert result == want and 0.0 < result["shield_rate"] < 0.5
     assert_counts_add_up(result)

@@ -16,15 +16,18 @@ from scipy.special import comb
 from asyncnav.cli import main
 from asyncnav.evaluation import evaluate
 from asyncnav.experiments import EXPERIMENTS, CellRun, Model, parse_model, run_experiments
+from asyncnav.experiments.cells import results_of
 from asyncnav.experiments.conditions import Condition, default_models
 from asyncnav.experiments.report import performance_loss
 from asyncnav.experiments.stats import (
+    holm_adjusted,
     mcnemar_test,
     mean_interval,
     two_proportion_test,
     wilson_interval,
 )
 from asyncnav.pilots import GapFollower
+from asyncnav.spec import Outcome
 
 
 @pytest.mark.parametrize("k,n", [(0, 10), (3, 10), (93, 100), (1000, 1000)])
@@ -98,6 +101,33 @@ def test_conditions_are_the_papers():
 MODELS = [Model("gap", "gap"), Model("gap held", "gap", "sync")]
 
 
+def holm_rejects(p_values, alpha):
+    """Holm's step-down procedure itself: walk the p-values from the smallest, rejecting the
+    k-th (from 0) of m while it is below alpha / (m - k); stop at the first that is not."""
+    order = sorted(range(len(p_values)), key=lambda i: p_values[i])
+    rejected = set()
+    for k, i in enumerate(order):
+        if p_values[i] >= alpha / (len(order) - k):
+            break
+        rejected.add(i)
+    return rejected
+
+
+def test_holm_adjusted_p_values_reject_what_the_step_down_procedure_rejects():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        p_values = list(rng.random(rng.integers(1, 9)) ** 3)
+        adjusted = holm_adjusted(p_values)
+        assert all(a >= p for a, p in zip(adjusted, p_values, strict=True))
+        for alpha in (0.001, 0.01, 0.05, 0.2):
+            got = {i for i, a in enumerate(adjusted) if a < alpha}
+            assert got == holm_rejects(p_values, alpha), (p_values, alpha)
+    # No test (nan) stays nan and is not counted: one p of 0.02 alone keeps its value.
+    assert holm_adjusted([0.02, math.nan])[0] == pytest.approx(0.02)
+    assert math.isnan(holm_adjusted([0.02, math.nan])[1])
+    assert holm_adjusted([0.4, 0.3]) == [0.6, 0.6] and holm_adjusted([]) == []
+
+
 def test_table1_cells_match_evaluate_and_are_reused_only_for_the_same_run(tmp_path):
     run = CellRun(trials=6, seed=3, lidar="grid")
     lines = []
@@ -128,6 +158,19 @@ def test_table1_cells_match_evaluate_and_are_reused_only_for_the_same_run(tmp_pa
     loss = {t["model"]: t for t in data["performance_loss"]}
     high, low = by[("gap", 100.0)], by[("gap", 10.0)]
     assert loss["gap"]["loss_points"] == pytest.approx(100 * (high["success"] - low["success"]))
+    # The loss's paired test: McNemar on the model's two cells, trial by trial.
+    cells = {
+        hz: json.loads((tmp_path / "cells" / "gap" / f"d0.20_v2.50_{hz}hz.json").read_text())
+        for hz in (100, 10)
+    }
+    goal = {hz: results_of(c).outcome == Outcome.GOAL for hz, c in cells.items()}
+    assert loss["gap"]["loss_p_mcnemar"] == pytest.approx(mcnemar_test(goal[100], goal[10])[2])
+    # Every test of the experiment is adjusted over all of them; significance reads the adjusted p.
+    tests = data["significance"]
+    want = holm_adjusted([t["p_mcnemar"] for t in tests])
+    for t, adjusted in zip(tests, want, strict=True):
+        assert t["p"] == t["p_mcnemar"] and t["p_holm"] == pytest.approx(adjusted)
+        assert t["significant"] == (t["p_holm"] < 0.05)
     with open(written["table1"]["csv"]) as f:
         assert len(list(csv.DictReader(f))) == 4
     assert "| gap |" in written["table1"]["markdown"].read_text()
@@ -148,6 +191,26 @@ def test_table1_cells_match_evaluate_and_are_reused_only_for_the_same_run(tmp_pa
         log=lines.append,
     )
     assert all("flown" in line for line in lines)
+
+
+def test_reports_are_rewritten_from_the_cells_as_they_stand(tmp_path):
+    run = CellRun(trials=3, seed=3, lidar="grid")
+    run_experiments("table1", run, tmp_path, MODELS, progress=False, log=lambda _: None)
+    table = tmp_path / "table1" / "table.md"
+    before = table.read_text()
+    table.unlink()
+    # Another run's trial count: the cells' provenance differs, and none is flown.
+    lines = []
+    other = CellRun(trials=5, seed=3, lidar="grid")
+    run_experiments(
+        "table1", other, tmp_path, MODELS, progress=False, log=lines.append, report_only=True
+    )
+    assert all("cached" in line for line in lines) and table.read_text() == before
+    next((tmp_path / "cells").rglob("*.json")).unlink()
+    with pytest.raises(FileNotFoundError, match="no readable cell"):
+        run_experiments(
+            "table1", run, tmp_path, MODELS, progress=False, log=lambda _: None, report_only=True
+        )
 
 
 def test_a_damaged_cell_is_flown_again(tmp_path):
@@ -212,3 +275,24 @@ def test_the_experiment_command_writes_its_files_and_refuses_a_bad_folder(tmp_pa
     blocked.write_text("")
     assert main(["experiment", "table1", "--out", str(blocked / "x"), "--model", "gap"]) == 2
     assert "--out" in capsys.readouterr().err
+
+
+def test_the_summary_holds_every_experiment_in_the_folder_and_counts_shared_cells_once(tmp_path):
+    from asyncnav.experiments.runner import write_summary
+
+    cell = {"source": "gap", "model": "gap", "density": 0.25, "speed": 4.0, "timing": "async"}
+    for name, rows in (
+        ("fig4-speed", [{**cell, "perception_hz": 10.0, "wall_s": 60.0, "env_steps": 6000}]),
+        ("fig4-density", [{**cell, "perception_hz": 10.0, "wall_s": 60.0, "env_steps": 6000}]),
+        (
+            "table1",
+            [{**cell, "speed": 2.5, "perception_hz": 100.0, "wall_s": 30.0, "env_steps": 1}],
+        ),
+    ):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "table.md").write_text(f"### {name} table\n")
+        (tmp_path / name / "results.json").write_text(json.dumps({"rows": rows}))
+    text = write_summary(tmp_path).read_text()
+    # All three, in the paper's order, whichever ran last; the shared 4 m/s cell once.
+    assert text.index("table1 table") < text.index("fig4-speed table") < text.index("fig4-density")
+    assert "2 cells, 1.5 min of flying" in text

@@ -250,6 +250,12 @@ def _add_experiment(commands) -> None:
     p.add_argument("--trials", type=int, default=1000, help="worlds per cell")
     p.add_argument("--out", default="experiments", help="folder of the results and cache")
     p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="fly nothing: rewrite the reports from the cells in --out as they stand, whatever "
+        "build flew them (each cell's provenance says which)",
+    )
+    p.add_argument(
         "--seed", type=int, default=12345, help="the worlds (a seed no training or tuning used)"
     )
     p.add_argument(
@@ -670,6 +676,20 @@ def _warn_outside_training(source: str, density: float, speed: float) -> None:
         check_envelope(source, density=density, speed=speed)
 
 
+def _eval_run_record(args: argparse.Namespace) -> dict:
+    """What an ``eval`` result needs to be traced to its worlds and policy: the policy named,
+    its file's SHA-256 (None for a scripted pilot), the seed, density and desired speed."""
+    from asyncnav.experiments.cells import policy_checksum
+
+    return {
+        "policy": args.policy,
+        "policy_sha256": policy_checksum(args.policy),
+        "seed": args.seed,
+        "density": args.density,
+        "speed": args.speed,
+    }
+
+
 def _eval(args: argparse.Namespace) -> int:
     import json
 
@@ -705,6 +725,7 @@ def _eval(args: argparse.Namespace) -> int:
     if args.action != "mode":
         result["action"] = args.action
     result.update({k: v for k, v in world.items() if v != NAV_DEFAULTS.get(k)})
+    result["run"] = _eval_run_record(args)
     print(json.dumps(result, indent=2))
     if args.json:
         from asyncnav.experiments.cells import write_json
@@ -731,7 +752,14 @@ def _experiment(args: argparse.Namespace) -> int:
         ray_address=scale["ray_address"],
     )
     with thread_counts(torch_threads=1):
-        written = run_experiments(args.name, run, args.out, models, progress=scale["progress"])
+        written = run_experiments(
+            args.name,
+            run,
+            args.out,
+            models,
+            progress=scale["progress"],
+            report_only=args.report_only,
+        )
     for name, paths in written.items():
         print(f"{name}: " + ", ".join(str(p) for p in paths.values()))
     print(f"summary: {Path(args.out) / 'summary.md'}")

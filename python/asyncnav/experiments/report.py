@@ -16,6 +16,7 @@ from asyncnav.experiments.cells import results_of, write_json
 from asyncnav.experiments.conditions import Experiment, oracle_marked
 from asyncnav.experiments.stats import (
     CONFIDENCE,
+    holm_adjusted,
     mcnemar_test,
     mean_interval,
     two_proportion_test,
@@ -106,7 +107,11 @@ def row(record: dict) -> dict:
 def significance(records: Sequence[dict], x: str | None) -> list[dict]:
     """At each condition (the x value of a sweep, or the perception rate of Table I), every
     pair of models compared: difference in success (a - b), the two-proportion z-test and
-    McNemar's exact test on the paired trials (both models flew the same worlds)."""
+    McNemar's exact test on the paired trials (both models flew the same worlds). ``p`` is
+    the test that applies (McNemar's where the trials pair, else the z-test's), ``p_holm`` it
+    adjusted by Holm over every test of the experiment, and ``significant`` says p_holm is
+    below 1 - CONFIDENCE: an experiment makes tens of comparisons, and at 0.05 each a few
+    would come out "significant" by chance alone."""
     groups: dict[object, list[dict]] = {}
     for rec in records:
         p = rec["provenance"]
@@ -133,18 +138,44 @@ def significance(records: Sequence[dict], x: str | None) -> list[dict]:
                     "only_a": only_a,
                     "only_b": only_b,
                     "p_mcnemar": p_m,
-                    "significant": bool(p_m < 1 - CONFIDENCE)
-                    if paired
-                    else bool(p_z < 1 - CONFIDENCE),
+                    "p": p_m if paired else p_z,
                 }
             )
+    for test, adjusted in zip(tests, holm_adjusted([t["p"] for t in tests]), strict=True):
+        test["p_holm"] = adjusted
+        test["significant"] = bool(adjusted < 1 - CONFIDENCE)
     return tests
 
 
-def performance_loss(rows: Sequence[dict]) -> list[dict]:
+def rate_tests(records: Sequence[dict]) -> dict[str, dict]:
+    """Per model of Table I, its highest against its lowest perception rate on the same
+    worlds: {label: {"only_high", "only_low", "p_mcnemar"}} (McNemar's exact test on the
+    trials one rate succeeded in and the other did not), for the models whose two cells flew
+    the same trials."""
+    by_model: dict[str, dict[float, dict]] = {}
+    for rec in records:
+        p = rec["provenance"]
+        by_model.setdefault(p["model"]["label"], {})[float(p["perception_hz"])] = rec
+    tests = {}
+    for label, cells in by_model.items():
+        if len(cells) < 2:
+            continue
+        high, low = results_of(cells[max(cells)]), results_of(cells[min(cells)])
+        if not np.array_equal(high.trial, low.trial):
+            continue
+        only_high, only_low, p = mcnemar_test(
+            high.outcome == Outcome.GOAL, low.outcome == Outcome.GOAL
+        )
+        tests[label] = {"only_high": only_high, "only_low": only_low, "p_mcnemar": p}
+    return tests
+
+
+def performance_loss(rows: Sequence[dict], records: Sequence[dict] = ()) -> list[dict]:
     """Table I's rows: per model, success, mean speed and the successes' mean speed (nan where
     a row has none) at 100 Hz and at 10 Hz perception, and the performance loss (100 Hz
-    success - 10 Hz success, percentage points)."""
+    success - 10 Hz success, percentage points) with McNemar's p of the two rates on the same
+    worlds (:func:`rate_tests` of the cells' ``records``; nan without them)."""
+    paired = rate_tests(records)
     by_model: dict[str, dict[float, dict]] = {}
     for r in rows:
         by_model.setdefault(r["model"], {})[float(r["perception_hz"])] = r
@@ -162,6 +193,7 @@ def performance_loss(rows: Sequence[dict]) -> list[dict]:
                 "success_low": low["success"],
                 "success_low_ci": (low["success_low"], low["success_high"]),
                 "loss_points": 100 * (high["success"] - low["success"]),
+                "loss_p_mcnemar": paired.get(model, {}).get("p_mcnemar", math.nan),
                 "speed_high": high["mean_speed"],
                 "speed_low": low["mean_speed"],
                 "success_speed_high": high.get("success_speed", math.nan),
@@ -180,13 +212,20 @@ def _speed(v: float) -> str:
     return "-" if math.isnan(v) else f"{v:.2f}"
 
 
+def _p(p: float) -> str:
+    return "" if math.isnan(p) else f" (p = {p:.2g})"
+
+
 def _ci(low: float, high: float) -> str:
     return f"[{100 * low:.1f}, {100 * high:.1f}]"
 
 
-def markdown(experiment: Experiment, rows: Sequence[dict], notes: Sequence[str]) -> str:
+def markdown(
+    experiment: Experiment, rows: Sequence[dict], notes: Sequence[str], records: Sequence[dict] = ()
+) -> str:
     """The experiment's table in markdown, ready for the docs: Table I in the paper's
-    layout, a sweep as one row per model and x value."""
+    layout (with the paired test of each model's loss where the cells' ``records`` are
+    given), a sweep as one row per model and x value."""
     lines = [f"### {experiment.title}", ""]
     if rows:
         r0 = rows[0]
@@ -197,16 +236,17 @@ def markdown(experiment: Experiment, rows: Sequence[dict], notes: Sequence[str])
         lines.append("")
     if experiment.x is None:
         lines += [
-            "| model | success 100 Hz | success 10 Hz | performance loss | speed 100 Hz m/s "
-            "| speed 10 Hz m/s | successes' speed 100 / 10 Hz m/s |",
+            "| model | success 100 Hz | success 10 Hz | performance loss (McNemar p) "
+            "| speed 100 Hz m/s | speed 10 Hz m/s | successes' speed 100 / 10 Hz m/s |",
             "|---|---|---|---|---|---|---|",
         ]
-        for t in performance_loss(rows):
+        for t in performance_loss(rows, records):
             name = oracle_marked(t["model"], t["oracle"], "*(oracle)*")
             lines.append(
                 f"| {name} | {_pct(t['success_high'])} {_ci(*t['success_high_ci'])} "
                 f"| {_pct(t['success_low'])} {_ci(*t['success_low_ci'])} "
-                f"| {t['loss_points']:.1f} pts | {t['speed_high']:.2f} | {t['speed_low']:.2f} "
+                f"| {t['loss_points']:.1f} pts{_p(t['loss_p_mcnemar'])} "
+                f"| {t['speed_high']:.2f} | {t['speed_low']:.2f} "
                 f"| {_speed(t['success_speed_high'])} / {_speed(t['success_speed_low'])} |"
             )
     else:
@@ -258,11 +298,12 @@ def write_report(
     document = {"experiment": experiment.name, "title": experiment.title, "rows": rows}
     document |= {"significance": tests, "notes": list(notes)}
     if experiment.x is None:
-        document["performance_loss"] = performance_loss(rows)
+        document["performance_loss"] = performance_loss(rows, records)
     write_json(paths["json"], document)
     if tests:
         write_csv(paths["significance"], tests, list(tests[0]))
     else:
-        paths.pop("significance")
-    write_text_atomically(paths["markdown"], markdown(experiment, rows, notes))
+        # One model: no tests, and none of an earlier run may stand beside these results.
+        paths.pop("significance").unlink(missing_ok=True)
+    write_text_atomically(paths["markdown"], markdown(experiment, rows, notes, records))
     return paths

@@ -3,6 +3,7 @@ tests and figure, and a summary of all of them."""
 
 from __future__ import annotations
 
+import json
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -31,13 +32,17 @@ def run_experiments(
     models: Sequence[Model] | None = None,
     progress: bool | None = None,
     log: Callable[[str], None] = print,
+    report_only: bool = False,
 ) -> dict[str, dict[str, Path]]:
     """Fly every cell of experiment ``name`` ("table1" | "fig4-speed" | "fig4-density" |
     "all") under ``run`` with ``models`` (default: :func:`default_models`), keeping each
     cell in ``out``/cells (a cell already there with the same provenance is not flown again),
     then write each experiment's results.csv, results.json, significance.csv, table.md and
-    figure.png under ``out``/<experiment>, and ``out``/summary.md. Returns the files written,
-    by experiment and kind."""
+    figure.png under ``out``/<experiment>, and ``out``/summary.md of every experiment whose
+    results ``out`` holds. With ``report_only`` no cell is flown: the reports are written
+    from the cells in ``out`` as they stand, whatever build flew them (each cell's provenance
+    says which), and a missing cell is a FileNotFoundError. Returns the files written, by
+    experiment and kind."""
     from asyncnav.models.io import shipped_policies
 
     out = Path(out)
@@ -60,19 +65,20 @@ def run_experiments(
     pilots: dict[Model, object] = {}
     identities: dict[Model, dict] = {}
     written: dict[str, dict[str, Path]] = {}
-    summary: list[str] = []
-    walls: dict[Path, float] = {}  # each cell once, though experiments share some
     done = 0
     for experiment, chosen, notes in plan:
         records = []
         for model in chosen:
-            if model not in pilots:
+            if model not in pilots and not report_only:
                 pilots[model] = make_pilot(model.source, shield=model.shield)
                 identities[model] = pilot_identity(model.source, pilots[model])
             for condition in experiment.conditions_for(model):
-                record, flown = fly_cell(
-                    pilots[model], model, condition, run, out, identities[model], progress
-                )
+                if report_only:
+                    record, flown = stored_cell(cell_path(out, model, condition)), False
+                else:
+                    record, flown = fly_cell(
+                        pilots[model], model, condition, run, out, identities[model], progress
+                    )
                 done += 1
                 bar.update()
                 s = record["summary"]
@@ -82,20 +88,50 @@ def run_experiments(
                     f"success {s['success_rate']:.1%}, speed {s['mean_speed']:.2f} m/s ({how})"
                 )
                 records.append(record)
-                walls[cell_path(out, model, condition)] = record["wall_s"]
         paths = write_report(out, experiment, records, notes)
         rows = [row(r) for r in records]
         figure = out / experiment.name / "figure.png"
         if experiment.x is None:
-            table_figure(experiment, performance_loss(rows), figure)
+            table_figure(experiment, performance_loss(rows, records), figure)
         else:
             sweep_figure(experiment, rows, figure)
         paths["figure"] = figure
         written[experiment.name] = paths
-        picture = f"![{experiment.name}]({experiment.name}/figure.png)"
-        summary += [paths["markdown"].read_text(), picture, ""]
-        summary += _timing_lines(records)
     bar.close()
+    write_summary(out)
+    return written
+
+
+def stored_cell(path: Path) -> dict:
+    """The cell record at ``path`` as it stands; FileNotFoundError naming it if it is missing
+    or unreadable (a report can only be written from cells that were flown)."""
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise FileNotFoundError(
+            f"no readable cell at {path} ({e}): fly it first (the same command without "
+            "--report-only)"
+        ) from e
+    return record
+
+
+def write_summary(out: Path) -> Path:
+    """``out``/summary.md: every experiment whose results ``out`` holds (those of an earlier
+    run of another experiment included), in the paper's order, with each cell's wall time;
+    cells that experiments share are counted once."""
+    summary: list[str] = []
+    walls: dict[tuple, float] = {}
+    for name in EXPERIMENTS:
+        folder = out / name
+        if not (folder / "table.md").exists() or not (folder / "results.json").exists():
+            continue
+        rows = json.loads((folder / "results.json").read_text())["rows"]
+        for r in rows:
+            walls[
+                (r["source"], r["model"], r["density"], r["speed"], r["perception_hz"], r["timing"])
+            ] = r["wall_s"]
+        summary += [(folder / "table.md").read_text(), f"![{name}]({name}/figure.png)", ""]
+        summary += _timing_lines(rows)
     head = [
         "# Experiments",
         "",
@@ -103,8 +139,9 @@ def run_experiments(
         "each cell's wall time when it was flown; a cached cell keeps its own).",
         "",
     ]
-    write_text_atomically(out / "summary.md", "\n".join(head + summary) + "\n")
-    return written
+    path = out / "summary.md"
+    write_text_atomically(path, "\n".join(head + summary) + "\n")
+    return path
 
 
 def _check_distinct(models: Sequence[Model]) -> None:
@@ -120,15 +157,14 @@ def _check_distinct(models: Sequence[Model]) -> None:
         seen[m.key] = m.label
 
 
-def _timing_lines(records: Sequence[dict]) -> list[str]:
-    """Wall time and env-steps/s of each cell of an experiment, for the summary."""
+def _timing_lines(rows: Sequence[dict]) -> list[str]:
+    """Wall time and env-steps/s of each cell of an experiment (its results rows), for the
+    summary."""
     lines = ["| model | condition | wall s | env-steps/s |", "|---|---|---|---|"]
-    for r in records:
-        p = r["provenance"]
-        c = p["condition"]
+    for r in rows:
         rate = r["env_steps"] / max(r["wall_s"], 1e-9)
         lines.append(
-            f"| {p['model']['label']} | {c['density']:g} /m^2, {c['speed']:g} m/s, "
-            f"{p['perception_hz']:g} Hz {p['timing']} | {r['wall_s']:.1f} | {rate:,.0f} |"
+            f"| {r['model']} | {r['density']:g} /m^2, {r['speed']:g} m/s, "
+            f"{r['perception_hz']:g} Hz {r['timing']} | {r['wall_s']:.1f} | {rate:,.0f} |"
         )
     return lines + [""]

@@ -9,6 +9,7 @@ z-test the paper's style of comparison would use on independent samples.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from scipy import stats
@@ -66,3 +67,22 @@ def mcnemar_test(success_a: np.ndarray, success_b: np.ndarray) -> tuple[int, int
         return 0, 0, 1.0
     p = stats.binomtest(only_a, only_a + only_b, 0.5).pvalue
     return only_a, only_b, float(p)
+
+
+def holm_adjusted(p_values: Sequence[float]) -> list[float]:
+    """Holm's step-down adjusted p-values of a family of tests, in their order: the i-th
+    smallest (from 0) of the m p-values times m - i, made non-decreasing in that order and
+    capped at 1. A test is significant at level alpha over the whole family (the chance of any
+    false "significant" at most alpha) when its adjusted p is below alpha. NaN entries (no
+    test) stay NaN and are not counted in m. Written out: scipy has no Holm correction, and
+    statsmodels, which has, is a large dependency for these lines."""
+    values = np.asarray(p_values, np.float64)
+    out = np.full(values.shape, math.nan)
+    tested = np.flatnonzero(~np.isnan(values))
+    order = tested[np.argsort(values[tested], kind="stable")]
+    m = len(order)
+    running = 0.0
+    for i, k in enumerate(order):
+        running = max(running, min(1.0, (m - i) * values[k]))
+        out[k] = running
+    return out.tolist()
