@@ -71,6 +71,7 @@ REFUSED = [
     ("v_des", 0.0, "0", "must be > 0", 0.1),
     ("v_des", (3.0, 1.0), "(3, 1)", "(low, high) with 0 < low <= high", (1.0, 3.0)),
     ("v_des", (INF, INF), "(inf, inf)", "must be finite", (4.0, 4.0)),
+    ("v_des", 1e30, "(1e+30, 1e+30)", "must be <= 100 m/s", 100.0),
     ("lidar", "velodyne", "'velodyne'", "must be 'grid' or 'mid360'", "mid360"),
     ("range_noise_std", -1.0, "-1", "must be finite and >= 0", 0.0),
     ("dropout", 1.5, "1.5", "must lie in [0, 1]", 1.0),
@@ -79,11 +80,13 @@ REFUSED = [
     ("physics_dt", 0.0, "0", "must be finite and > 0", 0.01),
     ("v_max", (5.0, 5.0, -2.0), "(5, 5, -2)", "must be finite and > 0", (5.0, 5.0, 0.5)),
     ("goal_radius", 0.0, "0", "must be > 0", 0.1),
+    ("goal_radius", 1e39, "1e+39", "must lie within float32's range", 3e38),
     ("vehicle_radius", 0.0, "0", "must be > 0", 0.1),
     ("vehicle_radius", 2.0, "2", "smaller than the height the vehicle starts", 0.5),
     ("vehicle_body", (0.5, 0.0, 0.1), "(0.5, 0, 0.1)", "have three sides > 0", (0.5, 0.5, 0.1)),
     ("vehicle_body", (0.5, NAN, 0.1), "(0.5, nan, 0.1)", "must be finite", (0.5, 0.5, 0.1)),
     ("vehicle_body", (0.5, 0.5), "(0.5, 0.5)", "must be 3 numbers", (0.5, 0.5, 0.1)),
+    ("vehicle_body", (0.0, 0.0, 0.0), "(0, 0, 0)", "have three sides > 0", (0.1, 0.1, 0.1)),
     ("lateral", 9.0, "9", "must lie in [0, width / 2] = [0, 8]", 0.0),
     ("lateral", 3.0, "3", "must be < flight_half_width / 2 = 2.5", 2.4),
     ("flight_half_width", 3.0, "3", "must be > 2 lateral = 4", 4.5),
@@ -148,7 +151,20 @@ def test_num_envs_below_one_is_a_value_error(make):
     for n in (2.5, True):
         with pytest.raises(TypeError, match="num_envs must be an integer"):
             make(n)
+    # More envs than any memory holds: a message, not a failed allocation inside Rust.
+    with pytest.raises(ValueError, match=r"num_envs must be <= 1,048,576"):
+        make(2**45)
     make(2).close()
+
+
+def test_actions_that_are_not_real_numbers_are_refused_by_their_dtype():
+    env = ForestNavVectorEnv(2, seed=1)
+    env.reset(seed=1)
+    for bad in (np.array([["1", "0", "0"]] * 2), np.array([[1j, 0, 0]] * 2)):
+        with pytest.raises(TypeError, match=f"actions must be real numbers.*{bad.dtype}"):
+            env.step(bad)
+    env.step(np.zeros((2, 3), dtype=np.int64))  # integers are real numbers
+    env.close()
 
 
 def test_eval_with_speed_zero_says_so_in_the_users_terms(capsys):

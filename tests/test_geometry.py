@@ -1,6 +1,7 @@
 """asyncnav.geometry: quaternion rotation and yaw, numpy and torch, against scipy."""
 
 import numpy as np
+import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
@@ -9,6 +10,7 @@ from asyncnav.geometry import (
     quaternion_matrix,
     quaternion_yaw,
     quaternion_yaw_torch,
+    rotate_vectors,
 )
 
 
@@ -35,3 +37,13 @@ def test_the_yaw_is_scipys_z_angle_of_the_zyx_sequence():
     yaw_torch = quaternion_yaw_torch(torch.from_numpy(q)).numpy()
     np.testing.assert_allclose(yaw_torch, expected, atol=1e-9)
     assert quaternion_yaw(q[0].astype(np.float32)).dtype == np.float32
+
+
+def test_a_quaternion_without_a_direction_is_refused_not_turned_into_nan():
+    for q in ([0.0, 0.0, 0.0, 0.0], [np.nan, 0.0, 0.0, 1.0]):
+        with pytest.raises(ValueError, match="finite and non-zero"):
+            quaternion_matrix(np.array(q))
+        with pytest.raises(ValueError, match="finite and non-zero"):
+            rotate_vectors(np.array([q]), np.ones((1, 3)))
+    with pytest.raises(ValueError, match=r"\(\.\.\., 4\)"):
+        quaternion_matrix(np.ones(3))

@@ -260,6 +260,12 @@ def test_cylinder_trunks_from_the_env_keyword():
             "unit quaternion (w, x, y, z)",
         ),
         ({"type": "mesh", "path": "nowhere.obj"}, "mesh file 'nowhere.obj' does not exist"),
+        ({"type": "sphere", "center": [1, 2, 3], "radius": math.inf}, "'radius' must be a finite"),
+        ({"type": "box", "center": [0, 0, 1], "size": [1, 1, 1], "yaw": math.nan}, "'yaw' must be"),
+        (
+            {"type": "box", "center": [0, 0, 1], "size": [1, 1, 1], "rotaton": [1, 0, 0, 0]},
+            "unknown keys ['rotaton'] (this shape takes ['center', 'rotation', 'size', 'type',",
+        ),
     ],
 )
 def test_bad_shapes_name_what_was_expected(shape, message):
@@ -284,6 +290,13 @@ def test_bad_routes_and_files_name_what_was_expected(tmp_path):
     yaml.write_text("start: [0, 0, 1.5]\n")
     with pytest.raises(WorldFileError, match="expected a .toml or .json file"):
         load_world(yaml)
+    binary = tmp_path / "world.toml"
+    binary.write_bytes(bytes(range(128, 256)))
+    with pytest.raises(WorldFileError, match="world.toml' is not valid toml"):
+        load_world(binary)
+    # Boxes of another shape are refused, not cut into rows of seven.
+    with pytest.raises(WorldFileError, match=r"rows of 7 finite numbers .* shape \(7, 2\)"):
+        World.from_shapes([], boxes=np.zeros((7, 2)))
 
 
 def test_eval_flies_a_world_file(tmp_path, capsys):

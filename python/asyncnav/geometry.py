@@ -17,9 +17,21 @@ if TYPE_CHECKING:
     import torch
 
 
+def _unit(q: np.ndarray) -> np.ndarray:
+    """Quaternions q (..., 4) float64 of norm 1, or ValueError for one that has no direction
+    (zero, non-finite): normalising it would give NaN."""
+    q = np.asarray(q, np.float64)
+    if q.shape[-1:] != (4,):
+        raise ValueError(f"quaternions must be (..., 4) (w, x, y, z), got shape {q.shape}")
+    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    if not (np.isfinite(norm).all() and (norm > 1e-12).all()):
+        raise ValueError("quaternions must be finite and non-zero (w, x, y, z)")
+    return q / norm
+
+
 def quaternion_matrix(q: np.ndarray) -> np.ndarray:
     """The rotation matrix (3, 3) float64 of one quaternion q (4,), normalised first."""
-    w, x, y, z = np.asarray(q, np.float64) / np.linalg.norm(q)
+    w, x, y, z = _unit(q)
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
@@ -32,8 +44,7 @@ def quaternion_matrix(q: np.ndarray) -> np.ndarray:
 def rotate_vectors(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Vectors v (N, 3) rotated by quaternions q (N, 4) (w x y z, normalised here), float64:
     ``quaternion_matrix(q[n]) @ v[n]`` for every n at once."""
-    q = np.asarray(q, np.float64)
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    q = _unit(q)
     w, u = q[:, :1], q[:, 1:]
     t = 2.0 * np.cross(u, v)
     return v + w * t + np.cross(u, t)

@@ -115,9 +115,23 @@ def _number(d: Mapping[str, Any], key: str, where: str) -> float:
     if key not in d:
         raise WorldFileError(f"{where}: {key!r} is missing")
     try:
-        return float(d[key])
+        value = float(d[key])
     except (TypeError, ValueError):
         raise WorldFileError(f"{where}: {key!r} must be a number, got {d[key]!r}") from None
+    if not math.isfinite(value):
+        raise WorldFileError(f"{where}: {key!r} must be a finite number, got {d[key]!r}")
+    return value
+
+
+def _check_keys(d: Mapping[str, Any], allowed: Iterable[str], where: str) -> None:
+    """WorldFileError naming the keys of ``d`` outside ``allowed``: a misspelt key would
+    otherwise be left out without a word (an upright box for a "rotaton")."""
+    allowed = set(allowed)
+    unknown = set(d) - allowed
+    if unknown:
+        raise WorldFileError(
+            f"{where}: unknown keys {sorted(unknown)} (this shape takes {sorted(allowed)})"
+        )
 
 
 def _rotation(d: Mapping[str, Any], where: str) -> list[float]:
@@ -166,7 +180,9 @@ def shape_from_dict(d: Mapping[str, Any], index: int = 0) -> tuple:
         raise WorldFileError(
             f"shape {index}: 'type' must be one of {sorted(SHAPE_TYPES)}, got {kind!r}"
         )
+    placed = {"type", "rotation", "yaw"}
     if kind == "mesh":
+        _check_keys(d, placed | {"path", "scale", "translation"}, where)
         if not isinstance(d.get("path"), str | Path):
             raise WorldFileError(f"{where}: 'path' must be a file name, got {d.get('path')!r}")
         scale = d.get("scale", 1.0)
@@ -178,8 +194,10 @@ def shape_from_dict(d: Mapping[str, Any], index: int = 0) -> tuple:
         }  # fmt: skip
         return ("mesh", d["path"], transform)
     if kind == "capsule" and ("a" in d or "b" in d):
+        _check_keys(d, {"type", "a", "b", "radius"}, where)
         center, rotation, height = _capsule_from_ends(d, where)
         return ("capsule", center, rotation, [_number(d, "radius", where), height])
+    _check_keys(d, placed | {"center", *SHAPE_TYPES[kind]}, where)
     center = _vector(d, "center", 3, where)
     rotation = _rotation(d, where)
     if kind == "box":
@@ -234,6 +252,13 @@ def read_mesh(
     path = Path(path)
     if not path.is_file():
         raise WorldFileError(f"mesh file {str(path)!r} does not exist")
+    where = f"mesh file {str(path)!r}"
+    scales = [scale] * 3 if np.ndim(scale) == 0 else scale
+    scale = _vector({"scale": scales}, "scale", 3, where)
+    if min(scale) <= 0:
+        raise WorldFileError(f"{where}: 'scale' must be > 0 (one factor or three), got {scales!r}")
+    translation = _vector({"translation": translation}, "translation", 3, where)
+    rotation = _rotation({"rotation": rotation}, where)
     try:
         mesh = trimesh.load(path, force="mesh", process=False)
     except Exception as e:  # trimesh raises many kinds for unreadable files
@@ -256,7 +281,7 @@ def world_from_shapes(
 ) -> World:
     """A world of shape dicts (see the module docs) beside static ``boxes`` (M, 7); mesh
     paths are relative to ``base_dir`` (the working directory when None)."""
-    rows = [] if boxes is None else np.asarray(boxes, np.float32).reshape(-1, 7).tolist()
+    rows = [] if boxes is None else _box_rows(boxes)
     solids, meshes, movers = [], [], []
     for k, d in enumerate(shapes):
         if isinstance(d, Mapping) and "motion" in d:
@@ -276,6 +301,23 @@ def world_from_shapes(
     for mover in movers:
         world.add_mover(*mover)
     return world
+
+
+def _box_rows(boxes: Any) -> list[list[float]]:
+    """The rows (cx, cy, cz, sx, sy, sz, yaw) of ``boxes`` (M, 7), or WorldFileError: another
+    shape would be cut into rows of seven of other meaning."""
+    try:
+        rows = np.asarray(boxes, np.float64)
+    except (TypeError, ValueError):
+        raise WorldFileError(f"'boxes' must be rows of 7 numbers, got {boxes!r}") from None
+    if rows.size == 0:
+        return []
+    if rows.ndim != 2 or rows.shape[1] != 7 or not np.isfinite(rows).all():
+        raise WorldFileError(
+            "'boxes' must be rows of 7 finite numbers (cx, cy, cz, sx, sy, sz, yaw), got an "
+            f"array of shape {rows.shape}"
+        )
+    return rows.tolist()
 
 
 def world_from_mesh(path: str | Path, **transform: Any) -> World:
@@ -314,7 +356,7 @@ def load_world(path: str | Path) -> WorldFile:
             raise WorldFileError(
                 f"world file {str(path)!r}: expected a .toml or .json file, got {suffix!r}"
             )
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as e:
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as e:
         raise WorldFileError(f"world file {str(path)!r} is not valid {suffix[1:]}: {e}") from e
     if not isinstance(data, Mapping):
         raise WorldFileError(f"world file {str(path)!r}: expected a table at the top")

@@ -89,6 +89,14 @@ _KIND = {
 #: The keywords that take one number or a range (low, high) drawn per episode.
 _RANGES = ("v_des", "density", "dynamic_speed")
 
+#: Most envs one batch takes: memory (0.1-0.2 MB an env) runs out long before, and a larger
+#: count would fail inside the simulator's allocation, not with a message.
+MAX_ENVS = 2**20
+#: Fastest desired speed taken, m/s: the speed terms of the reward square the difference to
+#: it, and a quadrotor flies far below this.
+MAX_DESIRED_SPEED = 100.0
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
+
 #: Field names of the simulator's messages that are not keywords: the keyword that sets them.
 _FIELD_KEYWORD = {"latency_min_s": "latency", "latency_max_s": "latency"}
 
@@ -124,7 +132,10 @@ _TASK_RULES: Mapping[str, Mapping[str, Callable[[_Config], str]]] = {
         "dynamic_speed": lambda c: "be > 0 (one speed, or a range (low, high) with 0 < low <= high)"
     },
     "dynamic_obstacles <= 100": {"dynamic_obstacles": lambda c: "be <= 100"},
-    "vehicle_radius > 0": {"vehicle_radius": lambda c: "be > 0"},
+    "vehicle_radius > 0": {
+        "vehicle_radius": lambda c: "be > 0",
+        "vehicle_body": lambda c: "have three sides > 0",
+    },
     "vehicle_body sides > 0": {"vehicle_body": lambda c: "have three sides > 0"},
 }
 
@@ -179,6 +190,15 @@ def _check_int(keyword: str, value: Any, lowest: int) -> None:
         raise ValueError(f"{label(keyword)} must be < 2^64, got {_show(value)}")
 
 
+def _check_num_envs(value: Any) -> None:
+    _check_int("num_envs", value, 1)
+    if value > MAX_ENVS:
+        raise ValueError(
+            f"{label('num_envs')} must be <= {MAX_ENVS:,} (an env holds about 0.1-0.2 MB), "
+            f"got {_show(value)}"
+        )
+
+
 def _check_kind(keyword: str, value: Any, default: Any) -> None:
     """TypeError unless ``value`` has the kind of the keyword's ``default`` (a bool, an
     integer, a name, a number or a tuple of n numbers); ValueError for a NaN or inf."""
@@ -205,6 +225,11 @@ def _check_kind(keyword: str, value: Any, default: Any) -> None:
     numbers_in = value if isinstance(value, tuple) else (value,)
     if any(_is_real(v) and not math.isfinite(v) for v in numbers_in):
         raise ValueError(f"{label(keyword)} must be finite, got {_show(value)}")
+    # The simulator holds most keywords in float32, where these would become inf.
+    if any(_is_real(v) and abs(v) > _FLOAT32_MAX for v in numbers_in):
+        raise ValueError(
+            f"{label(keyword)} must lie within float32's range (|x| <= 3.4e38), got {_show(value)}"
+        )
 
 
 def check_keywords(num_envs: Any, kwargs: Mapping[str, Any]) -> dict[str, Any]:
@@ -215,7 +240,7 @@ def check_keywords(num_envs: Any, kwargs: Mapping[str, Any]) -> dict[str, Any]:
     None stays None (the default).
     Keywords the simulator's defaults do not list pass unchecked (the simulator names an
     unknown one)."""
-    _check_int("num_envs", num_envs, 1)
+    _check_num_envs(num_envs)
     out: dict[str, Any] = {}
     for k, v in kwargs.items():
         if isinstance(v, list | np.ndarray):
@@ -233,6 +258,12 @@ def check_keywords(num_envs: Any, kwargs: Mapping[str, Any]) -> dict[str, Any]:
         default = _KIND.get(k, NAV_DEFAULTS.get(k))
         if v is not None and default is not None:
             _check_kind(k, v, default)
+        if (
+            k == "v_des"
+            and isinstance(v, tuple)
+            and any(_is_real(s) and s > MAX_DESIRED_SPEED for s in v)
+        ):
+            raise ValueError(f"{label(k)} must be <= {MAX_DESIRED_SPEED:g} m/s, got {_show(v)}")
         out[k] = v
     return out
 

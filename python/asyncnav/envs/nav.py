@@ -82,6 +82,16 @@ def _info(batch: Any) -> dict[str, np.ndarray]:
     return info
 
 
+def _check_real(actions: np.ndarray, name: str) -> None:
+    """TypeError unless ``actions`` holds real numbers (bools, integers or floats): a string
+    or complex array would otherwise be cast, or lose its imaginary part, without a word."""
+    if actions.dtype.kind not in "biuf":
+        raise TypeError(
+            f"{name} must be real numbers in [-1, 1] (the heading-frame velocity command / "
+            f"v_max), got an array of dtype {actions.dtype}"
+        )
+
+
 def _check_finite(actions: np.ndarray, name: str) -> None:
     """ValueError, naming the envs and their rows, unless every entry of ``actions`` (N, 3)
     is finite; raised before anything is stepped."""
@@ -236,6 +246,7 @@ class ForestNavVectorEnv(VectorEnv):
         actions = np.asarray(actions)
         if actions.shape != (self.num_envs, 3):
             raise ValueError(f"actions must be ({self.num_envs}, 3), got {actions.shape}")
+        _check_real(actions, "actions")
         if actions.dtype != np.float32:
             actions = actions.astype(np.float64)
         _check_finite(actions, "actions")
@@ -363,6 +374,7 @@ class ForestNavEnv(gym.Env):
         action = np.asarray(action)
         if action.shape != (3,):
             raise ValueError(f"action must be (3,), got {action.shape}")
+        _check_real(action, "action")
         if action.dtype != np.float32:
             action = action.astype(np.float64)
         _check_finite(action[None], "action")
