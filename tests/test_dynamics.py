@@ -470,3 +470,9 @@ def test_semi_implicit_euler_closed_loop_tracks_like_rk4():
     diff = np.abs(traces["rk4"] - traces["semi_implicit_euler"]).max()
     print(f"closed loop, RK4 vs semi-implicit Euler (h = 10 ms): max velocity difference {diff}")
     assert diff < 0.05
+
+
+def test_more_vehicles_than_memory_holds_are_refused_by_count():
+    with pytest.raises(ValueError, match=r"num_envs must be in \[1, 1048576\]"):
+        QuadrotorBatch(2**50)
+    assert QuadrotorBatch(1).substeps(float("nan")) > 1000  # a NaN step is never one substep

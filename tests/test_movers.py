@@ -153,3 +153,14 @@ def test_the_shipped_indoor_world_flies_past_its_walker(tmp_path):
     # A cylinder seen from above is its circle; a turned box the hull of its corners.
     circle = shape_footprint(("cylinder", [1.0, 2.0, 1.0], [1.0, 0.0, 0.0, 0.0], [0.5, 2.0]))
     np.testing.assert_allclose(np.linalg.norm(circle - [1.0, 2.0], axis=1), 0.5, atol=1e-9)
+
+
+def test_a_clock_step_longer_than_the_movers_physics_can_run_at_once_is_refused():
+    world = World()
+    world.add_mover(("sphere", [5.0, 0.0, 3.0], [1.0, 0.0, 0.0, 0.0], [0.3]), "falling", [])
+    with pytest.raises(
+        ValueError, match=r"dt = 1000000000 s is 100000000000 steps .* at most 1000000 \(10000 s\)"
+    ):
+        world.step(1e9)
+    world.step(0.05)  # refused without moving: the world goes on
+    assert world.movers[0][0][1][2] < 3.0

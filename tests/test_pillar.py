@@ -409,3 +409,8 @@ def test_the_gil_is_released_while_the_kernel_runs():
     inside = [t for t in ticks if window["start"] + 1e-3 < t < window["end"] - 1e-3]
     assert window["end"] - window["start"] > 3e-3
     assert len(inside) > 10
+
+
+def test_a_grid_of_more_bins_than_an_image_can_hold_is_refused():
+    with pytest.raises(ValueError, match="the grid is too large"):
+        asyncnav.PillarGrid(dtheta=1e-5, dphi=1e-5)

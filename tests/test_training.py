@@ -628,3 +628,32 @@ def test_a_sync_stage_counts_its_budget_in_control_ticks(tmp_path):
     assert trainer.ticks_per_step == 10
     stats = trainer.update_once()  # 4 envs x 8 decisions of 10 ticks
     assert trainer.stage_steps == [320] and stats["env_steps"] == 320
+
+
+def test_a_snapshot_with_a_non_finite_vehicle_state_is_refused_and_changes_nothing():
+    env = ForestNavVectorEnv(2, seed=3)
+    env.reset(seed=3)
+    env.step(np.full((2, 3), 0.5))
+    saved = env.snapshot()
+    words = np.frombuffer(saved["simulator"], np.uint8).copy()
+    # The first vehicle state word follows the header (version, env count, seed, episodes).
+    state = env._batch.snapshot()
+    assert state == saved["simulator"]
+    before = env._observation()
+    damaged = None
+    for offset in range(0, 128, 4):  # the first float32 word that is a vehicle state's
+        trial = words.copy()
+        trial[offset : offset + 4] = np.frombuffer(np.float32(np.nan).tobytes(), np.uint8)
+        try:
+            ForestNavVectorEnv(2, seed=3).restore({**saved, "simulator": trial.tobytes()})
+        except ValueError as e:
+            if "must be finite" in str(e):
+                damaged = trial
+                break
+    assert damaged is not None, "no word of the snapshot's head is refused as non-finite"
+    with pytest.raises(ValueError, match="vehicle state words must be finite"):
+        env.restore({**saved, "simulator": damaged.tobytes()})
+    after = env._observation()
+    for k in before:
+        np.testing.assert_array_equal(after[k], before[k], err_msg=k)
+    env.step(np.full((2, 3), 0.5))  # and it flies on

@@ -120,3 +120,10 @@ def test_the_body_keyword_is_checked_and_recorded():
     assert record["collision_box"] == [0.5, 0.5, 0.1]
     assert record["collision_radius"] == pytest.approx(0.5 * np.sqrt(0.51))
     assert flight_record()["vehicle"]["collision_box"] is None
+
+
+def test_a_body_turned_by_a_zero_quaternion_is_refused():
+    world = World(np.array([[6.0, 0.0, 1.0, 2.0, 2.0, 2.0, 0.0]]))
+    with pytest.raises(ValueError, match="non-zero quaternion"):
+        world.box_collides((6.0, 0.0, 1.0), (0.0, 0.0, 0.0, 0.0), (0.2, 0.2, 0.2))
+    assert world.box_collides((6.0, 0.0, 1.0), (1.0, 0.0, 0.0, 0.0), (0.2, 0.2, 0.2))

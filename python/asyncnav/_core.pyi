@@ -9,6 +9,8 @@ import numpy.typing as npt
 from numpy.typing import ArrayLike, NDArray
 
 __version__: str
+#: Most envs one dynamics or simulator batch takes.
+MAX_ENVS: int
 
 def set_num_threads(n: int) -> None:
     """Set the worker threads of every batched kernel (n >= 1)."""

@@ -12,6 +12,10 @@ mod rng;
 pub mod team;
 
 pub use par::chunked;
+
+/// Most envs one batch (dynamics or simulator) takes: memory runs out long before (a
+/// simulator env holds 0.1-0.2 MB), and a larger count would abort in an allocation.
+pub const MAX_ENVS: usize = 1 << 20;
 pub use rng::EnvRng;
 pub use team::{Claims, Team};
 

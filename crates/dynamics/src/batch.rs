@@ -172,11 +172,11 @@ impl QuadrotorBatch {
         physics_dt: f32,
         seed: u64,
     ) -> Result<Self, DynamicsError> {
-        if num_envs == 0 {
+        if num_envs == 0 || num_envs > asyncnav_core::MAX_ENVS {
             return Err(DynamicsError::BadScalar {
                 what: "num_envs",
-                rule: ">= 1",
-                got: 0.0,
+                rule: "in [1, 1048576] (asyncnav_core::MAX_ENVS)",
+                got: num_envs as f64,
             });
         }
         params.validate()?;
@@ -282,6 +282,10 @@ impl QuadrotorBatch {
 
     /// Substeps per control step of `dt` seconds: max(1, round(dt / physics_dt)); each is dt / n.
     pub fn substeps(&self, dt: f32) -> usize {
+        // `as usize` sends NaN to 0 and saturates: a bad dt reads as 1 or as too many.
+        if dt.is_nan() {
+            return usize::MAX;
+        }
         ((dt / self.physics_dt).round() as usize).max(1)
     }
 
@@ -375,6 +379,14 @@ impl QuadrotorBatch {
                 cols: expected,
                 expected,
                 got: words.len(),
+            });
+        }
+        // Checked whole before any is copied: a damaged state is refused, not half applied.
+        if let Some(index) = words.iter().position(|w| !w.is_finite()) {
+            return Err(DynamicsError::NonFinite {
+                what: "vehicle state words",
+                index,
+                value: words[index],
             });
         }
         let mut chunks = words.chunks_exact(LANES);

@@ -3,6 +3,9 @@
 use crate::error::PillarError;
 use std::f64::consts::PI;
 
+/// Most bins a grid takes: 100 M (a 400 MB image); a larger one would fail in an allocation.
+pub const MAX_BINS: usize = 100_000_000;
+
 /// Added before flooring the bin count so that spans that are an exact multiple of the step in
 /// real numbers (pi / (pi/60) = 60) are not lost to rounding.
 const BIN_COUNT_SLACK: f64 = 1e-9;
@@ -121,11 +124,11 @@ impl PillarGrid {
                 "the grid has no bins ({n_phi} x {n_theta}): a step is larger than its span"
             ));
         }
-        if n_theta
-            .checked_mul(n_phi)
-            .is_none_or(|n| n >= u32::MAX as usize - 1)
-        {
-            return bad(format!("the grid is too large: {n_phi} x {n_theta} bins"));
+        if n_theta.checked_mul(n_phi).is_none_or(|n| n > MAX_BINS) {
+            return bad(format!(
+                "the grid is too large: {n_phi} x {n_theta} bins, at most {MAX_BINS} (an image \
+                 of 4 bytes a bin)"
+            ));
         }
         Ok(Self {
             theta_min,

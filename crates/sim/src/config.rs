@@ -212,13 +212,29 @@ impl NavConfig {
 
     /// Check every field; the error names the field and the rule.
     pub fn validate(&self) -> Result<(), SimError> {
-        if self.num_envs == 0 {
-            return invalid("num_envs must be >= 1".into());
+        if self.num_envs == 0 || self.num_envs > asyncnav_core::MAX_ENVS {
+            return invalid(format!(
+                "num_envs must be in [1, {}], got {}",
+                asyncnav_core::MAX_ENVS,
+                self.num_envs
+            ));
         }
         self.streams.validate()?;
         self.task.validate()?;
         self.timing.validate()?;
         self.reward.validate()?;
+        // Checked here, not at the first step: the dynamics refuse more substeps a step.
+        let substeps = (self.timing.control_dt() / f64::from(self.physics_dt)).round();
+        // A physics_dt that is not finite and > 0 is the dynamics' to refuse, in its words.
+        let stepped = self.physics_dt.is_finite() && self.physics_dt > 0.0;
+        if stepped && substeps > asyncnav_dynamics::MAX_SUBSTEPS as f64 {
+            return invalid(format!(
+                "physics_dt must be >= control step / {} = {} s, got {}",
+                asyncnav_dynamics::MAX_SUBSTEPS,
+                self.timing.control_dt() / asyncnav_dynamics::MAX_SUBSTEPS as f64,
+                self.physics_dt
+            ));
+        }
         if !self.v_max.iter().all(|v| v.is_finite() && *v > 0.0) {
             return invalid(format!(
                 "v_max must be finite and > 0, got {:?}",

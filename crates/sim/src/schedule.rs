@@ -143,6 +143,10 @@ impl Default for TimingConfig {
 
 /// At most this many image slots per env (the newest usable frame plus frames in flight).
 pub const MAX_SLOTS: usize = 8;
+/// Fastest control rate taken, Hz: a control step is at least 10 us.
+pub const MAX_CONTROL_HZ: f64 = 1e5;
+/// Longest perception period, in control ticks (a sync step flies one period).
+pub const MAX_PERIOD_TICKS: f64 = 1e5;
 
 impl TimingConfig {
     /// Check every field; the error names the field.
@@ -160,10 +164,25 @@ impl TimingConfig {
         if self.control_hz <= 0.0 {
             return invalid(format!("control_hz must be > 0, got {}", self.control_hz));
         }
+        if self.control_hz > MAX_CONTROL_HZ {
+            return invalid(format!(
+                "control_hz must be <= {MAX_CONTROL_HZ}, got {}",
+                self.control_hz
+            ));
+        }
         if self.perception_hz <= 0.0 || self.perception_hz > self.control_hz {
             return invalid(format!(
                 "perception_hz must be in (0, control_hz = {}], got {}",
                 self.control_hz, self.perception_hz
+            ));
+        }
+        // A sync step flies one perception period of control ticks.
+        if self.control_hz / self.perception_hz > MAX_PERIOD_TICKS {
+            return invalid(format!(
+                "perception_hz must be >= control_hz / {MAX_PERIOD_TICKS} = {} (a perception \
+                 period of at most {MAX_PERIOD_TICKS} control ticks), got {}",
+                self.control_hz / MAX_PERIOD_TICKS,
+                self.perception_hz
             ));
         }
         if self.latency_min_s < 0.0 || self.latency_min_s > self.latency_max_s {
@@ -202,7 +221,13 @@ impl TimingConfig {
     pub fn slots(&self) -> usize {
         match self.timing {
             Timing::Ideal => 1,
-            _ => (self.latency_max_s * self.perception_hz).floor() as usize + 2,
+            // Capped in f64 first: `as usize` saturates, and the + 2 would then wrap to 1.
+            _ => {
+                (self.latency_max_s * self.perception_hz)
+                    .floor()
+                    .min(f64::from(u32::MAX)) as usize
+                    + 2
+            }
         }
     }
 

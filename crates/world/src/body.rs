@@ -31,6 +31,12 @@ impl World {
                 "the body's half sides must be finite and >= 0, got {half:?}"
             )));
         }
+        let norm = rotation.iter().map(|c| c * c).sum::<f32>().sqrt();
+        if norm < 1e-6 {
+            return Err(WorldError::BadQuery(format!(
+                "the body's rotation must be a non-zero quaternion (w, x, y, z), got {rotation:?}"
+            )));
+        }
         let [w, x, y, z] = rotation;
         let q = Rotation::from_xyzw(x, y, z, w).normalize();
         // The ground: the lowest corner, from the world-z row of the rotation.

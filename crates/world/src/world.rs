@@ -20,6 +20,9 @@ const RAYS_PER_TASK: usize = 1024;
 
 /// The longest step (s) rapier takes when the clock advances: the control period.
 pub const MAX_MOVER_STEP: f64 = 0.01;
+/// Most mover physics steps one [`World::advance`] takes (about 17 us each: some 17 s), so
+/// that a huge dt is refused rather than run for hours with the caller waiting.
+const MAX_MOVER_STEPS_AT_ONCE: f64 = 1e6;
 
 /// Which implementation answers a query. Both give the same answers up to float32 rounding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -463,7 +466,15 @@ impl World {
                 )));
             }
             // A clock summed from control steps overshoots one step by rounding: no extra step.
-            let steps = (dt / MAX_MOVER_STEP - 1e-6).ceil().max(1.0) as usize;
+            let steps = (dt / MAX_MOVER_STEP - 1e-6).ceil().max(1.0);
+            if steps > MAX_MOVER_STEPS_AT_ONCE {
+                return Err(WorldError::BadQuery(format!(
+                    "dt = {dt} s is {steps:.0} steps of the movers' physics; at most \
+                     {MAX_MOVER_STEPS_AT_ONCE:.0} ({:.0} s) at once",
+                    MAX_MOVER_STEPS_AT_ONCE * MAX_MOVER_STEP
+                )));
+            }
+            let steps = steps as usize;
             for _ in 0..steps {
                 m.step(dt / steps as f64)?;
             }

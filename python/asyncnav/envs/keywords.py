@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from asyncnav import _core
 from asyncnav.spec import NAV_DEFAULTS
 from asyncnav.vehicle import as_vehicle
 
@@ -89,9 +90,9 @@ _KIND = {
 #: The keywords that take one number or a range (low, high) drawn per episode.
 _RANGES = ("v_des", "density", "dynamic_speed")
 
-#: Most envs one batch takes: memory (0.1-0.2 MB an env) runs out long before, and a larger
-#: count would fail inside the simulator's allocation, not with a message.
-MAX_ENVS = 2**20
+#: Most envs one batch takes (the simulator's): memory (0.1-0.2 MB an env) runs out long
+#: before, and a larger count would fail inside an allocation, not with a message.
+MAX_ENVS = _core.MAX_ENVS
 #: Fastest desired speed taken, m/s: the speed terms of the reward square the difference to
 #: it, and a quadrotor flies far below this.
 MAX_DESIRED_SPEED = 100.0
