@@ -170,3 +170,10 @@ def test_rotate_vectors_is_the_rotation_matrix_of_each_quaternion():
     v = rng.normal(size=(16, 3))
     want = np.stack([quaternion_matrix(a) @ b for a, b in zip(q, v, strict=True)])
     np.testing.assert_allclose(rotate_vectors(q, v), want, atol=1e-12)
+
+
+def test_an_elastic_band_of_more_passes_than_a_call_may_hold_is_refused():
+    field = _disc_field(np.array([0.0, 0.0]), 1.0)
+    path = resample(np.array([[-3.0, 2.0], [3.0, 2.0]]), 0.1)
+    with pytest.raises(ValueError, match="iterations must be <= 100000"):
+        smooth_path(path, field, clearance=0.8, iterations=10**12)

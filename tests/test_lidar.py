@@ -228,3 +228,9 @@ def test_bad_arguments_raise_value_error(world):
         lidar.scan_ranges_batch(world, np.zeros((2, 3)), np.ones((3, 4)), 0.0)
     with pytest.raises(ValueError, match="worlds"):
         lidar.scan_ranges_batch([world, world], np.zeros((3, 3)), np.ones((3, 4)), 0.0)
+
+
+def test_the_vendors_pattern_refuses_the_grids_ray_layout():
+    with pytest.raises(ValueError, match="'mid360' pattern is the vendor's and takes neither"):
+        Lidar("mid360", azimuth=(-1.0, 1.0, 0.1))
+    assert Lidar("grid", azimuth=(-1.0, 1.0, 0.1)).rays_per_frame > 0

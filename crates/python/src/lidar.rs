@@ -123,6 +123,12 @@ impl PyLidar {
     ) -> PyResult<Self> {
         let defaults = LidarConfig::default();
         let pattern = match pattern {
+            "mid360" if azimuth.is_some() || elevation.is_some() => {
+                return Err(PyValueError::new_err(
+                    "azimuth and elevation set the 'grid' pattern's rays; the 'mid360' pattern \
+                     is the vendor's and takes neither",
+                ));
+            }
             "mid360" => Pattern::Mid360,
             "grid" => Pattern::Grid {
                 azimuth: azimuth.unwrap_or(DEFAULT_GRID_AZIMUTH),

@@ -98,6 +98,10 @@ fn grid_cost_to_go<'py>(
     Ok(next.into_pyarray(py))
 }
 
+/// Most smoothing passes one call takes: the planner runs 500; many more would hold the GIL for
+/// minutes.
+const MAX_SMOOTHING_ITERATIONS: usize = 100_000;
+
 /// The elastic band of the kinodynamic planner: the path (P, 2) float64 world m, its ends
 /// fixed, smoothed for `iterations` inside the clearance grid (H, W) float64 m (cell (0, 0)
 /// centred on `origin` (x, y), square cells of `cell` m): each inner point pulled `smoothing`
@@ -122,6 +126,11 @@ fn smooth_path<'py>(
         return Err(PyValueError::new_err(format!(
             "points must be (P, 2), got {}",
             shape_str(points.shape())
+        )));
+    }
+    if iterations > MAX_SMOOTHING_ITERATIONS {
+        return Err(PyValueError::new_err(format!(
+            "iterations must be <= {MAX_SMOOTHING_ITERATIONS}, got {iterations}"
         )));
     }
     let (height, width) = (grid.shape()[0], grid.shape()[1]);
