@@ -16,6 +16,7 @@ from scipy.special import comb
 from asyncnav.cli import main
 from asyncnav.evaluation import evaluate
 from asyncnav.experiments import EXPERIMENTS, CellRun, Model, parse_model, run_experiments
+from asyncnav.experiments import cells as cells_module
 from asyncnav.experiments.cells import results_of
 from asyncnav.experiments.conditions import Condition, default_models
 from asyncnav.experiments.report import performance_loss
@@ -128,7 +129,7 @@ def test_holm_adjusted_p_values_reject_what_the_step_down_procedure_rejects():
     assert holm_adjusted([0.4, 0.3]) == [0.6, 0.6] and holm_adjusted([]) == []
 
 
-def test_table1_cells_match_evaluate_and_are_reused_only_for_the_same_run(tmp_path):
+def test_table1_cells_match_evaluate_and_are_reused_only_for_the_same_run(tmp_path, monkeypatch):
     run = CellRun(trials=6, seed=3, lidar="grid")
     lines = []
     written = run_experiments("table1", run, tmp_path, MODELS, progress=False, log=lines.append)
@@ -177,10 +178,16 @@ def test_table1_cells_match_evaluate_and_are_reused_only_for_the_same_run(tmp_pa
     assert written["table1"]["figure"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (tmp_path / "summary.md").is_file()
 
-    # The same run again flies nothing; another trial count flies every cell again.
+    # The same run again flies nothing; other code or another trial count flies every cell
+    # again.
     lines.clear()
     run_experiments("table1", run, tmp_path, MODELS, progress=False, log=lines.append)
     assert all("cached" in line for line in lines)
+    assert data["rows"][0]["code_sha256"] == cells_module.code_digest()
+    monkeypatch.setattr(cells_module, "code_digest", lambda: "other code")
+    lines.clear()
+    run_experiments("table1", run, tmp_path, MODELS[:1], progress=False, log=lines.append)
+    assert lines and all("flown" in line for line in lines)
     lines.clear()
     run_experiments(
         "table1",

@@ -11,6 +11,8 @@ from numpy.typing import ArrayLike, NDArray
 __version__: str
 #: Most envs one dynamics or simulator batch takes.
 MAX_ENVS: int
+#: Digest (16 hex digits) of the Rust sources this extension was built from.
+SOURCE_DIGEST: str
 
 def set_num_threads(n: int) -> None:
     """Set the worker threads of every batched kernel (n >= 1)."""

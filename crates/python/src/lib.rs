@@ -32,6 +32,7 @@ fn get_num_threads() -> usize {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("MAX_ENVS", asyncnav_core::MAX_ENVS)?;
+    m.add("SOURCE_DIGEST", env!("ASYNCNAV_SOURCE_DIGEST"))?;
     m.add_function(wrap_pyfunction!(set_num_threads, m)?)?;
     m.add_function(wrap_pyfunction!(get_num_threads, m)?)?;
     pillar::register(m)?;

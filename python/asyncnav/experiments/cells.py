@@ -2,16 +2,18 @@
 
 A cell's file, ``DIR/cells/<model>/<condition>.json``, holds what every trial ended with and
 the provenance of the run: the policy file's SHA-256 (a scripted pilot's parameters), the
-LiDAR, the seed, the trials, the timing, the env's defaults and the package version. A cell
-whose file records the same provenance is read back, not flown again, so a stopped experiment
-resumes where it stopped; a cell whose policy file, planner parameters, seed, LiDAR, trial
-count, env defaults or package version changed is flown again. Files are written whole
-(to a temporary name, then renamed), so a stop never leaves half a result.
+LiDAR, the seed, the trials, the timing, the env's defaults, the package version and the
+code (:func:`code_digest`: the Python package's sources and the Rust ones the extension was
+built from). A cell whose file records the same provenance is read back, not flown again, so
+a stopped experiment resumes where it stopped; a cell whose policy file, planner parameters,
+seed, LiDAR, trial count, env defaults, version or code changed is flown again. Files are
+written whole (to a temporary name, then renamed), so a stop never leaves half a result.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import time
@@ -25,6 +27,21 @@ from asyncnav.experiments.conditions import Condition, Model
 from asyncnav.files import write_text_atomically
 from asyncnav.pilots import SCRIPTED, Pilot
 from asyncnav.spec import NAV_DEFAULTS
+
+
+@functools.cache
+def code_digest() -> str:
+    """SHA-256 (hex) of the code that flies a cell: every Python source of the installed
+    package (relative paths and bytes, in sorted order) and the digest of the Rust sources
+    its extension was built from (``asyncnav._core.SOURCE_DIGEST``). Any change to either,
+    a comment's included, makes the cells of the earlier code stale: nothing tells which
+    changes leave a flight as it was."""
+    root = Path(asyncnav.__file__).parent
+    digest = hashlib.sha256(asyncnav._core.SOURCE_DIGEST.encode())
+    for path in sorted(root.rglob("*.py")):
+        digest.update(str(path.relative_to(root)).encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
 
 
 def policy_checksum(source: str) -> str | None:
@@ -77,6 +94,7 @@ def provenance(model: Model, condition: Condition, run: CellRun, identity: dict)
         "trials": run.trials,
         "lidar": run.lidar,
         "asyncnav_version": asyncnav.__version__,
+        "code_sha256": code_digest(),
     }
 
 

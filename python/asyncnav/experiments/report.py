@@ -56,6 +56,7 @@ COLUMNS = (
     "lidar",
     "policy_sha256",
     "asyncnav_version",
+    "code_sha256",
     "wall_s",
     "env_steps",
 )
@@ -98,6 +99,7 @@ def row(record: dict) -> dict:
         "lidar": p["lidar"],
         "policy_sha256": p["policy_sha256"] or "",
         "asyncnav_version": p["asyncnav_version"],
+        "code_sha256": p.get("code_sha256", ""),  # cells flown before it was recorded: ""
         "wall_s": record["wall_s"],
         "env_steps": record["env_steps"],
     }
