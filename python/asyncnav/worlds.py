@@ -123,6 +123,14 @@ def _number(d: Mapping[str, Any], key: str, where: str) -> float:
     return value
 
 
+def _scale(scale: Any, where: str) -> list[float]:
+    """A mesh's scale as three factors > 0 (one number is all three), or WorldFileError."""
+    factors = _vector({"scale": [scale] * 3 if np.ndim(scale) == 0 else scale}, "scale", 3, where)
+    if min(factors) <= 0:
+        raise WorldFileError(f"{where}: 'scale' must be > 0 (one factor or three), got {scale!r}")
+    return factors
+
+
 def _check_keys(d: Mapping[str, Any], allowed: Iterable[str], where: str) -> None:
     """WorldFileError naming the keys of ``d`` outside ``allowed``: a misspelt key would
     otherwise be left out without a word (an upright box for a "rotaton")."""
@@ -185,10 +193,8 @@ def shape_from_dict(d: Mapping[str, Any], index: int = 0) -> tuple:
         _check_keys(d, placed | {"path", "scale", "translation"}, where)
         if not isinstance(d.get("path"), str | Path):
             raise WorldFileError(f"{where}: 'path' must be a file name, got {d.get('path')!r}")
-        scale = d.get("scale", 1.0)
         transform = {
-            "scale": _vector({"scale": [scale] * 3 if np.ndim(scale) == 0 else scale},
-                             "scale", 3, where),
+            "scale": _scale(d.get("scale", 1.0), where),
             "translation": _vector(d, "translation", 3, where, default=(0.0, 0.0, 0.0)),
             "rotation": _rotation(d, where),
         }  # fmt: skip
@@ -253,10 +259,7 @@ def read_mesh(
     if not path.is_file():
         raise WorldFileError(f"mesh file {str(path)!r} does not exist")
     where = f"mesh file {str(path)!r}"
-    scales = [scale] * 3 if np.ndim(scale) == 0 else scale
-    scale = _vector({"scale": scales}, "scale", 3, where)
-    if min(scale) <= 0:
-        raise WorldFileError(f"{where}: 'scale' must be > 0 (one factor or three), got {scales!r}")
+    scale = _scale(scale, where)
     translation = _vector({"translation": translation}, "translation", 3, where)
     rotation = _rotation({"rotation": rotation}, where)
     try:
@@ -268,7 +271,7 @@ def read_mesh(
     if len(triangles) == 0:
         raise WorldFileError(f"mesh file {str(path)!r} holds no triangle")
     r = quaternion_matrix(np.asarray(rotation, np.float64))
-    placed = (vertices * np.broadcast_to(np.asarray(scale, np.float64), (3,))) @ r.T
+    placed = (vertices * np.asarray(scale, np.float64)) @ r.T
     placed += np.asarray(translation, np.float64)
     return placed.astype(np.float32), triangles
 
