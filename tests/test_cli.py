@@ -4,10 +4,13 @@ import json
 from pathlib import Path
 
 import pytest
+import torch
 
 from asyncnav import load_policy
 from asyncnav.cli import main
 from asyncnav.evaluation.evaluate import evaluate
+from asyncnav.models import TEMPolicy
+from asyncnav.models.io import save_policy
 from asyncnav.pilots import SCRIPTED, ForestPlanner, GapFollower, LearnedPilot, ShieldedPilot
 from asyncnav.safety import SafetyShield
 from asyncnav.spec import NAV_DEFAULTS
@@ -150,6 +153,7 @@ def test_train_then_eval_reports_what_evaluate_gives(tmp_path, capsys):
         12.0,
     )
     assert written == printed
+    assert written.pop("action") == "mean"  # a PPO checkpoint flies its Beta's mean
     assert written == evaluate(load_policy(run / "checkpoint.pt"), **flags)
     assert written["trials"] == 3
     assert_counts_add_up(written)
@@ -238,6 +242,22 @@ def test_eval_with_the_mean_action_flies_the_betas_mean(capsys):
     assert code == 0 and result.pop("action") == "mean"
     pilot = LearnedPilot(load_policy("pretrained"), point_action="mean")
     assert result == evaluate(pilot, trials=2, seed=777)
+
+
+def test_eval_flies_the_point_action_a_policy_file_records(tmp_path, capsys):
+    torch.manual_seed(0)
+    policy = TEMPolicy(hidden_dims=(32,), feature_frame="heading_offset")
+    policy.default_point_action = "mean"
+    path = save_policy(policy, tmp_path / "mean.pt", trained_env_steps=1)
+    args = ["--policy", str(path), "--trials", "2", "--seed", "777"]
+    code, result = eval_output(capsys, args)
+    assert code == 0 and result.pop("action") == "mean"
+    mean = evaluate(LearnedPilot(load_policy(path), point_action="mean"), trials=2, seed=777)
+    assert result == mean
+    code, result = eval_output(capsys, [*args, "--action", "mode"])  # the flag overrides it
+    assert code == 0 and "action" not in result
+    mode = evaluate(LearnedPilot(load_policy(path), point_action="mode"), trials=2, seed=777)
+    assert result == mode
 
 
 def test_eval_refuses_a_mean_action_for_a_scripted_pilot(capsys):

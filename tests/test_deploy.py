@@ -61,23 +61,40 @@ def fast_tem_file(tmp_path_factory):
     return save_policy(policy, path, trained_env_steps=1000)
 
 
+@pytest.fixture(scope="module")
+def mean_file(tmp_path_factory):
+    """A policy file that flies its Beta's mean, as one exported from a PPO run does."""
+    torch.manual_seed(3)
+    policy = TEMPolicy(hidden_dims=(64, 64), feature_frame="heading_offset")
+    policy.default_point_action = "mean"
+    path = tmp_path_factory.mktemp("mean") / "p.pt"
+    return save_policy(policy, path, trained_env_steps=1000)
+
+
 def _torch_outputs(policy, obs):
+    """(z, the action of the policy's point action, alpha, beta); the mean from the Beta's
+    concentrations by its formula, alpha / (alpha + beta), mapped to [-1, 1]."""
     image, state = torch.from_numpy(obs["image"]), torch.from_numpy(obs["state"])
     aoi = torch.from_numpy(obs["aoi"][:, 0])
     with torch.no_grad():
         z = policy.encode(image)
         alpha, beta = policy.actor.concentrations(policy.hidden(z, state, aoi))
-        return z.numpy(), policy.mode_action(z, state, aoi).numpy(), alpha.numpy(), beta.numpy()
+        a, b = alpha.double().numpy(), beta.double().numpy()
+        if policy.default_point_action == "mean":
+            action = (2 * a / (a + b) - 1).astype(np.float32)
+        else:
+            action = policy.mode_action(z, state, aoi).numpy()
+        return z.numpy(), action, alpha.numpy(), beta.numpy()
 
 
 @pytest.mark.parametrize("batch", [1, 64])
-@pytest.mark.parametrize("source", ["proposed", "no-tem-file", "fast-tem-file"])
+@pytest.mark.parametrize("source", ["proposed", "no-tem-file", "fast-tem-file", "mean-file"])
 def test_onnx_graphs_match_torch(
-    flown, exported, no_tem_file, fast_tem_file, tmp_path, source, batch
+    flown, exported, no_tem_file, fast_tem_file, mean_file, tmp_path, source, batch
 ):
     obs = {k: v[:batch] for k, v in flown[0].items()}
     folder = exported
-    files = {"no-tem-file": no_tem_file, "fast-tem-file": fast_tem_file}
+    files = {"no-tem-file": no_tem_file, "fast-tem-file": fast_tem_file, "mean-file": mean_file}
     if source in files:
         folder = tmp_path / source
         export_onnx(files[source], folder)
@@ -104,6 +121,7 @@ def test_export_metadata_describes_the_policy(exported, no_tem_file, tmp_path):
     assert meta["action"]["scale_m_s"] == list(V_MAX)
     assert meta["tem"]["used"] is True and meta["tem"]["resolution_s"] == 0.01
     assert meta["tem"]["frequency_rad_s"] == 1.0  # the paper's code
+    assert meta["action"]["point_action"] == "mode"  # an imitation student's
     assert list(meta["graphs"]["control"]["inputs"]) == ["z", "state", "tem"]
     assert meta["provenance"]["trained_env_steps"] > 0
     export_onnx(no_tem_file, tmp_path)

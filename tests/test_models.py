@@ -206,6 +206,24 @@ def test_a_policy_file_keeps_its_tem_frequency_and_old_files_have_the_papers(tmp
         load_weights_into(TEMPolicy(hidden_dims=(32,)), tmp_path / "fast.pt")
 
 
+def test_a_policy_file_keeps_its_point_action_and_old_files_fly_the_mode(tmp_path):
+    from asyncnav.checkpoint import load_checkpoint, save_checkpoint
+    from asyncnav.errors import PolicyFileError
+    from asyncnav.models.io import load_policy, save_policy
+
+    policy = TEMPolicy(hidden_dims=(32,), default_point_action="mean")
+    path = save_policy(policy, tmp_path / "mean.pt", trained_env_steps=1)
+    assert load_policy(path).default_point_action == "mean"
+    assert load_policy("proposed").default_point_action == "mode"  # its file names none
+    state = load_checkpoint(path)
+    state["point_action"] = "median"
+    save_checkpoint(tmp_path / "bad.pt", state)
+    with pytest.raises(PolicyFileError, match="point_action 'median'"):
+        load_policy(tmp_path / "bad.pt")
+    with pytest.raises(ValueError, match="default_point_action must be one of"):
+        TEMPolicy(default_point_action="median")
+
+
 def test_wrong_shapes_raise():
     policy = TEMPolicy()
     image, state, aoi = inputs()

@@ -266,6 +266,9 @@ def test_evaluation_reports_the_rates_and_exports_load(tmp_path):
     out = export_policy(trainer.checkpoint_path, tmp_path / "policy.pt")
     policy = load_policy(out)
     assert isinstance(policy, TEMPolicy) and not policy.training
+    # A PPO policy flies its Beta's mean, from its checkpoint and from its exported file.
+    assert policy.default_point_action == "mean"
+    assert load_policy(trainer.checkpoint_path).default_point_action == "mean"
     # The file records the run: its budget, its config and the sensor of its last stage.
     assert policy_provenance(out) == (sum(trainer.stage_steps), json.dumps(asdict(trainer.config)))
     assert (

@@ -225,9 +225,9 @@ def _add_eval(commands) -> None:
     p.add_argument(
         "--action",
         choices=POINT_ACTIONS,
-        default="mode",
-        help="the point action a learned policy flies: its Beta's mode (the default, what "
-        "imitation fits) or mean (nearer what a PPO policy's samples were trained to do)",
+        help="the point action a learned policy flies: its Beta's mode (what imitation fits) "
+        "or mean (nearer what a PPO policy's samples were trained to do); default: the one "
+        "its file records (the mean for a training checkpoint or a file exported from one)",
     )
     _add_shield_flag(p)
     _add_scale_flags(p)
@@ -722,8 +722,9 @@ def _eval(args: argparse.Namespace) -> int:
         )
     if args.fixed_aoi is not None:
         result["fixed_aoi_s"] = args.fixed_aoi
-    if args.action != "mode":
-        result["action"] = args.action
+    flown_by = getattr(getattr(pilot, "pilot", pilot), "point_action", None)
+    if flown_by not in (None, "mode"):
+        result["action"] = flown_by
     result.update({k: v for k, v in world.items() if v != NAV_DEFAULTS.get(k)})
     result["run"] = _eval_run_record(args)
     print(json.dumps(result, indent=2))

@@ -44,10 +44,11 @@ class TorchBackend:
         return self.policy.encode(torch.from_numpy(np.asarray(image, np.float32))).numpy()
 
     def action(self, z: np.ndarray, state: np.ndarray, aoi: np.ndarray) -> np.ndarray:
-        return self.policy.mode_action(
+        return self.policy.point_action(
             torch.from_numpy(np.asarray(z, np.float32)),
             torch.from_numpy(np.asarray(state, np.float32)),
             torch.from_numpy(np.asarray(aoi, np.float32).reshape(-1)),
+            self.policy.default_point_action,
         ).numpy()
 
 

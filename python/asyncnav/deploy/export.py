@@ -4,7 +4,8 @@ with a metadata file that says how to feed them and checks that they are the one
 The two graphs are the two rates of the asynchronous policy: ``perception.onnx`` (pseudo-image
 (B, 1, n_phi, n_theta) of ranges in m -> feature z (B, 32)) runs once per LiDAR frame and
 ``control.onnx`` (z, the env's 17-d state and the TEM code (B, 4) of the feature's age ->
-the deterministic action (B, 3) in [-1, 1], and the Beta's alpha and beta (B, 3)) runs at
+the point action (B, 3) in [-1, 1], the Beta's mode or mean as the policy file records it, and
+the Beta's alpha and beta (B, 3)) runs at
 the control rate. The TEM code is an input, not the AoI, so the graph holds no rounding: the
 runtime computes it with :func:`asyncnav.temporal_encoding` (a no-TEM policy's control graph
 has no ``tem`` input). ``policy.json`` (:data:`METADATA_NAME`) is written last, so a folder
@@ -40,9 +41,10 @@ MAX_BATCH = 4096
 
 class ControlGraph(nn.Module):
     """The control half of a TEMPolicy that uses the TEM, with the TEM code as an input:
-    (z (B, F), state (B, 17), tem (B, 4)) -> (action (B, 3) in [-1, 1], the Beta's mode mapped
-    to the action box; alpha (B, 3); beta (B, 3)). The same numbers as
-    ``TEMPolicy.mode_action`` and ``TEMPolicy.actor.concentrations``."""
+    (z (B, F), state (B, 17), tem (B, 4)) -> (action (B, 3) in [-1, 1], the Beta's
+    ``policy.default_point_action`` (mode or mean) mapped to the action box; alpha (B, 3);
+    beta (B, 3)). The same numbers as ``TEMPolicy.point_action`` and
+    ``TEMPolicy.actor.concentrations``."""
 
     def __init__(self, policy: TEMPolicy):
         super().__init__()
@@ -51,7 +53,8 @@ class ControlGraph(nn.Module):
     def outputs(self, parts: list[torch.Tensor]):
         hidden = self.policy.trunk(torch.cat(parts, -1))
         alpha, beta = self.policy.actor.concentrations(hidden)
-        return BetaActionHead.to_action(BetaActionHead.mode(alpha, beta)), alpha, beta
+        statistic = getattr(BetaActionHead, self.policy.default_point_action)
+        return BetaActionHead.to_action(statistic(alpha, beta)), alpha, beta
 
     def forward(self, z: torch.Tensor, state: torch.Tensor, tem: torch.Tensor):
         return self.outputs([z, state_features(state, self.policy.feature_frame), tem])
@@ -163,6 +166,7 @@ def export_onnx(source: str | Path, out: str | Path, *, opset: int | None = None
             "scale_m_s": list(ACTION_SCALE),
             "frame": "heading: x forward along the vehicle's yaw, y left, z up (world z)",
             "meaning": "velocity command = action * scale_m_s, yaw held",
+            "point_action": policy.default_point_action,
         },
         "tem": {
             "used": policy.use_tem,

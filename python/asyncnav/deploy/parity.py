@@ -37,7 +37,9 @@ def parity(source, folder: str | Path, batches=(1, 64)) -> dict[str, float]:
         image, state, aoi = obs["image"][:b], obs["state"][:b], obs["aoi"][:b, 0]
         with torch.no_grad():
             z = policy.encode(torch.from_numpy(image))
-            action = policy.mode_action(z, torch.from_numpy(state), torch.from_numpy(aoi))
+            action = policy.point_action(
+                z, torch.from_numpy(state), torch.from_numpy(aoi), policy.default_point_action
+            )
         errors[f"z_b{b}"] = float(np.abs(onnx.encode(image) - z.numpy()).max())
         errors[f"action_b{b}"] = float(
             np.abs(onnx.action(z.numpy(), state, aoi) - action.numpy()).max()

@@ -23,7 +23,7 @@ from asyncnav.checkpoint import FORMAT, load_checkpoint, save_checkpoint
 from asyncnav.errors import CheckpointError, OutsideTrainingWarning, PolicyFileError
 from asyncnav.models.policy import CNN_CHANNELS, TEMPolicy
 from asyncnav.recipes import FIG4_MODELS
-from asyncnav.spec import NAV_DEFAULTS
+from asyncnav.spec import NAV_DEFAULTS, POINT_ACTIONS
 from asyncnav.tem import TEM_FREQUENCY
 from asyncnav.vehicle import vehicle_record
 
@@ -36,6 +36,9 @@ PRETRAINED = "pretrained"
 SHIPPED_POLICIES = {name: f"{name.replace('-', '_')}_policy.pt" for name in FIG4_MODELS}
 #: Other names of shipped policies: "pretrained" is the proposed model.
 POLICY_ALIASES = {PRETRAINED: "proposed"}
+#: The point action of a policy trained by PPO: its Beta's mean. PPO trains the samples of broad,
+#: skewed Betas whose modes lie far beyond their means; the mode is another, faster policy.
+PPO_POINT_ACTION = "mean"
 
 
 def _shipped_path(name: str) -> Path:
@@ -99,8 +102,9 @@ def save_policy(
 ) -> Path:
     """Write ``policy`` (weights and architecture) to a policy file ``load_policy`` reads,
     with its training budget (env steps, and ``wall_time_s``, the training's wall time in s,
-    where known), its ``recipe`` and the vehicle and sensor of the ForestNav keywords ``env``
-    of its (last) training stage (:func:`flight_record`)."""
+    where known), its ``recipe``, the vehicle and sensor of the ForestNav keywords ``env``
+    of its (last) training stage (:func:`flight_record`) and the point action it flies
+    (``policy.default_point_action``)."""
     hidden = [m.out_features for m in policy.trunk if isinstance(m, torch.nn.Linear)]
     return save_checkpoint(
         out,
@@ -115,6 +119,7 @@ def save_policy(
             "recipe": recipe,
             "training_wall_s": None if wall_time_s is None else float(wall_time_s),
             "flown_with": flight_record(env),
+            "point_action": policy.default_point_action,
         },
     )
 
@@ -134,8 +139,9 @@ def run_flight_record(config: Mapping[str, Any]) -> dict[str, Any]:
 
 def export_policy(checkpoint: str | Path, out: str | Path) -> Path:
     """Write the model and its architecture from a training checkpoint to a small policy file,
-    with the run's budget (env steps, wall seconds), its config as the recipe and the vehicle
-    and sensor of its last stage (:func:`run_flight_record`)."""
+    with the run's budget (env steps, wall seconds), its config as the recipe, the vehicle
+    and sensor of its last stage (:func:`run_flight_record`) and the point action a PPO policy
+    flies, its Beta's mean (:data:`PPO_POINT_ACTION`)."""
     state = load_checkpoint(checkpoint)
     cfg = state["config"]
     wall = state.get("train_seconds")
@@ -152,6 +158,7 @@ def export_policy(checkpoint: str | Path, out: str | Path) -> Path:
             "recipe": json.dumps(cfg, default=str),
             "training_wall_s": None if wall is None else float(wall),
             "flown_with": run_flight_record(cfg),
+            "point_action": PPO_POINT_ACTION,
         },
     )
 
@@ -259,7 +266,8 @@ def policy_flight_record(source: str | Path = PRETRAINED) -> dict[str, Any] | No
 
 def load_policy(source: str | Path = PRETRAINED) -> TEMPolicy:
     """A TEMPolicy in eval mode from a policy file, a training checkpoint, or "pretrained";
-    its ``training_envelope`` attribute holds :func:`training_envelope` of the file.
+    its ``training_envelope`` attribute holds :func:`training_envelope` of the file, its
+    ``default_point_action`` the point action the file records (a checkpoint's: the mean).
     FileNotFoundError or :class:`~asyncnav.errors.PolicyFileError` for a file that holds no
     loadable policy."""
     path, state = _read(source)
@@ -275,6 +283,14 @@ def load_policy(source: str | Path = PRETRAINED) -> TEMPolicy:
             feature_frame=arch.get("feature_frame", "body"),
         )
         policy.load_state_dict(state["model"])
+        # A training checkpoint is PPO's; a file that names no point action flies the mode.
+        policy.default_point_action = (
+            PPO_POINT_ACTION if "config" in state else state.get("point_action", "mode")
+        )
+        if policy.default_point_action not in POINT_ACTIONS:
+            raise ValueError(
+                f"point_action {policy.default_point_action!r} is none of {POINT_ACTIONS}"
+            )
     except (KeyError, TypeError, ValueError, RuntimeError) as e:
         raise PolicyFileError(
             f"cannot load a policy from {path}: its weights and the architecture it records "

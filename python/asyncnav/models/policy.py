@@ -251,6 +251,9 @@ class TEMPolicy(nn.Module):
     :func:`state_features`); aoi: (B,) or
     (B, 1) seconds. ``use_tem=False`` is the paper's ablation: the AoI is not an input at all.
     ``tem_frequency`` (rad/s) is the TEM code's phase rate (:mod:`asyncnav.tem`; the paper's 1).
+    ``default_point_action`` is the point action it flies unless told otherwise ("mode" or
+    "mean", :meth:`point_action`): the mode for a Beta fitted by imitation, the mean for one
+    trained by PPO, whose samples it was trained to fly. Policy files record it.
     """
 
     def __init__(
@@ -265,9 +268,15 @@ class TEMPolicy(nn.Module):
         cnn_channels: tuple[int, int, int] = CNN_CHANNELS,
         feature_frame: str = "heading",
         tem_frequency: float = TEM_FREQUENCY,
+        default_point_action: str = "mode",
     ):
         super().__init__()
         self.tem_frequency = check_frequency(tem_frequency)
+        if default_point_action not in POINT_ACTIONS:
+            raise ValueError(
+                f"default_point_action must be one of {POINT_ACTIONS}, got {default_point_action!r}"
+            )
+        self.default_point_action = default_point_action
         if feature_frame not in FEATURE_FRAMES:
             raise ValueError(
                 f"feature_frame must be one of {FEATURE_FRAMES}, got {feature_frame!r}"
@@ -334,9 +343,10 @@ class TEMPolicy(nn.Module):
         self, z: torch.Tensor, state: torch.Tensor, aoi: torch.Tensor, statistic: str = "mode"
     ) -> torch.Tensor:
         """One action (B, action_dim) in [-1, 1] per state, the Beta's ``statistic``: "mode"
-        (what :meth:`mode_action` and the exports fly) or "mean". A policy trained by PPO
-        acts by samples from broad, skewed Betas, whose modes lie far beyond their means; its
-        mean is the point action nearer what it was trained to do."""
+        (what :meth:`mode_action` flies) or "mean". A policy trained by PPO acts by samples
+        from broad, skewed Betas, whose modes lie far beyond their means; its mean is the point
+        action nearer what it was trained to do. Pilots and exports fly
+        :attr:`default_point_action`."""
         if statistic not in POINT_ACTIONS:
             raise ValueError(f"statistic must be one of {POINT_ACTIONS}, got {statistic!r}")
         alpha, beta = self.actor.concentrations(self.hidden(z, state, aoi))

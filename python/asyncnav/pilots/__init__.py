@@ -60,20 +60,21 @@ def make_pilot(
     *,
     deterministic: bool = True,
     fixed_aoi: float | None = None,
-    point_action: str = "mode",
+    point_action: str | None = None,
 ) -> Pilot:
     """A pilot from a scripted pilot's name ("gap" | "planner" | "kinodynamic" | "mapping",
     :data:`SCRIPTED`),
     or from a policy source ("pretrained", a policy file or a training checkpoint) as a
-    :class:`LearnedPilot` (its Beta's ``point_action``, "mode" or "mean", unless not
-    ``deterministic``; its TEM fed ``fixed_aoi`` seconds when given); with ``shield`` its
-    actions pass through a default :class:`~asyncnav.safety.SafetyShield`. ValueError for
-    ``fixed_aoi`` or a ``point_action`` other than the mode with a scripted pilot."""
+    :class:`LearnedPilot` (its Beta's ``point_action``, "mode" or "mean", by default the one
+    the policy file records, unless not ``deterministic``; its TEM fed ``fixed_aoi`` seconds
+    when given); with ``shield`` its actions pass through a default
+    :class:`~asyncnav.safety.SafetyShield`. ValueError for ``fixed_aoi`` or a
+    ``point_action`` with a scripted pilot."""
     scripted = scripted_pilot(source)
     if scripted is not None:
         if fixed_aoi is not None:
             raise ValueError(f"fixed_aoi applies to a learned policy; {source!r} has no TEM")
-        if point_action != "mode":
+        if point_action is not None:
             raise ValueError(f"point_action applies to a learned policy; {source!r} has no Beta")
         pilot: Pilot = scripted[0]
     else:

@@ -44,7 +44,7 @@ class CallablePilot:
 
 def as_pilot(obj: Any, *, deterministic: bool = True) -> Pilot:
     """``obj`` as a :class:`Pilot`: a Pilot as it is; a :class:`~asyncnav.models.TEMPolicy`
-    as a :class:`~asyncnav.pilots.LearnedPilot` (its Beta's mode unless not
+    as a :class:`~asyncnav.pilots.LearnedPilot` (its ``default_point_action`` unless not
     ``deterministic``); an object with ``act_in(env, obs)`` (deprecated) or a function
     ``(obs, env) -> actions`` wrapped. A :class:`~asyncnav.pilots.GapFollower` subclass that
     overrides the array form ``act(image, state)`` is flown through its ``act_in``, which

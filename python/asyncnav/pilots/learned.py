@@ -65,9 +65,9 @@ def policy_action(
 
 
 class LearnedPilot:
-    """A TEMPolicy flying a ForestNavVectorEnv: the Beta's ``point_action`` ("mode", the
-    default, or "mean") when ``deterministic`` (the default), else a sample from it (torch's
-    global RNG).
+    """A TEMPolicy flying a ForestNavVectorEnv: the Beta's ``point_action`` ("mode" or "mean";
+    None: the policy's ``default_point_action``, the one its file records) when
+    ``deterministic`` (the default), else a sample from it (torch's global RNG).
 
     The feature cache is per env of the env flown; a new env, a new number of envs or
     :meth:`reset` starts it afresh (every env re-encoded, the policy put in eval mode). With
@@ -83,12 +83,14 @@ class LearnedPilot:
         deterministic: bool = True,
         every_step: bool = False,
         fixed_aoi: float | None = None,
-        point_action: str = "mode",
+        point_action: str | None = None,
     ):
         if not isinstance(policy, TEMPolicy):
             raise TypeError(f"LearnedPilot needs a TEMPolicy, got {type(policy).__name__}")
         if fixed_aoi is not None and not (np.isfinite(fixed_aoi) and fixed_aoi >= 0):
             raise ValueError(f"fixed_aoi must be a finite age >= 0 seconds, got {fixed_aoi}")
+        if point_action is None:
+            point_action = policy.default_point_action
         if point_action not in POINT_ACTIONS:
             raise ValueError(f"point_action must be one of {POINT_ACTIONS}, got {point_action!r}")
         self.policy = policy
