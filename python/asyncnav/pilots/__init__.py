@@ -69,12 +69,12 @@ def make_pilot(
     the policy file records, unless not ``deterministic``; its TEM fed ``fixed_aoi`` seconds
     when given); with ``shield`` its actions pass through a default
     :class:`~asyncnav.safety.SafetyShield`. ValueError for ``fixed_aoi`` or a
-    ``point_action`` with a scripted pilot."""
+    ``point_action`` other than the mode with a scripted pilot."""
     scripted = scripted_pilot(source)
     if scripted is not None:
         if fixed_aoi is not None:
             raise ValueError(f"fixed_aoi applies to a learned policy; {source!r} has no TEM")
-        if point_action is not None:
+        if point_action not in (None, "mode"):
             raise ValueError(f"point_action applies to a learned policy; {source!r} has no Beta")
         pilot: Pilot = scripted[0]
     else:
